@@ -1,0 +1,3 @@
+from scanbatch.cli import main
+
+main()

@@ -1,0 +1,67 @@
+"""The filter catalogue behind ``scanbatch filters``: every type, its parameters and its differences."""
+
+from __future__ import annotations
+
+import inspect
+import math
+from typing import Any
+
+from scanbatch.chain.config import FLAVOURS
+from scanbatch.chain.params import REQUIRED, default_of, field_type, parameters
+from scanbatch.chain.registry import registered
+
+
+def _plain(value: Any) -> Any:
+    """A default as JSON can hold it (NaN and inf as the strings YAML would write)."""
+    if value is REQUIRED:
+        return "required"
+    if isinstance(value, float) and not math.isfinite(value):
+        return ".nan" if math.isnan(value) else (".inf" if value > 0 else "-.inf")
+    return value
+
+
+def catalog() -> list[dict[str, Any]]:
+    entries = []
+    for type_name, cls in registered().items():
+        params = []
+        for field in parameters(cls.Params):
+            kind = field_type(field, cls.Params)
+            meta = field.metadata
+            params.append(
+                {
+                    "name": field.name,
+                    "type": getattr(kind, "__name__", str(kind)),
+                    "defaults": {flavour: _plain(default_of(field, flavour)) for flavour in FLAVOURS},
+                    "releases": list(meta["flavours"]),
+                    "minimum": meta["minimum"],
+                    "maximum": meta["maximum"],
+                    "doc": meta["doc"],
+                }
+            )
+        entries.append(
+            {
+                "type": type_name,
+                "purpose": inspect.getdoc(cls).splitlines()[0],
+                "parameters": params,
+                "differences": cls.differences,
+                "stateful": cls.stateful,
+            }
+        )
+    return entries
+
+
+def catalog_text(entries: list[dict[str, Any]]) -> str:
+    lines = []
+    for entry in entries:
+        lines += ["", entry["type"], f"  {entry['purpose']}"]
+        for p in entry["parameters"]:
+            ros1, ros2 = p["defaults"]["ros1"], p["defaults"]["ros2"]
+            default = f"default {ros1}" if ros1 == ros2 else f"default {ros1} (ROS1), {ros2} (ROS 2)"
+            only = "" if len(p["releases"]) == len(FLAVOURS) else f", {p['releases'][0]} only"
+            span = ""
+            if p["minimum"] is not None or p["maximum"] is not None:
+                span = f", in [{p['minimum']}, {p['maximum']}]"
+            lines.append(f"  - {p['name']} ({p['type']}, {default}{span}{only}): {p['doc']}")
+        if entry["differences"]:
+            lines.append(f"  Differences from the C++ package: {entry['differences']}")
+    return "\n".join(lines).lstrip("\n")

@@ -1,0 +1,1 @@
+"""Chain configuration (YAML), the filter registry, and running a chain over batches."""

@@ -1,0 +1,127 @@
+"""Filter parameters: declared as dataclass fields, validated once when a chain is configured.
+
+Types follow ros/filters' ``FilterBase::getParam``: a float parameter takes a YAML int or float, an
+int parameter only an int, a bool only true/false. Where the C++ keeps its default silently on a
+wrong type, scanbatch refuses the chain with the filter, the parameter and the line.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import typing
+from collections.abc import Callable
+from typing import Any
+
+from scanbatch.chain.config import FLAVOURS, ROS1, ROS2, FilterSpec
+from scanbatch.errors import ScanbatchError
+
+REQUIRED: Any = object()
+_SAME: Any = object()
+
+
+def param(
+    default: Any = REQUIRED,
+    doc: str = "",
+    *,
+    ros2: Any = _SAME,
+    minimum: float | None = None,
+    maximum: float | None = None,
+    flavours: tuple[str, ...] = FLAVOURS,
+    convert: Callable[[Any], Any] | None = None,
+) -> Any:
+    """A filter parameter: its ROS1 default (``ros2=`` when ROS 2's differs), limits and documentation.
+
+    ``convert`` takes the raw YAML value and returns the parameter's value or raises ValueError with
+    the reason; it replaces the type check. ``flavours`` lists the releases that have the parameter.
+    """
+    metadata = {
+        "defaults": {ROS1: default, ROS2: default if ros2 is _SAME else ros2},
+        "doc": doc,
+        "minimum": minimum,
+        "maximum": maximum,
+        "flavours": flavours,
+        "convert": convert,
+    }
+    if default is REQUIRED:
+        return dataclasses.field(default=None, metadata=metadata)
+    if isinstance(default, list | dict):
+        return dataclasses.field(default_factory=lambda: type(default)(default), metadata=metadata)
+    return dataclasses.field(default=default, metadata=metadata)
+
+
+def parameters(params_class: type) -> list[dataclasses.Field]:
+    return list(dataclasses.fields(params_class))
+
+
+def field_type(field: dataclasses.Field, params_class: type) -> Any:
+    return typing.get_type_hints(params_class)[field.name]
+
+
+def default_of(field: dataclasses.Field, flavour: str) -> Any:
+    return field.metadata["defaults"][flavour]
+
+
+def build_params(params_class: type, spec: FilterSpec, flavour: str) -> Any:
+    """Validate ``spec.params`` against ``params_class`` for ``flavour``; return the dataclass instance."""
+    fields = {f.name: f for f in parameters(params_class)}
+    hints = typing.get_type_hints(params_class)
+    for name in spec.params:
+        if name not in fields:
+            close = difflib.get_close_matches(str(name), fields, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else f" (it has {', '.join(fields) or 'none'})"
+            raise ScanbatchError(f"{spec.where(name)}: filter {spec.name!r} ({spec.type}) has no parameter {name!r}{hint}")
+    values = {}
+    for name, field in fields.items():
+        meta = field.metadata
+        if name in spec.params:
+            if flavour not in meta["flavours"]:
+                other = "ROS1 (Noetic)" if ROS1 in meta["flavours"] else "ROS 2"
+                raise ScanbatchError(
+                    f"{spec.where(name)}: filter {spec.name!r}: {name!r} exists only in the {other} "
+                    f"{spec.type.split('/')[-1]}; this chain is read as {flavour} (see --compat)"
+                )
+            try:
+                values[name] = _check(spec.params[name], hints[name], meta)
+            except ValueError as err:
+                raise ScanbatchError(f"{spec.where(name)}: filter {spec.name!r}: parameter {name!r} {err}") from None
+        else:
+            default = default_of(field, flavour)
+            if default is REQUIRED:
+                raise ScanbatchError(f"{spec.where()}: filter {spec.name!r} ({spec.type}) needs parameter {name!r}")
+            values[name] = default
+    return params_class(**values)
+
+
+def _check(value: Any, kind: Any, meta: dict) -> Any:
+    if meta["convert"] is not None:
+        return meta["convert"](value)
+    if kind is bool:
+        if not isinstance(value, bool):
+            raise ValueError(f"must be true or false, not {value!r}")
+    elif kind is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            hint = f" (write {int(value)})" if isinstance(value, float) and value.is_integer() else ""
+            raise ValueError(f"must be an integer, not {value!r}{hint}")
+    elif kind is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ValueError(f"must be a number, not {value!r}")
+        value = float(value)
+    elif kind is str:
+        if not isinstance(value, str):
+            raise ValueError(f"must be a string, not {value!r}")
+    lo, hi = meta["minimum"], meta["maximum"]
+    if (lo is not None and not value >= lo) or (hi is not None and not value <= hi):
+        span = f"between {lo} and {hi}" if lo is not None and hi is not None else (
+            f"at least {lo}" if lo is not None else f"at most {hi}"
+        )
+        raise ValueError(f"must be {span}, not {value!r}")
+    return value
+
+
+def finite(value: Any) -> float:
+    """A ``convert`` for numbers that must be finite."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ValueError(f"must be a finite number, not {value!r}")
+    return float(value)

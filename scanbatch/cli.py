@@ -1,0 +1,258 @@
+"""The scanbatch command line: parse, call the library, print. Exit codes are in scanbatch.errors."""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import json
+import signal
+import sys
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import click
+
+from scanbatch import __version__
+from scanbatch.chain.config import FLAVOURS, ChainConfig, load_chain
+from scanbatch.errors import EXIT_DAMAGED, EXIT_INTERRUPTED, ScanbatchError
+from scanbatch.io import FAMILIES, open_reader, open_writer, output_family
+from scanbatch.io.atomic import atomic_output, check_output
+
+STDIO = "-"
+
+
+class Interrupted(BaseException):
+    """SIGTERM, raised in the main thread so the temporary output is cleaned up like on Ctrl-C."""
+
+
+def _fail(message: str, code: int) -> None:
+    click.echo(f"scanbatch: error: {message}", err=True)
+    sys.exit(code)
+
+
+def handles_errors(command: Callable) -> Callable:
+    """Turn every failure a user can cause into one line on stderr and a documented exit code."""
+
+    @functools.wraps(command)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return command(*args, **kwargs)
+        except ScanbatchError as err:
+            _fail(str(err), err.exit_code)
+        except (KeyboardInterrupt, Interrupted):
+            _fail("interrupted; no output was written", EXIT_INTERRUPTED)
+        except OSError as err:
+            where = f"{err.filename}: " if err.filename else ""
+            _fail(f"{where}{err.strerror or err}", EXIT_DAMAGED)
+
+    return wrapper
+
+
+@contextlib.contextmanager
+def _sigterm_as_exception() -> Iterator[None]:
+    def raise_interrupted(signum: int, frame: Any) -> None:
+        raise Interrupted()
+
+    try:
+        previous = signal.signal(signal.SIGTERM, raise_interrupted)
+    except ValueError:  # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="scanbatch")
+def cli() -> None:
+    """Clean the LaserScans in MCAP, ROS1 bag and ROS 2 bag recordings with laser_filters chains."""
+
+
+def _parse_chains(values: tuple[str, ...], compat: str | None) -> dict[str | None, ChainConfig]:
+    """``--chain FILE`` (all topics) and ``--chain TOPIC=FILE`` (one topic)."""
+    chains: dict[str | None, ChainConfig] = {}
+    for value in values:
+        topic: str | None = None
+        path = value
+        if not Path(value).exists() and "=" in value:
+            topic, path = value.split("=", 1)
+        if topic in chains:
+            what = f"topic {topic}" if topic else "all topics"
+            raise ScanbatchError(f"--chain given twice for {what}")
+        chains[topic] = load_chain(path, compat)
+    return chains
+
+
+def _parse_renames(values: tuple[str, ...]) -> dict[str, str]:
+    renames = {}
+    for value in values:
+        source, sep, target = value.partition("=")
+        if not sep or not source or not target:
+            raise ScanbatchError(f"--output-topic {value!r}: write SRC=DST, e.g. /scan=/scan_clean")
+        renames[source] = target
+    return renames
+
+
+@cli.command("filter")
+@click.argument("input_path", metavar="INPUT")
+@click.argument("output_path", metavar="OUTPUT")
+@click.option("--chain", "chains", multiple=True, required=True, metavar="[TOPIC=]FILE",
+              help="laser_filters chain YAML, for every scan topic or (TOPIC=FILE) for one. Repeatable.")
+@click.option("--topic", "topics", multiple=True, metavar="TOPIC",
+              help="Filter only this LaserScan topic (default: all). Repeatable.")
+@click.option("--output-topic", "renames", multiple=True, metavar="SRC=DST",
+              help="Write the filtered SRC to DST instead of SRC_filtered. Repeatable.")
+@click.option("--replace", is_flag=True, help="Put the filtered scans on the original topic instead of the originals.")
+@click.option("--format", "fmt", type=click.Choice(FAMILIES), help="Output format (default: by OUTPUT's extension).")
+@click.option("--storage", type=click.Choice(["mcap", "sqlite3"]), help="ROS 2 bag storage (default mcap).")
+@click.option("--compat", type=click.Choice(FLAVOURS),
+              help="Behave as this laser_filters release (default: the chain file's layout decides).")
+@click.option("--disable", "disabled", multiple=True, metavar="NAME", help="Skip the filter of this name. Repeatable.")
+@click.option("--batch-size", type=click.IntRange(1), default=256, show_default=True, help="Scans per batch.")
+@click.option("--force", is_flag=True, help="Replace OUTPUT if it exists.")
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON (on stdout, or stderr when OUTPUT is -).")
+@click.option("--quiet", "-q", is_flag=True, help="No progress bar and no summary.")
+@handles_errors
+def filter_command(input_path: str, output_path: str, chains: tuple[str, ...], topics: tuple[str, ...],
+                   renames: tuple[str, ...], replace: bool, fmt: str | None, storage: str | None,
+                   compat: str | None, disabled: tuple[str, ...], batch_size: int, force: bool,
+                   as_json: bool, quiet: bool) -> None:
+    """Filter the scans of INPUT and write OUTPUT: every original message plus the filtered scans.
+
+    INPUT is an MCAP file, a ROS1 bag or a ROS 2 bag (directory, or a file in it), told by content.
+    OUTPUT's extension picks its format: .mcap, .bag, or none for a ROS 2 bag directory. Either may
+    be - for an MCAP stream on stdin/stdout.
+    """
+    from scanbatch.chain.chain import FilterChain, check_disabled
+    from scanbatch.pipeline import FilterOptions, run_filter
+    from scanbatch.report import summary_dict, summary_text
+
+    options = FilterOptions(
+        chains=_parse_chains(chains, compat),
+        topics=topics,
+        output_topics=_parse_renames(renames),
+        replace=replace,
+        disabled=disabled,
+        compat=compat,
+        batch_size=batch_size,
+    )
+    if replace and renames:
+        raise ScanbatchError("--replace and --output-topic exclude each other")
+    check_disabled(options.chains.values(), disabled)
+    for config in options.chains.values():
+        FilterChain(config, disabled, compat)  # every parameter checked before any output exists
+    family = output_family(output_path, fmt)
+    if output_path != STDIO:
+        check_output(Path(output_path), Path(input_path), force)
+    with _sigterm_as_exception():
+        reader = open_reader(input_path)
+        try:
+            summary = _filter_to(reader, output_path, family, storage, options, quiet, run_filter)
+        finally:
+            reader.close()
+    if as_json:
+        click.echo(json.dumps(summary_dict(summary), indent=2), err=output_path == STDIO)
+    elif not quiet:
+        click.echo(summary_text(summary), err=True)
+
+
+def _filter_to(reader, output_path, family, storage, options, quiet, run_filter):
+    """Run the filter into OUTPUT through a temporary file (or straight into stdout)."""
+    with _progress(reader.info.message_count, quiet) as progress:
+        if output_path == STDIO:
+            writer = open_writer(None, family, reader.info, storage)
+            return _run(reader, writer, options, output_path, family, progress, run_filter)
+        with atomic_output(Path(output_path)) as temporary:
+            writer = open_writer(temporary, family, reader.info, storage)
+            return _run(reader, writer, options, output_path, family, progress, run_filter)
+
+
+def _run(reader, writer, options, output_path, family, progress, run_filter):
+    try:
+        summary = run_filter(reader, writer, options, output_path, family, progress)
+    except BaseException:
+        writer.abort()
+        raise
+    writer.close()
+    return summary
+
+
+@contextlib.contextmanager
+def _progress(total: int | None, quiet: bool) -> Iterator[Callable[[int], None] | None]:
+    if quiet or not total or not sys.stderr.isatty():
+        yield None
+        return
+    with click.progressbar(length=total, label="filtering", file=sys.stderr) as bar:
+        done = 0
+
+        def update(count: int) -> None:
+            nonlocal done
+            bar.update(count - done)
+            done = count
+
+        yield update
+
+
+@cli.command("info")
+@click.argument("input_path", metavar="INPUT")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+@handles_errors
+def info_command(input_path: str, as_json: bool) -> None:
+    """Show INPUT's format, time span and topics (for scan topics: beams per scan and rate)."""
+    import dataclasses
+
+    from scanbatch.info import inspect_recording
+
+    reader = open_reader(input_path)
+    try:
+        info = inspect_recording(reader)
+    finally:
+        reader.close()
+    if as_json:
+        click.echo(json.dumps(dataclasses.asdict(info) | {"duration_s": info.duration_s}, indent=2))
+        return
+    storage = f", storage {info.storage}" if info.storage else ""
+    compression = f", {info.compression} compression" if info.compression else ""
+    click.echo(f"{info.path}: {info.format}{storage}{compression}")
+    if info.start_ns is not None:
+        click.echo(f"  {info.messages} messages, {info.duration_s:.3f} s "
+                   f"({info.start_ns / 1e9:.3f} .. {info.end_ns / 1e9:.3f})")
+    for topic in info.topics:
+        line = f"  {topic.topic}: {topic.type} [{topic.encoding}], {topic.messages} messages"
+        if topic.beams:
+            span = str(topic.beams[0]) if len(topic.beams) == 1 else f"{topic.beams[0]}..{topic.beams[-1]}"
+            rate = f", {topic.rate_hz:.2f} Hz" if topic.rate_hz else ""
+            line += f", {span} beams{rate}"
+        click.echo(line)
+
+
+@cli.command("filters")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+@handles_errors
+def filters_command(as_json: bool) -> None:
+    """Document every filter type: purpose, parameters, defaults, and differences from the C++."""
+    from scanbatch.catalog import catalog, catalog_text
+
+    entries = catalog()
+    click.echo(json.dumps(entries, indent=2) if as_json else catalog_text(entries))
+
+
+@cli.command("check")
+@click.argument("chain_path", metavar="CHAIN")
+@click.option("--compat", type=click.Choice(FLAVOURS), help="Read the chain as this laser_filters release.")
+@handles_errors
+def check_command(chain_path: str, compat: str | None) -> None:
+    """Validate a chain file without a recording."""
+    from scanbatch.chain.chain import FilterChain
+
+    chain = FilterChain(load_chain(chain_path, compat))
+    click.echo(f"{chain_path}: ok, {len(chain.stats)} filters, read as {chain.flavour}")
+    for stats in chain.stats:
+        click.echo(f"  {stats.name}: {stats.type}{'' if stats.enabled else ' (disabled)'}")
+
+
+def main() -> None:
+    cli(prog_name="scanbatch")

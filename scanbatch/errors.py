@@ -1,0 +1,20 @@
+"""The two kinds of failure a user can cause, and the exit codes the CLI gives them."""
+
+from __future__ import annotations
+
+EXIT_OK = 0
+EXIT_DAMAGED = 1  # the input recording is damaged or unreadable; what could be recovered is reported
+EXIT_USAGE = 2  # a user mistake: bad path, bad chain, bad parameter, bad option
+EXIT_INTERRUPTED = 130  # SIGINT/SIGTERM: the temporary output was removed
+
+
+class ScanbatchError(Exception):
+    """A user mistake (bad path, chain, parameter or option): one clear line, exit code 2."""
+
+    exit_code = EXIT_USAGE
+
+
+class DamagedInputError(ScanbatchError):
+    """The input recording cannot be read (or only partly): exit code 1."""
+
+    exit_code = EXIT_DAMAGED

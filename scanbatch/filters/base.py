@@ -1,0 +1,57 @@
+"""The small protocol every scan filter follows."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from scanbatch.scan import ScanBatch
+
+
+@dataclass
+class FilterContext:
+    """What a filter may need beyond the scans: the recording's transforms (frame-aware filters)."""
+
+    tf: Any = None
+
+
+class ScanFilter:
+    """A laser_filters filter over a ScanBatch.
+
+    Subclasses set ``type_names`` (the laser_filters type strings they answer to), ``Params`` (a
+    kw-only dataclass of ``param`` fields) and implement ``update``. ``update`` returns a new batch
+    and never writes into the arrays it was given; a scan whose C++ ``update()`` would return false
+    is marked with ``batch.failed(mask)``. Temporal filters keep their history on the instance
+    (``stateful = True``), so results never depend on how scans are batched. ``differences`` says
+    where the behaviour departs from the C++ package, for ``scanbatch filters``.
+    """
+
+    type_names: ClassVar[tuple[str, ...]] = ()
+    Params: ClassVar[type]
+    stateful: ClassVar[bool] = False
+    differences: ClassVar[str] = ""
+
+    def __init__(self, params: Any, flavour: str) -> None:
+        self.params = params
+        self.flavour = flavour
+
+    def update(self, batch: ScanBatch, context: FilterContext) -> ScanBatch:
+        raise NotImplementedError
+
+
+def at_most(threshold: float) -> np.float32:
+    """The float32 ``t`` with ``r <= t`` exactly when ``r <= threshold`` for every float32 ``r``.
+
+    The C++ compares float ranges with double thresholds; rounding the threshold to float32 would move
+    values that sit next to it across the boundary, so round it down instead (and up in ``at_least``).
+    """
+    t = np.float32(threshold)
+    return np.nextafter(t, np.float32(-np.inf)) if t > threshold else t
+
+
+def at_least(threshold: float) -> np.float32:
+    """The float32 ``t`` with ``r >= t`` exactly when ``r >= threshold`` for every float32 ``r``."""
+    t = np.float32(threshold)
+    return np.nextafter(t, np.float32(np.inf)) if t < threshold else t

@@ -1,0 +1,134 @@
+"""Recordings: detect the family of an input from its content, open readers and writers."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from scanbatch.errors import ScanbatchError
+from scanbatch.io.recording import (
+    FAMILIES,
+    MCAP,
+    ROSBAG1,
+    ROSBAG2,
+    Connection,
+    Extra,
+    RawMessage,
+    Reader,
+    SourceInfo,
+    Writer,
+)
+
+__all__ = [
+    "FAMILIES",
+    "MCAP",
+    "ROSBAG1",
+    "ROSBAG2",
+    "Connection",
+    "Extra",
+    "RawMessage",
+    "Reader",
+    "SourceInfo",
+    "Writer",
+    "detect_input",
+    "open_reader",
+    "open_writer",
+    "output_family",
+]
+
+STDIO = "-"
+_SQLITE_MAGIC = b"SQLite format 3\x00"
+
+
+def detect_input(path: str) -> tuple[str, Path]:
+    """The family of the recording at ``path`` (from its bytes, not its name) and the path to open."""
+    if path == STDIO:
+        return MCAP, Path(STDIO)
+    target = Path(path)
+    if not target.exists():
+        raise ScanbatchError(f"{path}: no such file or directory")
+    if target.is_dir():
+        if (target / "metadata.yaml").is_file():
+            return ROSBAG2, target
+        raise ScanbatchError(f"{path}: a directory without metadata.yaml is not a ROS 2 bag")
+    head = _head(target)
+    if (target.parent / "metadata.yaml").is_file() and (head.startswith(_SQLITE_MAGIC) or _is_mcap(head)):
+        return ROSBAG2, target.parent
+    if _is_mcap(head):
+        return MCAP, target
+    if head.startswith(b"#ROSBAG V2.0\n"):
+        return ROSBAG1, target
+    if head.startswith(b"#ROSBAG V") or head.startswith(b"#ROSRECORD V"):
+        version = head.split(b"\n", 1)[0].decode("ascii", "replace")
+        raise ScanbatchError(f"{path}: {version!r} is not supported; only ROS1 bag format 2.0 is")
+    if head.startswith(_SQLITE_MAGIC):
+        raise ScanbatchError(f"{path}: a .db3 file needs the metadata.yaml of its ROS 2 bag directory beside it")
+    if not head:
+        raise ScanbatchError(f"{path}: empty file, not a recording")
+    raise ScanbatchError(f"{path}: not an MCAP file, ROS1 bag or ROS 2 bag")
+
+
+def _head(path: Path) -> bytes:
+    try:
+        with path.open("rb") as stream:
+            return stream.read(16)
+    except OSError as err:
+        raise ScanbatchError(f"{path}: cannot read: {err.strerror}") from None
+
+
+def _is_mcap(head: bytes) -> bool:
+    from scanbatch.io.mcap import MAGIC
+
+    return head.startswith(MAGIC)
+
+
+def open_reader(path: str) -> Reader:
+    """Open the recording at ``path`` (``-`` reads an MCAP stream from stdin)."""
+    family, target = detect_input(path)
+    if family == MCAP:
+        from scanbatch.io.mcap import McapReader
+
+        stream = sys.stdin.buffer if path == STDIO else target.open("rb")
+        return McapReader(stream, path)
+    if family == ROSBAG1:
+        from scanbatch.io.rosbag1 import Rosbag1Reader
+
+        return Rosbag1Reader(target)
+    from scanbatch.io.rosbag2 import Rosbag2Reader
+
+    return Rosbag2Reader(target)
+
+
+def output_family(path: str, override: str | None) -> str:
+    """The family to write: ``override``, else by OUTPUT's extension (none: a ROS 2 bag directory)."""
+    if override:
+        return override
+    if path == STDIO:
+        return MCAP
+    suffix = Path(path).suffix.lower()
+    by_suffix = {".mcap": MCAP, ".bag": ROSBAG1, "": ROSBAG2}
+    if suffix not in by_suffix:
+        raise ScanbatchError(
+            f"{path}: cannot tell the output format from {suffix!r}; "
+            "use .mcap, .bag, no extension (ROS 2 bag directory) or --format"
+        )
+    return by_suffix[suffix]
+
+
+def open_writer(target: Path | None, family: str, source: SourceInfo, storage: str | None = None) -> Writer:
+    """A writer of ``family`` at ``target`` (None: an MCAP stream on stdout)."""
+    if family == MCAP:
+        from scanbatch.io.mcap import McapFileWriter
+
+        if target is None:
+            return McapFileWriter(sys.stdout.buffer, source, owns_stream=False)
+        return McapFileWriter(target.open("wb"), source, owns_stream=True)
+    if target is None:
+        raise ScanbatchError("only MCAP can be written to stdout")
+    if family == ROSBAG1:
+        from scanbatch.io.rosbag1 import Rosbag1Writer
+
+        return Rosbag1Writer(target, source)
+    from scanbatch.io.rosbag2 import Rosbag2Writer
+
+    return Rosbag2Writer(target, source, storage or "mcap")

@@ -1,0 +1,52 @@
+"""Outputs that appear only when complete: written under a temporary name beside OUTPUT, then renamed."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+from collections.abc import Iterator
+from pathlib import Path
+
+from scanbatch.errors import ScanbatchError
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        with contextlib.suppress(FileNotFoundError):
+            path.unlink()
+
+
+def check_output(output: Path, inputs: Path, force: bool) -> None:
+    """Refuse an OUTPUT that is the INPUT, that exists (without ``force``), or whose folder is missing."""
+    if output.resolve() == inputs.resolve() or (
+        inputs.exists() and output.exists() and os.path.samefile(output, inputs)
+    ):
+        raise ScanbatchError(f"{output}: OUTPUT is the INPUT; write the result to a new path")
+    if inputs.is_dir() and inputs.resolve() in output.resolve().parents:
+        raise ScanbatchError(f"{output}: OUTPUT lies inside the INPUT bag directory")
+    if output.exists() and not force:
+        raise ScanbatchError(f"{output} exists; use --force to replace it")
+    if not output.parent.is_dir():
+        raise ScanbatchError(f"{output.parent}: output directory does not exist")
+
+
+@contextlib.contextmanager
+def atomic_output(output: Path) -> Iterator[Path]:
+    """Yield a temporary path beside ``output``; on success it replaces ``output``, else it is removed."""
+    temporary = output.with_name(f".{output.name}.scanbatch-{os.getpid()}.tmp")
+    _remove(temporary)
+    try:
+        yield temporary
+        if output.exists() or output.is_symlink():  # --force: retire the old one only once the new one is whole
+            retired = output.with_name(f".{output.name}.scanbatch-{os.getpid()}.old")
+            os.replace(output, retired)
+            os.replace(temporary, output)
+            _remove(retired)
+        else:
+            os.replace(temporary, output)
+    except BaseException:
+        _remove(temporary)
+        raise

@@ -1,0 +1,105 @@
+"""What every recording family reads and writes: connections, raw messages, and extra records."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple, Protocol
+
+LASERSCAN_TYPES = frozenset({"sensor_msgs/LaserScan", "sensor_msgs/msg/LaserScan"})
+TF_TYPES = frozenset({"tf2_msgs/TFMessage", "tf2_msgs/msg/TFMessage", "tf/tfMessage", "tf/msg/tfMessage"})
+
+MCAP, ROSBAG1, ROSBAG2 = "mcap", "rosbag1", "rosbag2"
+FAMILIES = (MCAP, ROSBAG1, ROSBAG2)
+
+
+@dataclass(frozen=True)
+class Connection:
+    """A topic as one recording stores it (a ROS1 connection, an MCAP channel, a ROS2 topic).
+
+    ``metadata`` holds the family's connection metadata as MCAP channel metadata spells it
+    (``callerid``/``latching`` for ROS1, ``offered_qos_profiles`` for ROS 2), so writers of another
+    family can carry it over; ``native`` is the reader library's own record, for writers of the same
+    family that copy everything.
+    """
+
+    id: int
+    topic: str
+    msgtype: str  # as the recording names it: sensor_msgs/LaserScan or sensor_msgs/msg/LaserScan
+    encoding: str  # message encoding: ros1, cdr, or another MCAP encoding
+    msgdef: str  # message definition text ('' when the recording has none)
+    schema_encoding: str  # ros1msg, ros2msg, ros2idl, or '' when unknown
+    digest: str = ""  # md5sum (ROS1) or type hash (ROS 2), '' when unknown
+    metadata: Mapping[str, str] = field(default_factory=dict)
+    native: Any = field(default=None, compare=False, repr=False)
+
+    @property
+    def is_laserscan(self) -> bool:
+        return self.msgtype in LASERSCAN_TYPES
+
+    @property
+    def is_tf(self) -> bool:
+        return self.msgtype in TF_TYPES
+
+
+class RawMessage(NamedTuple):
+    """One message exactly as stored: never decoded unless it is a scan to filter."""
+
+    connection: Connection
+    log_time: int  # ns
+    publish_time: int  # ns (the log time where the family does not store one)
+    data: bytes
+    sequence: int = 0
+
+
+class Extra(NamedTuple):
+    """A record that is not a message (MCAP attachment or metadata), copied as is within a family."""
+
+    family: str
+    kind: str
+    native: Any
+
+
+Record = Connection | RawMessage | Extra
+
+
+@dataclass
+class SourceInfo:
+    """What a writer needs to know of the input to write a like-for-like output."""
+
+    family: str
+    path: str
+    profile: str = ""  # MCAP profile: ros1, ros2
+    compression: str = ""  # MCAP: zstd/lz4/''; ROS1: bz2/lz4/''; ROS 2: zstd or ''
+    compression_mode: str = ""  # ROS 2 bags: file or message
+    storage: str = ""  # ROS 2 bags: sqlite3 or mcap
+    custom_data: dict[str, str] = field(default_factory=dict)
+    message_count: int | None = None  # when the index tells it without a full pass
+
+
+class Reader(Protocol):
+    info: SourceInfo
+
+    def records(self) -> Iterator[Record]:
+        """Connections (each before its first message), messages, and extras, in file order."""
+        ...
+
+    def close(self) -> None: ...
+
+
+class Writer(Protocol):
+    def add_connection(self, like: Connection, topic: str) -> Any:
+        """Register a connection like ``like`` under ``topic``; returns the handle ``write`` takes."""
+        ...
+
+    def write(self, handle: Any, log_time: int, publish_time: int, data: bytes, sequence: int = 0) -> None: ...
+
+    def copy_extra(self, extra: Extra) -> None: ...
+
+    def close(self) -> None:
+        """Finish the recording (indexes, summary)."""
+        ...
+
+    def abort(self) -> None:
+        """Stop without finishing; the caller removes what was written."""
+        ...

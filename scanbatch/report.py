@@ -1,0 +1,35 @@
+"""The run summary as text for people and JSON for CI."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from scanbatch.pipeline import RunSummary
+
+
+def summary_dict(summary: RunSummary) -> dict[str, Any]:
+    """The summary as plain data: per topic scans in/out/dropped and per filter what it changed."""
+    return dataclasses.asdict(summary)
+
+
+def summary_text(summary: RunSummary) -> str:
+    rate = summary.messages_in / summary.seconds if summary.seconds > 0 else 0.0
+    lines = [
+        f"{summary.input} ({summary.input_format}) -> {summary.output} ({summary.output_format}): "
+        f"{summary.messages_in} messages read, {summary.messages_written} written "
+        f"in {summary.seconds:.2f} s ({rate:,.0f} msg/s)"
+    ]
+    if not summary.topics:
+        lines.append("  no LaserScan topic was filtered")
+    for topic in summary.topics:
+        extra = f", {topic.scans_undecodable} undecodable (copied unfiltered)" if topic.scans_undecodable else ""
+        lines.append(
+            f"  {topic.topic} -> {topic.output_topic}: {topic.scans_in} scans in, {topic.scans_out} out, "
+            f"{topic.scans_dropped} dropped by the chain{extra}"
+        )
+        for f in topic.filters:
+            state = "" if f.enabled else " (disabled)"
+            failed = f", failed {f.scans_failed} scans" if f.scans_failed else ""
+            lines.append(f"    {f.name} [{f.type.split('/')[-1]}]{state}: changed {f.beams_changed} beams{failed}")
+    return "\n".join(lines)

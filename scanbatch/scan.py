@@ -1,0 +1,94 @@
+"""ScanBatch: many LaserScans of one beam count as numpy arrays, the unit every filter works on."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+#: The float32 per-scan fields of sensor_msgs/LaserScan, in message order.
+GEOMETRY_FIELDS = (
+    "angle_min",
+    "angle_max",
+    "angle_increment",
+    "time_increment",
+    "scan_time",
+    "range_min",
+    "range_max",
+)
+
+
+@dataclass
+class ScanBatch:
+    """n LaserScans that share a beam count and an intensities count.
+
+    ``ranges`` is ``(n, beams)`` and ``intensities`` ``(n, k)`` (k is the beam count, 0, or any other
+    length the sender chose), both C-contiguous float32. Every other LaserScan field is a per-scan
+    array of length n: real drivers change ``scan_time``/``time_increment`` from one message to the
+    next, so they are not batch constants. ``index`` maps each scan back to its place in the input run
+    (filters drop failed scans, so it need not be ``arange(n)``). ``ok`` is False for the scans a
+    filter failed (laser_filters' ``update()`` returned false); the chain drops them.
+
+    Filters never modify a batch they were given: they return a new one (see ``replace``).
+    """
+
+    ranges: np.ndarray
+    intensities: np.ndarray
+    angle_min: np.ndarray
+    angle_max: np.ndarray
+    angle_increment: np.ndarray
+    time_increment: np.ndarray
+    scan_time: np.ndarray
+    range_min: np.ndarray
+    range_max: np.ndarray
+    stamp_sec: np.ndarray  # int64
+    stamp_nsec: np.ndarray  # int64
+    frame_id: np.ndarray  # object (str)
+    seq: np.ndarray  # uint32 header.seq (ROS1; 0 for ROS 2)
+    index: np.ndarray  # int64
+    ok: np.ndarray  # bool
+
+    def __len__(self) -> int:
+        return len(self.ranges)
+
+    @property
+    def beams(self) -> int:
+        return self.ranges.shape[1]
+
+    def replace(self, **changes: np.ndarray) -> ScanBatch:
+        """A new batch with some fields swapped (the others are shared, not copied)."""
+        return dataclasses.replace(self, **changes)
+
+    def select(self, keep: np.ndarray) -> ScanBatch:
+        """The scans where ``keep`` (a boolean mask or index array) holds, as a new batch."""
+        return ScanBatch(**{f.name: getattr(self, f.name)[keep] for f in dataclasses.fields(self)})
+
+    def failed(self, failed: np.ndarray) -> ScanBatch:
+        """This batch with the scans in ``failed`` marked as failed by the current filter."""
+        return self.replace(ok=self.ok & ~failed)
+
+    @staticmethod
+    def concatenate(batches: list[ScanBatch]) -> ScanBatch:
+        """Join batches of equal beam and intensities counts."""
+        return ScanBatch(
+            **{
+                f.name: np.concatenate([getattr(b, f.name) for b in batches])
+                for f in dataclasses.fields(ScanBatch)
+            }
+        )
+
+    @staticmethod
+    def empty(n: int, beams: int, n_intensities: int) -> ScanBatch:
+        """A zero-filled batch of n scans, to be filled in by a decoder or a simulator."""
+        return ScanBatch(
+            ranges=np.zeros((n, beams), np.float32),
+            intensities=np.zeros((n, n_intensities), np.float32),
+            **{name: np.zeros(n, np.float32) for name in GEOMETRY_FIELDS},
+            stamp_sec=np.zeros(n, np.int64),
+            stamp_nsec=np.zeros(n, np.int64),
+            frame_id=np.full(n, "", dtype=object),
+            seq=np.zeros(n, np.uint32),
+            index=np.arange(n, dtype=np.int64),
+            ok=np.ones(n, bool),
+        )
