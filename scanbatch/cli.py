@@ -99,27 +99,60 @@ def _parse_renames(values: tuple[str, ...]) -> dict[str, str]:
 @cli.command("filter")
 @click.argument("input_path", metavar="INPUT")
 @click.argument("output_path", metavar="OUTPUT")
-@click.option("--chain", "chains", multiple=True, required=True, metavar="[TOPIC=]FILE",
-              help="laser_filters chain YAML, for every scan topic or (TOPIC=FILE) for one. Repeatable.")
-@click.option("--topic", "topics", multiple=True, metavar="TOPIC",
-              help="Filter only this LaserScan topic (default: all). Repeatable.")
-@click.option("--output-topic", "renames", multiple=True, metavar="SRC=DST",
-              help="Write the filtered SRC to DST instead of SRC_filtered. Repeatable.")
+@click.option(
+    "--chain",
+    "chains",
+    multiple=True,
+    required=True,
+    metavar="[TOPIC=]FILE",
+    help="laser_filters chain YAML, for every scan topic or (TOPIC=FILE) for one. Repeatable.",
+)
+@click.option(
+    "--topic",
+    "topics",
+    multiple=True,
+    metavar="TOPIC",
+    help="Filter only this LaserScan topic (default: all). Repeatable.",
+)
+@click.option(
+    "--output-topic",
+    "renames",
+    multiple=True,
+    metavar="SRC=DST",
+    help="Write the filtered SRC to DST instead of SRC_filtered. Repeatable.",
+)
 @click.option("--replace", is_flag=True, help="Put the filtered scans on the original topic instead of the originals.")
 @click.option("--format", "fmt", type=click.Choice(FAMILIES), help="Output format (default: by OUTPUT's extension).")
 @click.option("--storage", type=click.Choice(["mcap", "sqlite3"]), help="ROS 2 bag storage (default mcap).")
-@click.option("--compat", type=click.Choice(FLAVOURS),
-              help="Behave as this laser_filters release (default: the chain file's layout decides).")
+@click.option(
+    "--compat",
+    type=click.Choice(FLAVOURS),
+    help="Behave as this laser_filters release (default: the chain file's layout decides).",
+)
 @click.option("--disable", "disabled", multiple=True, metavar="NAME", help="Skip the filter of this name. Repeatable.")
 @click.option("--batch-size", type=click.IntRange(1), default=256, show_default=True, help="Scans per batch.")
 @click.option("--force", is_flag=True, help="Replace OUTPUT if it exists.")
-@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON (on stdout, or stderr when OUTPUT is -).")
+@click.option(
+    "--json", "as_json", is_flag=True, help="Print the summary as JSON (on stdout, or stderr when OUTPUT is -)."
+)
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar and no summary.")
 @handles_errors
-def filter_command(input_path: str, output_path: str, chains: tuple[str, ...], topics: tuple[str, ...],
-                   renames: tuple[str, ...], replace: bool, fmt: str | None, storage: str | None,
-                   compat: str | None, disabled: tuple[str, ...], batch_size: int, force: bool,
-                   as_json: bool, quiet: bool) -> None:
+def filter_command(
+    input_path: str,
+    output_path: str,
+    chains: tuple[str, ...],
+    topics: tuple[str, ...],
+    renames: tuple[str, ...],
+    replace: bool,
+    fmt: str | None,
+    storage: str | None,
+    compat: str | None,
+    disabled: tuple[str, ...],
+    batch_size: int,
+    force: bool,
+    as_json: bool,
+    quiet: bool,
+) -> None:
     """Filter the scans of INPUT and write OUTPUT: every original message plus the filtered scans.
 
     INPUT is an MCAP file, a ROS1 bag or a ROS 2 bag (directory, or a file in it), told by content.
@@ -218,8 +251,10 @@ def info_command(input_path: str, as_json: bool) -> None:
     compression = f", {info.compression} compression" if info.compression else ""
     click.echo(f"{info.path}: {info.format}{storage}{compression}")
     if info.start_ns is not None:
-        click.echo(f"  {info.messages} messages, {info.duration_s:.3f} s "
-                   f"({info.start_ns / 1e9:.3f} .. {info.end_ns / 1e9:.3f})")
+        click.echo(
+            f"  {info.messages} messages, {info.duration_s:.3f} s "
+            f"({info.start_ns / 1e9:.3f} .. {info.end_ns / 1e9:.3f})"
+        )
     for topic in info.topics:
         line = f"  {topic.topic}: {topic.type} [{topic.encoding}], {topic.messages} messages"
         if topic.beams:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass, field
 
 from scanbatch.codec import CodecError, layout_of
@@ -52,10 +53,8 @@ def inspect_recording(reader: Reader) -> RecordingInfo:
             topic.first_ns = t if topic.first_ns is None else min(topic.first_ns, t)
             topic.last_ns = t if topic.last_ns is None else max(topic.last_ns, t)
             if record.connection.is_laserscan:
-                try:
+                with contextlib.suppress(CodecError):  # a damaged scan still counts as a message
                     beams.setdefault(topic.topic, set()).add(layout_of(record.data, record.connection.encoding).beams)
-                except CodecError:
-                    pass
     for topic in topics.values():
         topic.beams = sorted(beams.get(topic.topic, ()))
         if topic.beams and topic.messages > 1 and topic.last_ns != topic.first_ns:

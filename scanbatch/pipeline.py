@@ -124,7 +124,9 @@ def run_filter(
                     run.add(record, layout, emit)
                     if options.replace:
                         continue
-            writer.write(handles[record.connection.id], record.log_time, record.publish_time, record.data, record.sequence)
+            writer.write(
+                handles[record.connection.id], record.log_time, record.publish_time, record.data, record.sequence
+            )
             summary.messages_written += 1
             if progress and summary.messages_in % 1000 == 0:
                 progress(summary.messages_in)

@@ -72,10 +72,7 @@ class ScanBatch:
     def concatenate(batches: list[ScanBatch]) -> ScanBatch:
         """Join batches of equal beam and intensities counts."""
         return ScanBatch(
-            **{
-                f.name: np.concatenate([getattr(b, f.name) for b in batches])
-                for f in dataclasses.fields(ScanBatch)
-            }
+            **{f.name: np.concatenate([getattr(b, f.name) for b in batches]) for f in dataclasses.fields(ScanBatch)}
         )
 
     @staticmethod

@@ -90,8 +90,18 @@ def scan_from_json(d: dict) -> Scan:
     return Scan(
         ranges=[float(v) for v in d["ranges"]],
         intensities=[float(v) for v in d["intensities"]],
-        **{k: float(d[k]) for k in ("angle_min", "angle_max", "angle_increment", "time_increment",
-                                   "scan_time", "range_min", "range_max")},
+        **{
+            k: float(d[k])
+            for k in (
+                "angle_min",
+                "angle_max",
+                "angle_increment",
+                "time_increment",
+                "scan_time",
+                "range_min",
+                "range_max",
+            )
+        },
         sec=h["stamp_sec"],
         nsec=h["stamp_nsec"],
         frame_id=h["frame_id"],
@@ -150,22 +160,67 @@ def _other_messages(encoding: str, t0: int) -> list[tuple[str, str, int, Any]]:
     return out
 
 
+def tf_messages(transforms: list[dict], encoding: str, first_log_time: int) -> list[tuple[str, str, int, Any]]:
+    """Parity-vector transforms as /tf_static (all static ones in one message) and /tf messages."""
+    store = ROS1_STORE if encoding == "ros1" else ROS2_STORE
+    T = store.types
+    extra = {"seq": 0} if store is ROS1_STORE else {}
+
+    def stamped(tf: dict):
+        header = T["std_msgs/msg/Header"](
+            stamp=T["builtin_interfaces/msg/Time"](sec=tf["stamp_sec"], nanosec=tf["stamp_nsec"]),
+            frame_id=tf["parent"],
+            **extra,
+        )
+        return T["geometry_msgs/msg/TransformStamped"](
+            header=header,
+            child_frame_id=tf["child"],
+            transform=T["geometry_msgs/msg/Transform"](
+                translation=T["geometry_msgs/msg/Vector3"](x=tf["x"], y=tf["y"], z=tf["z"]),
+                rotation=T["geometry_msgs/msg/Quaternion"](x=tf["qx"], y=tf["qy"], z=tf["qz"], w=tf["qw"]),
+            ),
+        )
+
+    out = []
+    static = [stamped(tf) for tf in transforms if tf["static"]]
+    if static:
+        out.append(
+            ("/tf_static", "tf2_msgs/msg/TFMessage", first_log_time, T["tf2_msgs/msg/TFMessage"](transforms=static))
+        )
+    for tf in transforms:
+        if not tf["static"]:
+            t = tf["stamp_sec"] * 10**9 + tf["stamp_nsec"]
+            out.append(("/tf", "tf2_msgs/msg/TFMessage", t, T["tf2_msgs/msg/TFMessage"](transforms=[stamped(tf)])))
+    return out
+
+
 def write_recording(
-    path: Path, family: str, detail: str, scans: list[Scan], topic: str = "/scan", others: bool = True,
+    path: Path,
+    family: str,
+    detail: str,
+    scans: list[Scan],
+    topic: str = "/scan",
+    others: bool = True,
     log_times: list[int] | None = None,
+    transforms: list[dict] | None = None,
 ) -> Path:
     """Write ``scans`` on ``topic`` (plus a few other topics) as a real recording of the given kind.
 
     ``detail`` is the message encoding for MCAP (cdr/ros1), the chunk compression for ROS1 bags
     (none/bz2/lz4) and the storage for ROS 2 bags (sqlite3/mcap). Scan log times are the scans'
-    stamps unless ``log_times`` is given.
+    stamps unless ``log_times`` is given. ``transforms`` (parity-vector form) go on /tf_static and /tf.
     """
-    encoding = "ros1" if family == "rosbag1" or (family == "mcap" and detail == "ros1") else "cdr"
+    encoding = encoding_of(family, detail)
     times = log_times or [s.sec * 10**9 + s.nsec for s in scans]
-    messages = [(topic, SCAN, t, _scan_message(s, ROS1_STORE if encoding == "ros1" else ROS2_STORE))
-                for s, t in zip(scans, times, strict=True)]
+    messages = [
+        (topic, SCAN, t, _scan_message(s, ROS1_STORE if encoding == "ros1" else ROS2_STORE))
+        for s, t in zip(scans, times, strict=True)
+    ]
+    first = min(times) if times else 10**9
+    if transforms:
+        messages += tf_messages(transforms, encoding, first)
     if others:
-        messages += _other_messages(encoding, times[0] if times else 10**9)
+        messages += _other_messages(encoding, first)
     messages.sort(key=lambda m: m[2])
     if family == "mcap":
         _write_mcap(path, messages, encoding)
@@ -203,7 +258,7 @@ def _write_bag1(path: Path, messages, compression: str) -> None:
         connections = {}
         for topic, msgtype, t, msg in messages:
             if topic not in connections:
-                latching = 1 if topic == "/tf" else None
+                latching = 1 if topic == "/tf_static" else None
                 connections[topic] = writer.add_connection(
                     topic, msgtype, typestore=ROS1_STORE, callerid="/recorder", latching=latching
                 )
@@ -216,7 +271,7 @@ def _write_bag2(path: Path, messages, storage: str) -> None:
         connections = {}
         for topic, msgtype, t, msg in messages:
             if topic not in connections:
-                qos = [_qos(transient_local=topic == "/tf")]
+                qos = [_qos(transient_local=topic == "/tf_static")]
                 connections[topic] = writer.add_connection(
                     topic, msgtype, typestore=ROS2_STORE, offered_qos_profiles=qos
                 )
@@ -259,9 +314,14 @@ def read_back(path: Path) -> list[Stored]:
     if path.is_dir():
         with Bag2Reader(path) as reader:
             return [
-                Stored(c.topic, c.msgtype, t, bytes(d), t,
-                       {"qos": c.ext.offered_qos_profiles, "format": c.ext.serialization_format,
-                        "msgdef": c.msgdef.data})
+                Stored(
+                    c.topic,
+                    c.msgtype,
+                    t,
+                    bytes(d),
+                    t,
+                    {"qos": c.ext.offered_qos_profiles, "format": c.ext.serialization_format, "msgdef": c.msgdef.data},
+                )
                 for c, t, d in reader.messages()
             ]
     head = path.read_bytes()[:8]
@@ -269,16 +329,31 @@ def read_back(path: Path) -> list[Stored]:
         with path.open("rb") as stream:
             reader = make_reader(stream)
             return [
-                Stored(ch.topic, sc.name if sc else "", m.log_time, bytes(m.data), m.publish_time,
-                       {"metadata": dict(ch.metadata), "encoding": ch.message_encoding,
-                        "schema": (sc.name, sc.encoding, sc.data) if sc else None, "sequence": m.sequence})
+                Stored(
+                    ch.topic,
+                    sc.name if sc else "",
+                    m.log_time,
+                    bytes(m.data),
+                    m.publish_time,
+                    {
+                        "metadata": dict(ch.metadata),
+                        "encoding": ch.message_encoding,
+                        "schema": (sc.name, sc.encoding, sc.data) if sc else None,
+                        "sequence": m.sequence,
+                    },
+                )
                 for sc, ch, m in reader.iter_messages(log_time_order=False)
             ]
     with Bag1Reader(path) as reader:
         return [
-            Stored(c.topic, c.msgtype, t, bytes(d), t,
-                   {"callerid": c.ext.callerid, "latching": c.ext.latching, "md5": c.digest,
-                    "msgdef": c.msgdef.data})
+            Stored(
+                c.topic,
+                c.msgtype,
+                t,
+                bytes(d),
+                t,
+                {"callerid": c.ext.callerid, "latching": c.ext.latching, "md5": c.digest, "msgdef": c.msgdef.data},
+            )
             for c, t, d in reader.messages()
         ]
 

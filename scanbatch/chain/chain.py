@@ -62,7 +62,9 @@ def check_disabled(configs: Collection[ChainConfig], disabled: Collection[str]) 
     """Refuse a ``--disable NAME`` that names no filter of any chain."""
     names = {spec.name for config in configs for spec in config.filters}
     if unknown := sorted(set(disabled) - names):
-        raise ScanbatchError(f"--disable {unknown[0]}: no filter of that name in the chain ({', '.join(sorted(names))})")
+        raise ScanbatchError(
+            f"--disable {unknown[0]}: no filter of that name in the chain ({', '.join(sorted(names))})"
+        )
 
 
 def _beams_changed(before: ScanBatch, after: ScanBatch) -> int:

@@ -108,7 +108,7 @@ class ChainConfig:
 def load_yaml(text: str, source: str) -> Any:
     """Parse YAML with line marks; syntax errors name the file, line and column."""
     try:
-        return yaml.load(text, Loader=_Loader)  # noqa: S506 (a SafeLoader subclass)
+        return yaml.load(text, Loader=_Loader)
     except yaml.MarkedYAMLError as err:
         mark = err.problem_mark or err.context_mark
         where = f"{source}:{mark.line + 1}:{mark.column + 1}" if mark else source
@@ -178,7 +178,9 @@ def _ros2_chain(nodes: dict, source: str) -> dict:
     for key in params:
         if not _FILTER_KEY.match(str(key)) and key not in NODE_PARAMETERS:
             line = _line_of(params, key)
-            raise ScanbatchError(f"{source}:{line}: unexpected key {key!r} in ros__parameters (want filter1, filter2, ...)")
+            raise ScanbatchError(
+                f"{source}:{line}: unexpected key {key!r} in ros__parameters (want filter1, filter2, ...)"
+            )
     chain = {k: v for k, v in params.items() if _FILTER_KEY.match(str(k))}
     return MarkedDict(chain, params.line, params.key_lines)
 

@@ -71,7 +71,9 @@ def build_params(params_class: type, spec: FilterSpec, flavour: str) -> Any:
         if name not in fields:
             close = difflib.get_close_matches(str(name), fields, n=1)
             hint = f"; did you mean {close[0]!r}?" if close else f" (it has {', '.join(fields) or 'none'})"
-            raise ScanbatchError(f"{spec.where(name)}: filter {spec.name!r} ({spec.type}) has no parameter {name!r}{hint}")
+            raise ScanbatchError(
+                f"{spec.where(name)}: filter {spec.name!r} ({spec.type}) has no parameter {name!r}{hint}"
+            )
     values = {}
     for name, field in fields.items():
         meta = field.metadata
@@ -108,13 +110,14 @@ def _check(value: Any, kind: Any, meta: dict) -> Any:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ValueError(f"must be a number, not {value!r}")
         value = float(value)
-    elif kind is str:
-        if not isinstance(value, str):
-            raise ValueError(f"must be a string, not {value!r}")
+    elif kind is str and not isinstance(value, str):
+        raise ValueError(f"must be a string, not {value!r}")
     lo, hi = meta["minimum"], meta["maximum"]
     if (lo is not None and not value >= lo) or (hi is not None and not value <= hi):
-        span = f"between {lo} and {hi}" if lo is not None and hi is not None else (
-            f"at least {lo}" if lo is not None else f"at most {hi}"
+        span = (
+            f"between {lo} and {hi}"
+            if lo is not None and hi is not None
+            else (f"at least {lo}" if lo is not None else f"at most {hi}")
         )
         raise ValueError(f"must be {span}, not {value!r}")
     return value

@@ -48,10 +48,10 @@ def at_most(threshold: float) -> np.float32:
     values that sit next to it across the boundary, so round it down instead (and up in ``at_least``).
     """
     t = np.float32(threshold)
-    return np.nextafter(t, np.float32(-np.inf)) if t > threshold else t
+    return np.nextafter(t, np.float32(-np.inf)) if float(t) > threshold else t
 
 
 def at_least(threshold: float) -> np.float32:
     """The float32 ``t`` with ``r >= t`` exactly when ``r >= threshold`` for every float32 ``r``."""
     t = np.float32(threshold)
-    return np.nextafter(t, np.float32(np.inf)) if t < threshold else t
+    return np.nextafter(t, np.float32(np.inf)) if float(t) < threshold else t

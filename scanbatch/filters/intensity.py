@@ -19,9 +19,7 @@ class IntensityParams:
     upper_threshold: float = param(100000.0, "intensities >= this are filtered")
     invert: bool = param(False, "filter the beams inside the thresholds instead", flavours=(ROS1,))
     filter_override_range: bool = param(True, "set the range of filtered beams to NaN", flavours=(ROS1,))
-    filter_override_intensity: bool = param(
-        False, "set filtered intensities to 0 and kept ones to 1", flavours=(ROS1,)
-    )
+    filter_override_intensity: bool = param(False, "set filtered intensities to 0 and kept ones to 1", flavours=(ROS1,))
     disp_histogram: int = param(1, "ROS 2's per-scan intensity histogram printout: accepted and ignored")
 
 

@@ -105,9 +105,7 @@ class Rosbag2Writer:
             qos = like.native.ext.offered_qos_profiles
         else:
             qos = parse_qos(like.metadata.get("offered_qos_profiles") or [])
-        return self._bag.add_connection(
-            topic, like.msgtype, msgdef=msgdef, rihs01=rihs01, offered_qos_profiles=qos
-        )
+        return self._bag.add_connection(topic, like.msgtype, msgdef=msgdef, rihs01=rihs01, offered_qos_profiles=qos)
 
     def write(self, handle, log_time: int, publish_time: int, data: bytes, sequence: int = 0) -> None:
         self._bag.write(handle, log_time, data)

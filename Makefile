@@ -1,0 +1,33 @@
+# `make test` and `make demo` work on a fresh machine with only Python 3.10+ and pip:
+# they build their own virtual environment in .venv first.
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: install test lint demo bench clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+lint: $(STAMP)
+	$(BIN)/ruff check scanbatch tests bench examples
+
+test: lint
+	$(BIN)/python -m pytest -n 2 -q
+
+demo: $(STAMP)
+	mkdir -p examples/out
+	$(BIN)/scanbatch info examples/office.mcap
+	$(BIN)/scanbatch filter examples/office.mcap examples/out/office_filtered.mcap --chain examples/chain.yaml --force
+	$(BIN)/scanbatch info examples/out/office_filtered.mcap
+
+bench: $(STAMP)
+	$(BIN)/python bench/run.py
+
+clean:
+	rm -rf $(VENV) examples/out bench/out .pytest_cache .ruff_cache
