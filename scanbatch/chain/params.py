@@ -99,6 +99,10 @@ def build_params(params_class: type, spec: FilterSpec, flavour: str) -> Any:
 def _check(value: Any, kind: Any, meta: dict) -> Any:
     if meta["convert"] is not None:
         return meta["convert"](value)
+    if kind == float | None:  # an optional number: YAML null (~) keeps the C++ behaviour
+        if value is None:
+            return None
+        kind = float
     if kind is bool:
         if not isinstance(value, bool):
             raise ValueError(f"must be true or false, not {value!r}")
