@@ -157,10 +157,13 @@ def run_filter(
 
 
 def _selected(connection: Connection, options: FilterOptions) -> bool:
-    wanted = set(options.topics) | {t for t in options.chains if t is not None}
-    if wanted:
-        return connection.topic in wanted and connection.is_laserscan
-    return connection.is_laserscan
+    """--topic topics and topics with a chain of their own; without --topic, with a default chain: all scans."""
+    if not connection.is_laserscan:
+        return False
+    per_topic = {t for t in options.chains if t is not None}
+    if not options.topics and None in options.chains:
+        return True
+    return connection.topic in per_topic or connection.topic in options.topics
 
 
 def _new_run(connection: Connection, options: FilterOptions) -> _TopicRun:

@@ -203,12 +203,14 @@ def write_recording(
     others: bool = True,
     log_times: list[int] | None = None,
     transforms: list[dict] | None = None,
+    more_scans: dict[str, list[Scan]] | None = None,
 ) -> Path:
     """Write ``scans`` on ``topic`` (plus a few other topics) as a real recording of the given kind.
 
     ``detail`` is the message encoding for MCAP (cdr/ros1), the chunk compression for ROS1 bags
     (none/bz2/lz4) and the storage for ROS 2 bags (sqlite3/mcap). Scan log times are the scans'
     stamps unless ``log_times`` is given. ``transforms`` (parity-vector form) go on /tf_static and /tf.
+    ``more_scans`` adds other scan topics (log time = stamp).
     """
     encoding = encoding_of(family, detail)
     times = log_times or [s.sec * 10**9 + s.nsec for s in scans]
@@ -216,6 +218,9 @@ def write_recording(
         (topic, SCAN, t, _scan_message(s, ROS1_STORE if encoding == "ros1" else ROS2_STORE))
         for s, t in zip(scans, times, strict=True)
     ]
+    for other_topic, other in (more_scans or {}).items():
+        store = ROS1_STORE if encoding == "ros1" else ROS2_STORE
+        messages += [(other_topic, SCAN, s.sec * 10**9 + s.nsec, _scan_message(s, store)) for s in other]
     first = min(times) if times else 10**9
     if transforms:
         messages += tf_messages(transforms, encoding, first)
