@@ -75,12 +75,14 @@ def _connection(conn) -> Connection:
 
 
 def ros_lz4_compress(data: bytes) -> bytes:
-    """lz4 frames as ``rosbag record --lz4`` writes them (roslz4 refuses lz4's default frames)."""
+    """lz4 frames as ``rosbag record --lz4`` (roslz4) writes them: 1 MB independent blocks, a content
+    checksum and no content size. ROS1's own readers refuse lz4's default frames (linked 64 KB blocks
+    with a content size), which is what rosbags writes."""
     return lz4.frame.compress(
         data,
-        block_size=lz4.frame.BLOCKSIZE_MAX4MB,
+        block_size=lz4.frame.BLOCKSIZE_MAX1MB,
         block_linked=False,
-        content_checksum=False,
+        content_checksum=True,
         store_size=False,
     )
 
