@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 from scanbatch.codec import CodecError, layout_of
-from scanbatch.io import Connection, RawMessage, Reader
+from scanbatch.io import Connection, Extra, RawMessage, Reader
 
 
 @dataclass
@@ -37,16 +38,24 @@ class RecordingInfo:
         return 0.0 if self.start_ns is None or self.end_ns is None else (self.end_ns - self.start_ns) / 1e9
 
 
+def _messages_and_connections(reader: Reader) -> Iterator[Connection | RawMessage]:
+    for record in reader.records():
+        if isinstance(record, Connection | RawMessage):
+            yield record
+        elif not isinstance(record, Extra):
+            yield from record.messages()  # a chunk
+
+
 def inspect_recording(reader: Reader) -> RecordingInfo:
     """One pass over the recording (scan payloads are measured, not decoded)."""
     info = reader.info
     result = RecordingInfo(info.path, info.family, info.storage, info.compression)
     topics: dict[str, TopicInfo] = {}
     beams: dict[str, set[int]] = {}
-    for record in reader.records():
+    for record in _messages_and_connections(reader):
         if isinstance(record, Connection):
             topics.setdefault(record.topic, TopicInfo(record.topic, record.msgtype, record.encoding))
-        elif isinstance(record, RawMessage):
+        else:
             topic = topics[record.connection.topic]
             topic.messages += 1
             t = record.log_time

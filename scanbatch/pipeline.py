@@ -13,6 +13,7 @@ from scanbatch.codec import CodecError, Layout, decode_scans, encode_scans, layo
 from scanbatch.errors import ScanbatchError
 from scanbatch.filters.base import FilterContext
 from scanbatch.io import Connection, Extra, RawMessage, Reader, Writer
+from scanbatch.io.recording import Chunk
 
 DEFAULT_BATCH_SIZE = 256
 
@@ -96,64 +97,103 @@ def run_filter(
     progress: Callable[[int], None] | None = None,
 ) -> RunSummary:
     """Copy every record of ``reader`` to ``writer`` and add the filtered scans; return what was done."""
+    job = _FilterJob(writer, options, RunSummary(reader.info.path, output, reader.info.family, output_format))
     started = time.perf_counter()
-    summary = RunSummary(reader.info.path, output, reader.info.family, output_format)
-    handles: dict[int, Any] = {}  # input connection id -> output handle
-    runs: dict[str, _TopicRun] = {}  # scan topic -> its run
-    scan_connections: dict[int, _TopicRun] = {}
-    seen_topics: dict[str, Connection] = {}
-
-    def emit(message: RawMessage, payload: bytes) -> None:
-        run = scan_connections[message.connection.id]
-        handle = handles[message.connection.id] if options.replace else run.output_handle
-        writer.write(handle, message.log_time, message.publish_time, payload, message.sequence)
-        summary.messages_written += 1
-
     for record in reader.records():
         if isinstance(record, RawMessage):
-            summary.messages_in += 1
-            run = scan_connections.get(record.connection.id)
-            if run is not None:
-                run.summary.scans_in += 1
-                try:
-                    layout = layout_of(record.data, record.connection.encoding)
-                except CodecError:
-                    run.summary.scans_undecodable += 1
-                    layout = None
-                if layout is not None:
-                    run.add(record, layout, emit)
-                    if options.replace:
-                        continue
-            writer.write(
-                handles[record.connection.id], record.log_time, record.publish_time, record.data, record.sequence
-            )
-            summary.messages_written += 1
-            if progress and summary.messages_in % 1000 == 0:
-                progress(summary.messages_in)
+            job.message(record)
         elif isinstance(record, Connection):
-            if record.topic in {r.summary.output_topic for r in runs.values() if r.output_handle is not None}:
-                raise _taken(record.topic)
-            seen_topics.setdefault(record.topic, record)
-            handles[record.id] = writer.add_connection(record, record.topic)
-            if _selected(record, options):
-                run = runs.get(record.topic)
-                if run is None:
-                    run = runs[record.topic] = _new_run(record, options)
-                    if not options.replace:
-                        if run.summary.output_topic in seen_topics:
-                            raise _taken(run.summary.output_topic)
-                        run.output_handle = writer.add_connection(record, run.summary.output_topic)
-                scan_connections[record.id] = run
+            job.connection(record)
         elif isinstance(record, Extra):
             writer.copy_extra(record)
-    for run in runs.values():
-        run.flush(emit)
-    _check_selection(options, seen_topics)
-    summary.topics = [run.summary for run in runs.values()]
+        else:
+            job.chunk(record)
+        if progress and job.summary.messages_in >= job.reported + 1000:
+            job.reported = job.summary.messages_in
+            progress(job.reported)
+    summary = job.finish()
     summary.seconds = time.perf_counter() - started
     if progress:
         progress(summary.messages_in)
     return summary
+
+
+class _FilterJob:
+    """The state of one run: output handles per input connection and one _TopicRun per scan topic."""
+
+    def __init__(self, writer: Writer, options: FilterOptions, summary: RunSummary) -> None:
+        self.writer = writer
+        self.options = options
+        self.summary = summary
+        self.handles: dict[int, Any] = {}  # input connection id -> output handle
+        self.runs: dict[str, _TopicRun] = {}  # scan topic -> its run
+        self.scan_runs: dict[int, _TopicRun] = {}  # input connection id -> its topic's run
+        self.seen_topics: dict[str, Connection] = {}
+        self.reported = 0
+
+    def connection(self, connection: Connection) -> None:
+        if connection.topic in {r.summary.output_topic for r in self.runs.values() if r.output_handle is not None}:
+            raise _taken(connection.topic)
+        self.seen_topics.setdefault(connection.topic, connection)
+        self.handles[connection.id] = self.writer.add_connection(connection, connection.topic)
+        if _selected(connection, self.options):
+            run = self.runs.get(connection.topic)
+            if run is None:
+                run = self.runs[connection.topic] = _new_run(connection, self.options)
+                if not self.options.replace:
+                    if run.summary.output_topic in self.seen_topics:
+                        raise _taken(run.summary.output_topic)
+                    run.output_handle = self.writer.add_connection(connection, run.summary.output_topic)
+            self.scan_runs[connection.id] = run
+
+    def message(self, message: RawMessage) -> None:
+        self.summary.messages_in += 1
+        if self.scan(message) and self.options.replace:
+            return  # its filtered version takes its place
+        self.writer.write(
+            self.handles[message.connection.id], message.log_time, message.publish_time, message.data, message.sequence
+        )
+        self.summary.messages_written += 1
+
+    def scan(self, message: RawMessage) -> bool:
+        """Queue a message of a selected scan topic for filtering; False if it is not one (or undecodable)."""
+        run = self.scan_runs.get(message.connection.id)
+        if run is None:
+            return False
+        run.summary.scans_in += 1
+        try:
+            layout = layout_of(message.data, message.connection.encoding)
+        except CodecError:
+            run.summary.scans_undecodable += 1  # copied as it is, never filtered
+            return False
+        run.add(message, layout, self.emit)
+        return True
+
+    def chunk(self, chunk: Chunk) -> None:
+        """Copy a chunk whole where the writer can, taking out only its scans; else message by message."""
+        scan_ids = chunk.channel_ids & self.scan_runs.keys()
+        if (self.options.replace and scan_ids) or not self.writer.copy_chunk(chunk):
+            for message in chunk.messages():
+                self.message(message)
+            return
+        self.summary.messages_in += chunk.message_count
+        self.summary.messages_written += chunk.message_count
+        for message in chunk.messages_of(scan_ids):
+            self.scan(message)
+
+    def emit(self, message: RawMessage, payload: bytes) -> None:
+        """Write one filtered scan (on the filtered topic, or with --replace on its own connection)."""
+        run = self.scan_runs[message.connection.id]
+        handle = self.handles[message.connection.id] if self.options.replace else run.output_handle
+        self.writer.write(handle, message.log_time, message.publish_time, payload, message.sequence)
+        self.summary.messages_written += 1
+
+    def finish(self) -> RunSummary:
+        for run in self.runs.values():
+            run.flush(self.emit)
+        _check_selection(self.options, self.seen_topics)
+        self.summary.topics = [run.summary for run in self.runs.values()]
+        return self.summary
 
 
 def _selected(connection: Connection, options: FilterOptions) -> bool:

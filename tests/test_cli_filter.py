@@ -357,3 +357,25 @@ def test_real_psen_recording_with_changing_beam_counts(tmp_path, chain, run_cli)
         beams.add(len(a.ranges))
         np.testing.assert_array_equal(b.ranges, expected_range(a.ranges))
     assert beams == {250, 500}
+
+
+def test_mcap_output_summary_matches_its_content(tmp_path, chain, run_cli):
+    """Copied chunks and new chunks are all indexed: statistics, chunk indexes and message indexes agree."""
+    from mcap.reader import make_reader
+
+    source = write_recording(tmp_path / "in.mcap", "mcap", "cdr", _scans(40))
+    output = tmp_path / "out.mcap"
+    assert run_cli("filter", source, output, "--chain", chain, "-q").exit_code == 0
+    with output.open("rb") as stream:
+        reader = make_reader(stream)
+        summary = reader.get_summary()
+        messages = list(reader.iter_messages(log_time_order=True))
+    counts: dict[int, int] = {}
+    for _, channel, _ in messages:
+        counts[channel.id] = counts.get(channel.id, 0) + 1
+    assert summary.statistics.message_count == len(messages) == 40 * 2 + 6
+    assert summary.statistics.channel_message_counts == counts
+    assert summary.statistics.chunk_count == len(summary.chunk_indexes) >= 2
+    assert [m.log_time for _, _, m in messages] == sorted(m.log_time for _, _, m in messages)
+    indexed = sum(len(i.message_index_offsets) for i in summary.chunk_indexes)
+    assert indexed >= len(counts)

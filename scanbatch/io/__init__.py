@@ -118,7 +118,7 @@ def output_family(path: str, override: str | None) -> str:
 def open_writer(target: Path | None, family: str, source: SourceInfo, storage: str | None = None) -> Writer:
     """A writer of ``family`` at ``target`` (None: an MCAP stream on stdout)."""
     if family == MCAP:
-        from scanbatch.io.mcap import McapFileWriter
+        from scanbatch.io.mcap_writer import McapFileWriter
 
         if target is None:
             return McapFileWriter(sys.stdout.buffer, source, owns_stream=False)

@@ -1,72 +1,219 @@
-"""MCAP files (ros1 or cdr messages), read as a stream so stdin works, written with the mcap library."""
+"""Reading MCAP files and streams (ros1 or cdr messages): chunks travel whole, only scans are unpacked.
+
+The reader yields each chunk as a ``McapChunk`` with its message index, so an MCAP writer can copy
+it as it is (no decompression, no recompression) while the pipeline takes out only the scan
+messages, found through the index. Channels are announced before the first chunk that uses them:
+from the summary when the file has one, otherwise from the chunk's own records.
+"""
 
 from __future__ import annotations
 
-import contextlib
 import struct
-from collections.abc import Iterator
+import zlib
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
 from typing import IO, Any
 
 from mcap.exceptions import McapError
-from mcap.records import Attachment, Channel, Chunk, Header, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
-from mcap.writer import CompressionType
-from mcap.writer import Writer as McapWriter
+from mcap.reader import make_reader
+from mcap.records import Attachment, Channel, Chunk, Header, Message, MessageIndex, Metadata, Schema
+from mcap.stream_reader import StreamReader, get_chunk_data_stream
 
-from scanbatch import __version__
 from scanbatch.errors import DamagedInputError
-from scanbatch.io.recording import MCAP, ROSBAG1, Connection, Extra, RawMessage, Record, SourceInfo
+from scanbatch.io.recording import MCAP, Connection, Extra, RawMessage, Record, SourceInfo
 
 MAGIC = b"\x89MCAP0\r\n"
-LIBRARY = f"scanbatch {__version__}"
-_SCHEMA_ENCODING = {"ros1": "ros1msg", "cdr": "ros2msg"}
+_MESSAGE_OPCODE = 0x05
+_MESSAGE_HEADER = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log time, publish time
+_RECORD_HEADER = struct.Struct("<BQ")
+_READ_ERRORS = (McapError, struct.error, EOFError, ValueError, KeyError, zlib.error, RuntimeError)
+
+
+@dataclass
+class McapChunk:
+    """One input chunk: the record as read, its message indexes, and (on demand) its content."""
+
+    record: Chunk
+    indexes: list[MessageIndex]
+    path: str
+    connections: dict[int, Connection]  # the reader's, by channel id
+    family: str = MCAP
+    _content: bytes | None = field(default=None, repr=False)
+
+    @property
+    def channel_ids(self) -> frozenset[int]:
+        return frozenset(index.channel_id for index in self.indexes if index.records)
+
+    @property
+    def message_count(self) -> int:
+        return sum(len(index.records) for index in self.indexes)
+
+    def content(self) -> bytes:
+        """The decompressed records, checked against the chunk's CRC."""
+        if self._content is None:
+            try:
+                stream, _ = get_chunk_data_stream(self.record, validate_crc=True)
+            except _READ_ERRORS as err:
+                raise DamagedInputError(f"{self.path}: damaged MCAP chunk: {err}") from None
+            self._content = stream.read(self.record.uncompressed_size) if self.record.uncompressed_size else b""
+        return self._content
+
+    def messages(self) -> list[RawMessage]:
+        """Every message of the chunk, in index order (log time, then position)."""
+        return self.messages_of(self.channel_ids)
+
+    def messages_of(self, channel_ids: Iterable[int]) -> list[RawMessage]:
+        """The messages of some channels, taken straight from their offsets in the chunk."""
+        connections = self.connections
+        wanted = set(channel_ids)
+        entries = sorted(
+            (t, offset) for index in self.indexes if index.channel_id in wanted for t, offset in index.records
+        )
+        if not entries:
+            return []
+        content = self.content()
+        out = []
+        for _, offset in entries:
+            try:
+                opcode, length, channel, sequence, log_time, publish_time = _MESSAGE_HEADER.unpack_from(content, offset)
+            except struct.error:
+                raise DamagedInputError(f"{self.path}: message index points past the end of its chunk") from None
+            if opcode != _MESSAGE_OPCODE or channel not in connections or offset + 9 + length > len(content):
+                raise DamagedInputError(f"{self.path}: message index points at no message of channel {channel}")
+            data = content[offset + _MESSAGE_HEADER.size : offset + 9 + length]
+            out.append(RawMessage(connections[channel], log_time, publish_time, data, sequence))
+        return out
+
+
+def _index_chunk(content: bytes) -> tuple[list[MessageIndex], list[Schema | Channel]]:
+    """Message indexes (and the schema/channel records) of a chunk whose file carries no index."""
+    indexes: dict[int, MessageIndex] = {}
+    definitions: list[Schema | Channel] = []
+    for item, offset in _records_in(content):
+        if isinstance(item, Message):
+            indexes.setdefault(item.channel_id, MessageIndex(item.channel_id, [])).records.append(
+                (item.log_time, offset)
+            )
+        elif isinstance(item, Schema | Channel):
+            definitions.append(item)
+    return list(indexes.values()), definitions
+
+
+def _records_in(content: bytes) -> Iterator[tuple[Any, int]]:
+    from io import BytesIO
+
+    from mcap.data_stream import ReadDataStream
+
+    stream = ReadDataStream(BytesIO(content))
+    while stream.count < len(content):
+        offset = stream.count
+        opcode = stream.read1()
+        length = stream.read8()
+        if opcode == _MESSAGE_OPCODE:
+            yield Message.read(stream, length), offset
+        elif opcode == 0x03:
+            yield Schema.read(stream), offset
+        elif opcode == 0x04:
+            yield Channel.read(stream), offset
+        else:
+            stream.read(length)
 
 
 class McapReader:
-    """Reads every record of an MCAP file or stream in file order."""
+    """Reads every record of an MCAP file or stream in file order; chunks come whole."""
 
     def __init__(self, stream: IO[bytes], path: str) -> None:
         self._stream = stream
-        self._path = path
-        self.info = SourceInfo(family=MCAP, path=path, compression=_first_chunk_compression(stream))
-        self._reader = StreamReader(stream, emit_chunks=True)
-        self._records = self._reader.records
-        header = self._next_record()
+        self.path = path
+        self.info = SourceInfo(family=MCAP, path=path, compression="zstd")
+        self.schemas: dict[int, Schema] = {}
+        self.connections: dict[int, Connection] = {}
+        self._announced: list[Connection] = []
+        if stream.seekable():
+            self._read_summary()
+        self._records = iter(StreamReader(stream, emit_chunks=True).records)
+        header = self._next()
         if not isinstance(header, Header):
             raise DamagedInputError(f"{path}: MCAP does not start with a header record")
         self.info.profile = header.profile
 
-    def _next_record(self) -> Any:
+    def _read_summary(self) -> None:
+        """Channels, schemas, message count and compression from the summary, when the file has one."""
+        start = self._stream.tell()
+        try:
+            summary = make_reader(self._stream).get_summary()
+        except Exception:  # no summary or a damaged one: the stream pass below finds everything
+            summary = None
+        finally:
+            self._stream.seek(start)
+        if summary is None:
+            return
+        self.schemas.update(summary.schemas)
+        self.info.channel_ids = frozenset(summary.channels)
+        for channel in summary.channels.values():
+            self._announce(channel)
+        if summary.statistics is not None:
+            self.info.message_count = summary.statistics.message_count
+        if summary.chunk_indexes:
+            self.info.compression = summary.chunk_indexes[0].compression
+
+    def _announce(self, channel: Channel) -> None:
+        if channel.id not in self.connections:
+            connection = _connection(channel, self.schemas.get(channel.schema_id))
+            self.connections[channel.id] = connection
+            self._announced.append(connection)
+
+    def _next(self) -> Any:
         try:
             return next(self._records)
         except StopIteration:
             return None
-        except (McapError, struct.error, EOFError, ValueError) as err:
-            raise DamagedInputError(f"{self._path}: unreadable MCAP data: {err or type(err).__name__}") from None
+        except _READ_ERRORS as err:
+            raise DamagedInputError(f"{self.path}: unreadable MCAP data: {err or type(err).__name__}") from None
 
     def records(self) -> Iterator[Record]:
-        schemas: dict[int, Schema] = {}
-        channels: dict[int, Connection] = {}
-        while (record := self._next_record()) is not None:
-            inner = breakup_chunk(record, validate_crc=True) if isinstance(record, Chunk) else [record]
-            for item in inner:
-                if isinstance(item, Message):
-                    connection = channels.get(item.channel_id)
-                    if connection is None:
-                        raise DamagedInputError(
-                            f"{self._path}: message on channel {item.channel_id}, which was never defined"
-                        )
-                    yield RawMessage(connection, item.log_time, item.publish_time, item.data, item.sequence)
-                elif isinstance(item, Schema):
-                    schemas[item.id] = item
-                elif isinstance(item, Channel):
-                    if item.id not in channels:
-                        channels[item.id] = _connection(item, schemas.get(item.schema_id))
-                        yield channels[item.id]
-                elif isinstance(item, Attachment):
-                    yield Extra(MCAP, "attachment", item)
-                elif isinstance(item, Metadata):
-                    yield Extra(MCAP, "metadata", item)
+        yield from self._flush_announced()
+        record = self._next()
+        while record is not None:
+            following = None
+            if isinstance(record, Chunk):
+                indexes = []
+                while isinstance(following := self._next(), MessageIndex):
+                    indexes.append(following)
+                yield from self._chunk(record, indexes)
+            elif isinstance(record, Schema):
+                self.schemas.setdefault(record.id, record)
+            elif isinstance(record, Channel):
+                self._announce(record)
+                yield from self._flush_announced()
+            elif isinstance(record, Message):
+                connection = self.connections.get(record.channel_id)
+                if connection is None:
+                    raise DamagedInputError(f"{self.path}: message on channel {record.channel_id}, never defined")
+                yield RawMessage(connection, record.log_time, record.publish_time, record.data, record.sequence)
+            elif isinstance(record, Attachment):
+                yield Extra(MCAP, "attachment", record)
+            elif isinstance(record, Metadata):
+                yield Extra(MCAP, "metadata", record)
+            record = following if following is not None else self._next()
+
+    def _chunk(self, record: Chunk, indexes: list[MessageIndex]) -> Iterator[Record]:
+        chunk = McapChunk(record, indexes, self.path, self.connections)
+        if not indexes or not chunk.channel_ids <= self.connections.keys():
+            found, definitions = _index_chunk(chunk.content())
+            for item in definitions:
+                if isinstance(item, Schema):
+                    self.schemas.setdefault(item.id, item)
+                else:
+                    self._announce(item)
+            if not indexes:
+                chunk.indexes = found
+            yield from self._flush_announced()
+        yield chunk
+
+    def _flush_announced(self) -> Iterator[Connection]:
+        announced, self._announced = self._announced, []
+        yield from announced
 
     def close(self) -> None:
         self._stream.close()
@@ -83,97 +230,3 @@ def _connection(channel: Channel, schema: Schema | None) -> Connection:
         metadata=dict(channel.metadata),
         native=(channel, schema),
     )
-
-
-def _first_chunk_compression(stream: IO[bytes]) -> str:
-    """The first chunk's compression, so the output compresses like the input ('zstd' for pipes)."""
-    if not stream.seekable():
-        return "zstd"
-    start = stream.tell()
-    try:
-        for record in StreamReader(stream, emit_chunks=True).records:
-            if isinstance(record, Chunk):
-                return record.compression
-        return "zstd"
-    except Exception:  # damage is reported by the real pass
-        return "zstd"
-    finally:
-        stream.seek(start)
-
-
-class _CountingStream:
-    """A write-only stream that knows its position: the mcap writer asks ``tell()``, pipes can't."""
-
-    def __init__(self, raw: IO[bytes]) -> None:
-        self._raw = raw
-        self._count = 0
-
-    def write(self, data: bytes) -> int:
-        self._raw.write(data)
-        self._count += len(data)
-        return len(data)
-
-    def tell(self) -> int:
-        return self._count
-
-    def flush(self) -> None:
-        self._raw.flush()
-
-
-class McapFileWriter:
-    """Writes an MCAP file: connections become channels (their schema deduplicated)."""
-
-    def __init__(self, stream: IO[bytes], source: SourceInfo, owns_stream: bool) -> None:
-        self._stream = stream
-        self._owns_stream = owns_stream
-        compression = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "": CompressionType.NONE}
-        self._writer = McapWriter(
-            _CountingStream(stream),
-            compression=compression.get(source.compression, CompressionType.ZSTD),
-        )
-        profile = source.profile or ("ros1" if source.family == ROSBAG1 else "ros2")
-        self._writer.start(profile=profile, library=LIBRARY)
-        self._schemas: dict[tuple[str, str, bytes], int] = {}
-
-    def add_connection(self, like: Connection, topic: str) -> int:
-        if isinstance(like.native, tuple) and isinstance(like.native[0], Channel):
-            channel, schema = like.native
-            schema_key = (schema.name, schema.encoding, schema.data) if schema else None
-            encoding, metadata = channel.message_encoding, dict(channel.metadata)
-        else:
-            schema_encoding = like.schema_encoding or _SCHEMA_ENCODING.get(like.encoding, "")
-            schema_key = (like.msgtype, schema_encoding, like.msgdef.encode())
-            encoding, metadata = like.encoding, dict(like.metadata)
-        schema_id = 0
-        if schema_key is not None:
-            if schema_key not in self._schemas:
-                self._schemas[schema_key] = self._writer.register_schema(*schema_key)
-            schema_id = self._schemas[schema_key]
-        return self._writer.register_channel(topic, encoding, schema_id, metadata)
-
-    def write(self, handle: int, log_time: int, publish_time: int, data: bytes, sequence: int = 0) -> None:
-        self._writer.add_message(handle, log_time, data, publish_time, sequence)
-
-    def copy_extra(self, extra: Extra) -> None:
-        if extra.family != MCAP:
-            return
-        record = extra.native
-        if extra.kind == "attachment":
-            self._writer.add_attachment(
-                record.create_time, record.log_time, record.name, record.media_type, record.data
-            )
-        elif extra.kind == "metadata":
-            self._writer.add_metadata(record.name, dict(record.metadata))
-
-    def close(self) -> None:
-        self._writer.finish()
-        self._stream.flush()
-        if self._owns_stream:
-            self._stream.close()
-
-    def abort(self) -> None:
-        with contextlib.suppress(Exception):
-            if self._owns_stream:
-                self._stream.close()
-            else:
-                self._stream.flush()

@@ -60,7 +60,27 @@ class Extra(NamedTuple):
     native: Any
 
 
-Record = Connection | RawMessage | Extra
+class Chunk(Protocol):
+    """A block of stored messages a writer of the same family can copy whole (an MCAP chunk)."""
+
+    family: str
+
+    @property
+    def channel_ids(self) -> frozenset[int]: ...
+
+    @property
+    def message_count(self) -> int: ...
+
+    def messages(self) -> list[RawMessage]:
+        """Every message in the chunk."""
+        ...
+
+    def messages_of(self, connection_ids: frozenset[int] | set[int]) -> list[RawMessage]:
+        """The messages of these connections only (cheap: read through the chunk's index)."""
+        ...
+
+
+Record = Connection | RawMessage | Extra | Chunk
 
 
 @dataclass
@@ -75,6 +95,7 @@ class SourceInfo:
     storage: str = ""  # ROS 2 bags: sqlite3 or mcap
     custom_data: dict[str, str] = field(default_factory=dict)
     message_count: int | None = None  # when the index tells it without a full pass
+    channel_ids: frozenset[int] = frozenset()  # MCAP: every channel id the summary lists (new ids avoid them)
 
 
 class Reader(Protocol):
@@ -95,6 +116,10 @@ class Writer(Protocol):
     def write(self, handle: Any, log_time: int, publish_time: int, data: bytes, sequence: int = 0) -> None: ...
 
     def copy_extra(self, extra: Extra) -> None: ...
+
+    def copy_chunk(self, chunk: Chunk) -> bool:
+        """Copy a chunk whole if this writer can (same family, same connection ids); else False."""
+        ...
 
     def close(self) -> None:
         """Finish the recording (indexes, summary)."""

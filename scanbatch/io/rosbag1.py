@@ -120,6 +120,9 @@ class Rosbag1Writer:
     def copy_extra(self, extra: Extra) -> None:
         """ROS1 bags have no attachments or metadata records."""
 
+    def copy_chunk(self, chunk) -> bool:
+        return False
+
     def close(self) -> None:
         self._bag.close()
 

@@ -113,6 +113,9 @@ class Rosbag2Writer:
     def copy_extra(self, extra: Extra) -> None:
         """ROS 2 bags keep no attachments or metadata records."""
 
+    def copy_chunk(self, chunk) -> bool:
+        return False
+
     def close(self) -> None:
         self._bag.close()
 

@@ -1,0 +1,363 @@
+"""Writing MCAP from the mcap library's record types, with whole input chunks passed through.
+
+The mcap library's Writer has no call for copying a chunk, so this module assembles the file from
+its record classes: input chunks (and their message indexes) are written exactly as read, never
+recompressed; new messages (the filtered scans, or messages of another family's input) go into
+chunks of our own. Input channel and schema ids are kept, so copied chunks stay valid; new channels
+take ids from the top of the range. Serialising, compressing and writing happen on one worker
+thread, in order, so compression overlaps the filtering.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import queue
+import threading
+import zlib
+from typing import IO
+
+import lz4.frame
+import zstandard
+from mcap._chunk_builder import ChunkBuilder
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import (
+    AttachmentIndex,
+    Channel,
+    Chunk,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    Message,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
+
+from scanbatch import __version__
+from scanbatch.errors import ScanbatchError
+from scanbatch.io.mcap import MAGIC, McapChunk
+from scanbatch.io.recording import MCAP, ROSBAG1, Connection, Extra, SourceInfo
+
+LIBRARY = f"scanbatch {__version__}"
+CHUNK_SIZE = 4 * 1024 * 1024
+_SCHEMA_ENCODING = {"ros1": "ros1msg", "cdr": "ros2msg"}
+_MAX_ID = 0xFFFF
+
+
+def _compressor(compression: str):
+    if compression == "zstd":
+        return zstandard.ZstdCompressor(level=3).compress
+    if compression == "lz4":
+        return lz4.frame.compress
+    return None
+
+
+class _CountingStream:
+    """Counts what is written: offsets for the indexes, and pipes (stdout) cannot ``tell()``."""
+
+    def __init__(self, raw: IO[bytes]) -> None:
+        self.raw = raw
+        self.position = 0
+
+    def write(self, data: bytes) -> None:
+        self.raw.write(data)
+        self.position += len(data)
+
+
+class _Worker(threading.Thread):
+    """Runs write jobs in order; the first failure is kept and re-raised in the caller's thread."""
+
+    def __init__(self) -> None:
+        super().__init__(daemon=True, name="mcap-writer")
+        self.jobs: queue.Queue = queue.Queue(maxsize=8)
+        self.error: BaseException | None = None
+
+    def run(self) -> None:
+        while (job := self.jobs.get()) is not None:
+            if self.error is None:
+                try:
+                    job()
+                except BaseException as err:  # handed to the main thread by check()
+                    self.error = err
+
+    def submit(self, job) -> None:
+        self.check()
+        self.jobs.put(job)
+
+    def check(self) -> None:
+        if self.error is not None:
+            raise self.error
+
+    def finish(self) -> None:
+        self.jobs.put(None)
+        self.join()
+        self.check()
+
+
+class McapFileWriter:
+    """Writes an MCAP file: copied input chunks plus chunks of new messages, then a full summary."""
+
+    def __init__(self, stream: IO[bytes], source: SourceInfo, owns_stream: bool) -> None:
+        self._raw = stream
+        self._owns_stream = owns_stream
+        self._out = _CountingStream(stream)
+        self._compression = source.compression if source.compression in ("zstd", "lz4", "") else "zstd"
+        self._compress = _compressor(self._compression)
+        self._mirror = source.family == MCAP  # input ids are kept; new channels count down from the top
+        self._schemas: dict[int, Schema] = {}
+        self._channels: dict[int, Channel] = {}
+        self._schema_ids: dict[tuple[str, str, bytes], int] = {}
+        self._next_new_id = _MAX_ID if self._mirror else 1
+        self._new_channel_ids: set[int] = set()
+        self._input_ids = source.channel_ids
+        self._chunk = ChunkBuilder()
+        self._chunk_indexes: list[ChunkIndex] = []
+        self._attachment_indexes: list[AttachmentIndex] = []
+        self._metadata_indexes: list[MetadataIndex] = []
+        self._stats = Statistics(0, 0, {}, 0, 0, 0, 0, 0, 0)
+        self._worker = _Worker()
+        self._worker.start()
+        profile = source.profile or ("ros1" if source.family == ROSBAG1 else "ros2")
+        self._emit(lambda builder: Header(profile, LIBRARY).write(builder), magic=True)
+
+    # -- connections -------------------------------------------------------------------------------
+
+    def add_connection(self, like: Connection, topic: str) -> int:
+        native = like.native if isinstance(like.native, tuple) and isinstance(like.native[0], Channel) else None
+        if native is not None and self._mirror and topic == native[0].topic:
+            channel, schema = native
+            if channel.id in self._channels and channel.id not in self._new_channel_ids:
+                return channel.id
+            if channel.id in self._new_channel_ids:
+                raise ScanbatchError(
+                    f"MCAP stream: channel id {channel.id} of {topic} arrived after scanbatch gave it to a new "
+                    "channel; run on the file instead of a stream"
+                )
+            if schema is not None:
+                self._add_schema(schema)
+            self._add_channel(channel)
+            return channel.id
+        schema_id = self._schema_for(like, native)
+        channel_id = self._new_id()
+        metadata = dict(native[0].metadata) if native else dict(like.metadata)
+        encoding = native[0].message_encoding if native else like.encoding
+        self._add_channel(
+            Channel(id=channel_id, topic=topic, message_encoding=encoding, metadata=metadata, schema_id=schema_id)
+        )
+        return channel_id
+
+    def _schema_for(self, like: Connection, native: tuple | None) -> int:
+        if native is not None and native[1] is None:
+            return 0
+        if native is not None and self._mirror:
+            self._add_schema(native[1])
+            return native[1].id
+        if native is not None:
+            key = (native[1].name, native[1].encoding, native[1].data)
+        else:
+            key = (like.msgtype, like.schema_encoding or _SCHEMA_ENCODING.get(like.encoding, ""), like.msgdef.encode())
+        if key not in self._schema_ids:
+            name, encoding, data = key
+            schema = Schema(id=self._new_id(schema=True), data=data, encoding=encoding, name=name)
+            self._schema_ids[key] = schema.id
+            self._add_schema(schema)
+        return self._schema_ids[key]
+
+    def _new_id(self, schema: bool = False) -> int:
+        if schema:  # only without mirroring: sequential
+            return len(self._schemas) + 1
+        step = -1 if self._mirror else 1
+        while self._next_new_id in self._channels or self._next_new_id in self._input_ids:
+            self._next_new_id += step
+        if not 0 < self._next_new_id <= _MAX_ID:
+            raise ScanbatchError("too many MCAP channels")
+        self._new_channel_ids.add(self._next_new_id)
+        return self._next_new_id
+
+    def _add_schema(self, schema: Schema) -> None:
+        if schema.id not in self._schemas:
+            self._schemas[schema.id] = schema
+            self._emit(schema.write)
+
+    def _add_channel(self, channel: Channel) -> None:
+        self._channels[channel.id] = channel
+        self._emit(channel.write)
+
+    # -- messages and chunks ------------------------------------------------------------------------
+
+    def write(self, handle: int, log_time: int, publish_time: int, data: bytes, sequence: int = 0) -> None:
+        self._chunk.add_message(
+            Message(channel_id=handle, log_time=log_time, data=data, publish_time=publish_time, sequence=sequence)
+        )
+        self._count(handle, 1, log_time, log_time)
+        if self._chunk.count >= CHUNK_SIZE:
+            self._finish_chunk()
+
+    def copy_chunk(self, chunk: McapChunk) -> bool:
+        """Write an input chunk as it is; False when its channels were not all kept with their ids."""
+        if not self._mirror or not chunk.channel_ids <= self._channels.keys() - self._new_channel_ids:
+            return False
+        record = chunk.record
+        for index in chunk.indexes:
+            if index.records:
+                self._count(index.channel_id, len(index.records), record.message_start_time, record.message_end_time)
+        self._worker.submit(lambda: self._write_chunk(record, chunk.indexes))
+        return True
+
+    def _count(self, channel_id: int, n: int, start: int, end: int) -> None:
+        stats = self._stats
+        stats.message_start_time = start if stats.message_count == 0 else min(stats.message_start_time, start)
+        stats.message_end_time = max(stats.message_end_time, end)
+        stats.message_count += n
+        stats.channel_message_counts[channel_id] = stats.channel_message_counts.get(channel_id, 0) + n
+
+    def _finish_chunk(self) -> None:
+        builder = self._chunk
+        if builder.num_messages == 0:
+            return
+        content = builder.end()
+        start, end = builder.message_start_time, builder.message_end_time
+        indexes = list(builder.message_indices.values())
+        self._chunk = ChunkBuilder()
+
+        def job() -> None:
+            data = self._compress(content) if self._compress else content
+            record = Chunk(
+                compression=self._compression,
+                data=data,
+                message_end_time=end,
+                message_start_time=start,
+                uncompressed_crc=zlib.crc32(content),
+                uncompressed_size=len(content),
+            )
+            self._write_chunk(record, indexes)
+
+        self._worker.submit(job)
+
+    def _write_chunk(self, record: Chunk, indexes: list) -> None:
+        """Worker thread: a chunk record, its message indexes, and its entry for the summary."""
+        builder = RecordBuilder()
+        record.write(builder)
+        chunk_start = self._out.position
+        chunk_bytes = builder.end()
+        self._out.write(chunk_bytes)
+        offsets = {}
+        for index in indexes:
+            if index.records:
+                offsets[index.channel_id] = self._out.position + builder.count
+                index.write(builder)
+        index_bytes = builder.end()
+        self._out.write(index_bytes)
+        self._chunk_indexes.append(
+            ChunkIndex(
+                chunk_length=len(chunk_bytes),
+                chunk_start_offset=chunk_start,
+                compression=record.compression,
+                compressed_size=len(record.data),
+                message_end_time=record.message_end_time,
+                message_index_length=len(index_bytes),
+                message_index_offsets=offsets,
+                message_start_time=record.message_start_time,
+                uncompressed_size=record.uncompressed_size,
+            )
+        )
+
+    def copy_extra(self, extra: Extra) -> None:
+        if extra.family != MCAP:
+            return
+        record = extra.native
+        if extra.kind == "attachment":
+            self._stats.attachment_count += 1
+
+            def index(offset: int, length: int) -> None:
+                self._attachment_indexes.append(
+                    AttachmentIndex(
+                        offset=offset,
+                        length=length,
+                        log_time=record.log_time,
+                        create_time=record.create_time,
+                        data_size=len(record.data),
+                        name=record.name,
+                        media_type=record.media_type,
+                    )
+                )
+        else:
+            self._stats.metadata_count += 1
+
+            def index(offset: int, length: int) -> None:
+                self._metadata_indexes.append(MetadataIndex(offset, length, record.name))
+
+        self._emit(record.write, indexed=index)
+
+    # -- plumbing -----------------------------------------------------------------------------------
+
+    def _emit(self, write_record, magic: bool = False, indexed=None) -> None:
+        """Serialise one record on the worker, after everything submitted before it."""
+
+        def job() -> None:
+            if magic:
+                self._out.write(MAGIC)
+            builder = RecordBuilder()
+            write_record(builder)
+            data = builder.end()
+            offset = self._out.position
+            self._out.write(data)
+            if indexed is not None:
+                indexed(offset, len(data))
+
+        self._worker.submit(job)
+
+    def close(self) -> None:
+        self._finish_chunk()
+        self._worker.submit(self._write_summary)
+        self._worker.finish()
+        self._raw.flush()
+        if self._owns_stream:
+            self._raw.close()
+
+    def _write_summary(self) -> None:
+        """Worker thread: data end, the summary (schemas, channels, statistics, indexes), footer."""
+        builder = RecordBuilder()
+        DataEnd(0).write(builder)
+        self._out.write(builder.end())
+        stats = self._stats
+        stats.schema_count, stats.channel_count = len(self._schemas), len(self._channels)
+        stats.chunk_count = len(self._chunk_indexes)
+        summary_start = self._out.position
+        groups = [
+            (Opcode.SCHEMA, list(self._schemas.values())),
+            (Opcode.CHANNEL, list(self._channels.values())),
+            (Opcode.STATISTICS, [stats]),
+            (Opcode.CHUNK_INDEX, self._chunk_indexes),
+            (Opcode.ATTACHMENT_INDEX, self._attachment_indexes),
+            (Opcode.METADATA_INDEX, self._metadata_indexes),
+        ]
+        offsets = []
+        for opcode, records in groups:
+            start = builder.count
+            for record in records:
+                record.write(builder)
+            if records:
+                offsets.append(SummaryOffset(opcode, summary_start + start, builder.count - start))
+        offset_start = summary_start + builder.count
+        for offset in offsets:
+            offset.write(builder)
+        summary = builder.end()
+        footer_head = RecordBuilder()
+        Footer(summary_start, offset_start, 0).write(footer_head)
+        crc = zlib.crc32(footer_head.end()[:-4], zlib.crc32(summary))
+        Footer(summary_start, offset_start, crc).write(builder)
+        self._out.write(summary + builder.end() + MAGIC)
+
+    def abort(self) -> None:
+        with contextlib.suppress(BaseException):
+            self._worker.error = self._worker.error or RuntimeError("aborted")
+            self._worker.finish()
+        with contextlib.suppress(Exception):
+            if self._owns_stream:
+                self._raw.close()
+            else:
+                self._raw.flush()
