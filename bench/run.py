@@ -1,0 +1,253 @@
+"""`make bench`: scanbatch against the copy floor and the naive script, per format, plus per-filter cost.
+
+  python bench/run.py [--scans 20000] [--repeat 5] [--formats mcap,rosbag1,rosbag2] [--out bench/out]
+
+For each format it times, as separate processes in the same run (median of --repeat runs):
+scanbatch filter, the copy floor (bench/baselines.py copy) and the naive script (bench/baselines.py
+naive), and reports scans/s, MB/s of input, peak RSS, and the ratios. Then it times each filter's
+update() on batches of 256 scans beside the C++ timings of ../shared/parity/TIMINGS.md. The table is
+printed and written to OUT/results.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import re
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+
+CHAIN = HERE / "chain.yaml"
+TIMINGS = HERE.parents[1] / "shared" / "parity" / "TIMINGS.md"
+OUTPUT_NAMES = {"mcap": "out.mcap", "rosbag1": "out.bag", "rosbag2": "out_ros2"}
+
+# TIMINGS.md rows and the single-filter chains that reproduce their configuration.
+FILTER_ROWS = {
+    "LaserScanRangeFilter": "type: laser_filters/LaserScanRangeFilter\n  params: {lower_threshold: 0.1, upper_threshold: 10.0}",
+    "LaserScanIntensityFilter": "type: laser_filters/LaserScanIntensityFilter\n  params: {lower_threshold: 500, upper_threshold: 50000}",
+    "LaserScanAngularBoundsFilter": "type: laser_filters/LaserScanAngularBoundsFilter\n  params: {lower_angle: -1.0, upper_angle: 1.0}",
+    "LaserScanAngularBoundsFilterInPlace": "type: laser_filters/LaserScanAngularBoundsFilterInPlace\n  params: {lower_angle: -1.0, upper_angle: 1.0}",
+    "LaserScanSectorFilter": "type: laser_filters/LaserScanSectorFilter\n  params: {angle_min: -0.5, angle_max: 0.5, range_min: 0.1, range_max: 3.0}",
+    "LaserScanSpeckleFilter (Distance, window 2)": "type: laser_filters/LaserScanSpeckleFilter\n  params: {filter_type: 0, max_range: 2.0, max_range_difference: 0.1, filter_window: 2}",
+    "LaserScanSpeckleFilter (RadiusOutlier via reconfigure, window 2)": "type: laser_filters/LaserScanSpeckleFilter\n  params: {filter_type: 1, max_range: 2.0, max_range_difference: 0.1, filter_window: 2}",
+    "ScanShadowsFilter (window 1, neighbors 1)": "type: laser_filters/ScanShadowsFilter\n  params: {min_angle: 10, max_angle: 170, window: 1, neighbors: 1}",
+    "ScanShadowsFilter (window 3, neighbors 5)": "type: laser_filters/ScanShadowsFilter\n  params: {min_angle: 10, max_angle: 170, window: 3, neighbors: 5}",
+    "InterpolationFilter": "type: laser_filters/InterpolationFilter",
+    "LaserScanMaskFilter (10 idx)": "type: laser_filters/LaserScanMaskFilter\n  params: {masks: {BEAM_FRAME: [1, 5, 9, 40, 41, 42, 100, 200, 300, 400]}}",
+    "LaserArrayFilter (median 3, ranges+intensities)": "type: laser_filters/LaserArrayFilter\n  params:\n    range_filter_chain: [{name: m, type: filters/MultiChannelMedianFilterFloat, params: {number_of_observations: 3}}]\n    intensity_filter_chain: [{name: m, type: filters/MultiChannelMedianFilterFloat, params: {number_of_observations: 3}}]",
+    "LaserMedianFilter (median 5)": "type: laser_filters/LaserMedianFilter\n  params:\n    internal_filter: [{name: m, type: filters/MultiChannelMedianFilterFloat, params: {number_of_observations: 5}}]",
+    "ScanBlobFilter": "type: laser_filters/ScanBlobFilter\n  params: {max_radius: 0.25, min_points: 6}",
+}
+
+
+def _run(args: list[str]) -> tuple[float, int]:
+    """Wall seconds and peak RSS (bytes) of one child process."""
+    started = time.perf_counter()
+    process = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(process.pid, 0)
+    seconds = time.perf_counter() - started
+    stderr = process.stderr.read().decode() if process.stderr else ""
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise SystemExit(f"benchmark step failed: {' '.join(args)}\n{stderr}")
+    return seconds, usage.ru_maxrss * 1024
+
+
+def _size(path: Path) -> int:
+    return sum(p.stat().st_size for p in path.rglob("*")) if path.is_dir() else path.stat().st_size
+
+
+def _remove(path: Path) -> None:
+    import shutil
+
+    shutil.rmtree(path, ignore_errors=True) if path.is_dir() else path.unlink(missing_ok=True)
+
+
+def bench_format(fmt: str, source: Path, work: Path, chain: Path, repeat: int, scans: int) -> dict:
+    out = work / OUTPUT_NAMES[fmt]
+    commands = {
+        "scanbatch": [
+            sys.executable,
+            "-m",
+            "scanbatch",
+            "filter",
+            str(source),
+            str(out),
+            "--chain",
+            str(chain),
+            "--quiet",
+            "--force",
+        ],
+        "copy_floor": [sys.executable, str(HERE / "baselines.py"), "copy", fmt, str(source), str(out)],
+        "naive": [sys.executable, str(HERE / "baselines.py"), "naive", fmt, str(source), str(out), str(chain)],
+    }
+    times: dict[str, list[float]] = {name: [] for name in commands}
+    rss: dict[str, int] = dict.fromkeys(commands, 0)
+    for k in range(repeat):
+        for name, args in commands.items():
+            if name == "naive" and k >= max(1, repeat // 3):
+                continue  # the naive script is slow and steady: fewer runs of it
+            _remove(out)
+            seconds, peak = _run(args)
+            times[name].append(seconds)
+            rss[name] = max(rss[name], peak)
+    _remove(out)
+    median = {name: statistics.median(values) for name, values in times.items()}
+    size = _size(source)
+    return {
+        "format": fmt,
+        "input_mb": size / 1e6,
+        "scans": 2 * scans,
+        "seconds": median,
+        "runs": {name: len(values) for name, values in times.items()},
+        "scans_per_s": 2 * scans / median["scanbatch"],
+        "input_mb_per_s": size / 1e6 / median["scanbatch"],
+        "peak_rss_mb": {name: value / 1e6 for name, value in rss.items()},
+        "ratio_to_copy_floor": median["scanbatch"] / median["copy_floor"],
+        "naive_to_scanbatch": median["naive"] / median["scanbatch"],
+        "naive_to_copy_floor": median["naive"] / median["copy_floor"],
+    }
+
+
+def cpp_timings() -> dict[str, tuple[float, float]]:
+    if not TIMINGS.exists():
+        return {}
+    rows = {}
+    for line in TIMINGS.read_text().splitlines():
+        if m := re.match(r"\|\s*([^|]+?)\s*\|\s*([\d.]+)\s*\|\s*([\d.]+)\s*\|", line):
+            rows[m.group(1)] = (float(m.group(2)), float(m.group(3)))
+    return rows
+
+
+def filter_costs(batch_size: int = 256, rounds: int = 20) -> list[dict]:
+    """µs per scan of each filter's update() on batches of simulated scans, beside the C++ timings."""
+    import math
+
+    from scanbatch.chain.chain import FilterChain
+    from scanbatch.chain.config import parse_chain
+    from scanbatch.errors import ScanbatchError
+    from scanbatch.filters.base import FilterContext
+    from scanbatch.simulate import simulate_scans
+
+    batches = {720: simulate_scans(batch_size, 720), 1081: simulate_scans(batch_size, 1081, fov=math.radians(270))}
+    cpp = cpp_timings()
+    rows = []
+    for row, spec in FILTER_ROWS.items():
+        result = {"filter": row, "cpp_us": dict(zip((720, 1081), cpp.get(row, (None, None)), strict=True))}
+        for beams, batch in batches.items():
+            text = "scan_filter_chain:\n- name: f\n  " + spec.replace("BEAM_FRAME", "laser") + "\n"
+            try:
+                ((filt, _),) = FilterChain(parse_chain(text, row)).stages
+            except ScanbatchError:
+                result[beams] = None  # filter not available in this build
+                continue
+            context = FilterContext()
+            filt.update(batch, context)
+            best = math.inf
+            for _ in range(3):
+                started = time.perf_counter()
+                for _ in range(rounds):
+                    filt.update(batch, context)
+                best = min(best, (time.perf_counter() - started) / rounds / batch_size * 1e6)
+            result[beams] = best
+        rows.append(result)
+    return rows
+
+
+def _table(results: list[dict], costs: list[dict]) -> str:
+    lines = [
+        "| format | input MB | scans/s | MB/s | scanbatch s | copy floor s | naive s | vs copy floor | naive / scanbatch | peak RSS MB |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in results:
+        s = r["seconds"]
+        lines.append(
+            f"| {r['format']} | {r['input_mb']:.0f} | {r['scans_per_s']:,.0f} | {r['input_mb_per_s']:.0f} | "
+            f"{s['scanbatch']:.2f} | {s['copy_floor']:.2f} | {s['naive']:.2f} | {r['ratio_to_copy_floor']:.2f}x | "
+            f"{r['naive_to_scanbatch']:.1f}x | {r['peak_rss_mb']['scanbatch']:.0f} |"
+        )
+    lines += ["", "| filter | 720 beams µs/scan | C++ | 1081 beams µs/scan | C++ |", "|---|---:|---:|---:|---:|"]
+    for c in costs:
+        cell = lambda v: "n/a" if v is None else f"{v:.2f}"  # noqa: E731
+        lines.append(
+            f"| {c['filter']} | {cell(c[720])} | {cell(c['cpp_us'][720])} | {cell(c[1081])} | "
+            f"{cell(c['cpp_us'][1081])} |"
+        )
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--scans", type=int, default=20000, help="scans per lidar (two lidars)")
+    parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--formats", default="mcap,rosbag1,rosbag2")
+    parser.add_argument("--chain", type=Path, default=CHAIN)
+    parser.add_argument("--out", type=Path, default=HERE / "out")
+    parser.add_argument("--skip-formats", action="store_true", help="only the per-filter costs")
+    args = parser.parse_args()
+    formats = args.formats.split(",")
+    results = []
+    if not args.skip_formats:
+        started = time.perf_counter()
+        # In a child process: the forked children's peak RSS would otherwise include this process's.
+        listing = subprocess.run(
+            [
+                sys.executable,
+                str(HERE / "generate.py"),
+                "--scans",
+                str(args.scans),
+                "--formats",
+                args.formats,
+                "--out",
+                str(args.out / "data"),
+            ],
+            check=True,
+            capture_output=True,
+            text=True,
+        ).stdout
+        sources = dict(line.split("\t") for line in listing.splitlines())
+        sources = {fmt: Path(path) for fmt, path in sources.items()}
+        print(f"recordings ready in {time.perf_counter() - started:.0f} s", file=sys.stderr)
+        for fmt in formats:
+            results.append(bench_format(fmt, sources[fmt], args.out, args.chain, args.repeat, args.scans))
+            print(json.dumps(results[-1]), file=sys.stderr)
+    costs = filter_costs()
+    machine = {
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+        "cpus": os.cpu_count(),
+        "processor": _cpu_name(),
+        "system": platform.platform(),
+    }
+    report = {
+        "machine": machine,
+        "scans_per_lidar": args.scans,
+        "repeat": args.repeat,
+        "chain": args.chain.read_text(),
+        "formats": results,
+        "filters": costs,
+    }
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "results.json").write_text(json.dumps(report, indent=2))
+    print(f"machine: {machine}")
+    print(_table(results, costs))
+
+
+def _cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor()
+
+
+if __name__ == "__main__":
+    main()
