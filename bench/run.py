@@ -28,22 +28,46 @@ CHAIN = HERE / "chain.yaml"
 TIMINGS = HERE.parents[1] / "shared" / "parity" / "TIMINGS.md"
 OUTPUT_NAMES = {"mcap": "out.mcap", "rosbag1": "out.bag", "rosbag2": "out_ros2"}
 
-# TIMINGS.md rows and the single-filter chains that reproduce their configuration.
+# TIMINGS.md rows and the filter (type, params) that reproduces each row's configuration.
+MEDIAN3 = [{"name": "m", "type": "filters/MultiChannelMedianFilterFloat", "params": {"number_of_observations": 3}}]
+MEDIAN5 = [{"name": "m", "type": "filters/MultiChannelMedianFilterFloat", "params": {"number_of_observations": 5}}]
+SPECKLE = {"max_range": 2.0, "max_range_difference": 0.1, "filter_window": 2}
 FILTER_ROWS = {
-    "LaserScanRangeFilter": "type: laser_filters/LaserScanRangeFilter\n  params: {lower_threshold: 0.1, upper_threshold: 10.0}",
-    "LaserScanIntensityFilter": "type: laser_filters/LaserScanIntensityFilter\n  params: {lower_threshold: 500, upper_threshold: 50000}",
-    "LaserScanAngularBoundsFilter": "type: laser_filters/LaserScanAngularBoundsFilter\n  params: {lower_angle: -1.0, upper_angle: 1.0}",
-    "LaserScanAngularBoundsFilterInPlace": "type: laser_filters/LaserScanAngularBoundsFilterInPlace\n  params: {lower_angle: -1.0, upper_angle: 1.0}",
-    "LaserScanSectorFilter": "type: laser_filters/LaserScanSectorFilter\n  params: {angle_min: -0.5, angle_max: 0.5, range_min: 0.1, range_max: 3.0}",
-    "LaserScanSpeckleFilter (Distance, window 2)": "type: laser_filters/LaserScanSpeckleFilter\n  params: {filter_type: 0, max_range: 2.0, max_range_difference: 0.1, filter_window: 2}",
-    "LaserScanSpeckleFilter (RadiusOutlier via reconfigure, window 2)": "type: laser_filters/LaserScanSpeckleFilter\n  params: {filter_type: 1, max_range: 2.0, max_range_difference: 0.1, filter_window: 2}",
-    "ScanShadowsFilter (window 1, neighbors 1)": "type: laser_filters/ScanShadowsFilter\n  params: {min_angle: 10, max_angle: 170, window: 1, neighbors: 1}",
-    "ScanShadowsFilter (window 3, neighbors 5)": "type: laser_filters/ScanShadowsFilter\n  params: {min_angle: 10, max_angle: 170, window: 3, neighbors: 5}",
-    "InterpolationFilter": "type: laser_filters/InterpolationFilter",
-    "LaserScanMaskFilter (10 idx)": "type: laser_filters/LaserScanMaskFilter\n  params: {masks: {BEAM_FRAME: [1, 5, 9, 40, 41, 42, 100, 200, 300, 400]}}",
-    "LaserArrayFilter (median 3, ranges+intensities)": "type: laser_filters/LaserArrayFilter\n  params:\n    range_filter_chain: [{name: m, type: filters/MultiChannelMedianFilterFloat, params: {number_of_observations: 3}}]\n    intensity_filter_chain: [{name: m, type: filters/MultiChannelMedianFilterFloat, params: {number_of_observations: 3}}]",
-    "LaserMedianFilter (median 5)": "type: laser_filters/LaserMedianFilter\n  params:\n    internal_filter: [{name: m, type: filters/MultiChannelMedianFilterFloat, params: {number_of_observations: 5}}]",
-    "ScanBlobFilter": "type: laser_filters/ScanBlobFilter\n  params: {max_radius: 0.25, min_points: 6}",
+    "LaserScanRangeFilter": ("LaserScanRangeFilter", {"lower_threshold": 0.1, "upper_threshold": 10.0}),
+    "LaserScanIntensityFilter": ("LaserScanIntensityFilter", {"lower_threshold": 500, "upper_threshold": 50000}),
+    "LaserScanAngularBoundsFilter": ("LaserScanAngularBoundsFilter", {"lower_angle": -1.0, "upper_angle": 1.0}),
+    "LaserScanAngularBoundsFilterInPlace": (
+        "LaserScanAngularBoundsFilterInPlace",
+        {"lower_angle": -1.0, "upper_angle": 1.0},
+    ),
+    "LaserScanSectorFilter": (
+        "LaserScanSectorFilter",
+        {"angle_min": -0.5, "angle_max": 0.5, "range_min": 0.1, "range_max": 3.0},
+    ),
+    "LaserScanSpeckleFilter (Distance, window 2)": ("LaserScanSpeckleFilter", {"filter_type": 0, **SPECKLE}),
+    "LaserScanSpeckleFilter (RadiusOutlier via reconfigure, window 2)": (
+        "LaserScanSpeckleFilter",
+        {"filter_type": 1, **SPECKLE},
+    ),
+    "ScanShadowsFilter (window 1, neighbors 1)": (
+        "ScanShadowsFilter",
+        {"min_angle": 10, "max_angle": 170, "window": 1, "neighbors": 1},
+    ),
+    "ScanShadowsFilter (window 3, neighbors 5)": (
+        "ScanShadowsFilter",
+        {"min_angle": 10, "max_angle": 170, "window": 3, "neighbors": 5},
+    ),
+    "InterpolationFilter": ("InterpolationFilter", {}),
+    "LaserScanMaskFilter (10 idx)": (
+        "LaserScanMaskFilter",
+        {"masks": {"laser": [1, 5, 9, 40, 41, 42, 100, 200, 300, 400]}},
+    ),
+    "LaserArrayFilter (median 3, ranges+intensities)": (
+        "LaserArrayFilter",
+        {"range_filter_chain": MEDIAN3, "intensity_filter_chain": MEDIAN3},
+    ),
+    "LaserMedianFilter (median 5)": ("LaserMedianFilter", {"internal_filter": MEDIAN5}),
+    "ScanBlobFilter": ("ScanBlobFilter", {"max_radius": 0.25, "min_points": 6}),
 }
 
 
@@ -129,6 +153,8 @@ def filter_costs(batch_size: int = 256, rounds: int = 20) -> list[dict]:
     """µs per scan of each filter's update() on batches of simulated scans, beside the C++ timings."""
     import math
 
+    import yaml
+
     from scanbatch.chain.chain import FilterChain
     from scanbatch.chain.config import parse_chain
     from scanbatch.errors import ScanbatchError
@@ -141,7 +167,10 @@ def filter_costs(batch_size: int = 256, rounds: int = 20) -> list[dict]:
     for row, spec in FILTER_ROWS.items():
         result = {"filter": row, "cpp_us": dict(zip((720, 1081), cpp.get(row, (None, None)), strict=True))}
         for beams, batch in batches.items():
-            text = "scan_filter_chain:\n- name: f\n  " + spec.replace("BEAM_FRAME", "laser") + "\n"
+            kind, params = spec
+            text = yaml.safe_dump(
+                {"scan_filter_chain": [{"name": "f", "type": f"laser_filters/{kind}", "params": params}]}
+            )
             try:
                 ((filt, _),) = FilterChain(parse_chain(text, row)).stages
             except ScanbatchError:
@@ -161,10 +190,19 @@ def filter_costs(batch_size: int = 256, rounds: int = 20) -> list[dict]:
 
 
 def _table(results: list[dict], costs: list[dict]) -> str:
-    lines = [
-        "| format | input MB | scans/s | MB/s | scanbatch s | copy floor s | naive s | vs copy floor | naive / scanbatch | peak RSS MB |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    columns = [
+        "format",
+        "input MB",
+        "scans/s",
+        "MB/s",
+        "scanbatch s",
+        "copy floor s",
+        "naive s",
+        "vs copy floor",
+        "naive / scanbatch",
+        "peak RSS MB",
     ]
+    lines = ["| " + " | ".join(columns) + " |", "|---" + "|---:" * (len(columns) - 1) + "|"]
     for r in results:
         s = r["seconds"]
         lines.append(
