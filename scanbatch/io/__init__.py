@@ -93,7 +93,10 @@ def open_reader(path: str) -> Reader:
     if family == ROSBAG1:
         from scanbatch.io.rosbag1 import Rosbag1Reader
 
-        return Rosbag1Reader(target)
+        try:
+            return Rosbag1Reader(target)
+        except OSError as err:
+            raise ScanbatchError(f"{path}: cannot read: {err.strerror}") from None
     from scanbatch.io.rosbag2 import Rosbag2Reader
 
     return Rosbag2Reader(target)

@@ -11,8 +11,6 @@ thread, in order, so compression overlaps the filtering.
 from __future__ import annotations
 
 import contextlib
-import queue
-import threading
 import zlib
 from typing import IO
 
@@ -40,6 +38,7 @@ from scanbatch import __version__
 from scanbatch.errors import ScanbatchError
 from scanbatch.io.mcap import MAGIC, McapChunk
 from scanbatch.io.recording import MCAP, ROSBAG1, Connection, Extra, SourceInfo
+from scanbatch.io.worker import WriteWorker
 
 LIBRARY = f"scanbatch {__version__}"
 CHUNK_SIZE = 4 * 1024 * 1024
@@ -67,36 +66,6 @@ class _CountingStream:
         self.position += len(data)
 
 
-class _Worker(threading.Thread):
-    """Runs write jobs in order; the first failure is kept and re-raised in the caller's thread."""
-
-    def __init__(self) -> None:
-        super().__init__(daemon=True, name="mcap-writer")
-        self.jobs: queue.Queue = queue.Queue(maxsize=8)
-        self.error: BaseException | None = None
-
-    def run(self) -> None:
-        while (job := self.jobs.get()) is not None:
-            if self.error is None:
-                try:
-                    job()
-                except BaseException as err:  # handed to the main thread by check()
-                    self.error = err
-
-    def submit(self, job) -> None:
-        self.check()
-        self.jobs.put(job)
-
-    def check(self) -> None:
-        if self.error is not None:
-            raise self.error
-
-    def finish(self) -> None:
-        self.jobs.put(None)
-        self.join()
-        self.check()
-
-
 class McapFileWriter:
     """Writes an MCAP file: copied input chunks plus chunks of new messages, then a full summary."""
 
@@ -118,8 +87,7 @@ class McapFileWriter:
         self._attachment_indexes: list[AttachmentIndex] = []
         self._metadata_indexes: list[MetadataIndex] = []
         self._stats = Statistics(0, 0, {}, 0, 0, 0, 0, 0, 0)
-        self._worker = _Worker()
-        self._worker.start()
+        self._worker = WriteWorker("mcap-writer")
         profile = source.profile or ("ros1" if source.family == ROSBAG1 else "ros2")
         self._emit(lambda builder: Header(profile, LIBRARY).write(builder), magic=True)
 
@@ -353,9 +321,7 @@ class McapFileWriter:
         self._out.write(summary + builder.end() + MAGIC)
 
     def abort(self) -> None:
-        with contextlib.suppress(BaseException):
-            self._worker.error = self._worker.error or RuntimeError("aborted")
-            self._worker.finish()
+        self._worker.cancel()
         with contextlib.suppress(Exception):
             if self._owns_stream:
                 self._raw.close()

@@ -1,154 +1,470 @@
-"""ROS1 bag v2.0 files, read and written with rosbags.rosbag1 (uncompressed, bz2 or lz4 chunks)."""
+"""ROS1 bag v2.0 files (uncompressed, bz2 or lz4 chunks): read record by record, chunks copied whole.
+
+The reader walks the file in order instead of through its index, so it also reads bags that are not
+indexed (a ``.bag.active`` left behind) or whose index is damaged, and it yields each chunk with its
+index data so the writer can copy it byte for byte; only chunks holding scans are decompressed.
+rosbags.rosbag1 cannot do either (it needs the index and re-serialises every message); it remains
+the independent reader in the tests.
+"""
 
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterator
+import struct
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import BinaryIO
 
-import lz4.frame
-from rosbags.rosbag1 import Reader as Bag1Reader
-from rosbags.rosbag1 import ReaderError
-from rosbags.rosbag1 import Writer as Bag1Writer
-from rosbags.rosbag1.reader import decompressors
-from rosbags.typesys.msg import denormalize_msgtype
+import numpy as np
 
 from scanbatch.errors import DamagedInputError, ScanbatchError
+from scanbatch.io.bag1_format import (
+    BAG_HEADER_SIZE,
+    COMPRESSORS,
+    INDEX_ENTRY,
+    MAGIC,
+    OP_BAG_HEADER,
+    OP_CHUNK,
+    OP_CHUNK_INFO,
+    OP_CONNECTION,
+    OP_INDEX,
+    OP_MESSAGE,
+    build_header,
+    build_record,
+    decompress,
+    op_of,
+    parse_header,
+    read_exactly,
+    read_head,
+    read_u32,
+    record_at,
+    records_in,
+    ros_lz4_compress,
+    time_bytes,
+    time_ns,
+    u32,
+    u64,
+)
 from scanbatch.io.recording import ROSBAG1, Connection, Extra, RawMessage, Record, SourceInfo
+from scanbatch.io.worker import WriteWorker
 
-MAGIC = b"#ROSBAG V"
+CHUNK_THRESHOLD = 768 * 1024  # rosbag record's default chunk size
 
 
-def _ros1_name(msgtype: str) -> str:
-    return denormalize_msgtype(msgtype) if "/msg/" in msgtype else msgtype
+@dataclass(frozen=True)
+class ConnectionRecord:
+    """A connection as stored: its record header (conn, topic) and its connection header bytes."""
+
+    conn: int
+    topic: str
+    header: bytes  # type, md5sum, message_definition, callerid, latching, ... as the recorder wrote them
+
+
+def _connection(record: ConnectionRecord) -> Connection:
+    fields = parse_header(record.header)
+    text = {name: value.decode("utf-8", "replace") for name, value in fields.items()}
+    metadata = {name: text[name] for name in ("callerid", "latching") if name in text}
+    return Connection(
+        id=record.conn,
+        topic=record.topic,
+        msgtype=text.get("type", ""),
+        encoding="ros1",
+        msgdef=text.get("message_definition", ""),
+        schema_encoding="ros1msg",
+        digest=text.get("md5sum", ""),
+        metadata=metadata,
+        native=record,
+    )
+
+
+@dataclass
+class Bag1Chunk:
+    """One chunk as stored (header fields and compressed data) with its per-connection index."""
+
+    fields: dict[str, bytes]
+    data: bytes
+    indexes: dict[int, np.ndarray]  # conn -> INDEX_ENTRY array (time, offset into the content)
+    connections: dict[int, Connection]
+    path: str
+    family: str = ROSBAG1
+    _content: bytes | None = field(default=None, repr=False)
+
+    @property
+    def compression(self) -> str:
+        return self.fields.get("compression", b"none").decode()
+
+    @property
+    def channel_ids(self) -> frozenset[int]:
+        return frozenset(conn for conn, entries in self.indexes.items() if len(entries))
+
+    @property
+    def message_count(self) -> int:
+        return sum(len(entries) for entries in self.indexes.values())
+
+    def content(self) -> bytes:
+        if self._content is None:
+            size = read_u32(self.fields.get("size", u32(0)))
+            try:
+                self._content = decompress(self.compression, self.data, size)
+            except (OSError, ValueError, RuntimeError) as err:
+                raise DamagedInputError(f"{self.path}: a {self.compression} chunk does not decompress: {err}") from None
+        return self._content
+
+    def messages(self) -> list[RawMessage]:
+        return self.messages_of(self.channel_ids)
+
+    def messages_of(self, connection_ids: Iterable[int]) -> list[RawMessage]:
+        """The messages of some connections, in file order, found through the index."""
+        wanted = [self.indexes[c]["offset"] for c in connection_ids if c in self.indexes]
+        if not wanted:
+            return []
+        content = self.content()
+        out = []
+        for offset in np.sort(np.concatenate(wanted)).tolist():
+            try:
+                fields, start, size = record_at(content, offset)
+                t = time_ns(fields["time"])
+                out.append(RawMessage(self.connections[read_u32(fields["conn"])], t, t, content[start : start + size]))
+            except (ValueError, KeyError, IndexError, struct.error) as err:
+                raise DamagedInputError(f"{self.path}: chunk index points at no message ({err})") from None
+        return out
+
+    def record_bytes(self) -> bytes:
+        """The chunk record as stored, except lz4 frames ROS1 cannot read, which are recompressed as roslz4's.
+
+        roslz4 reads only frames with independent blocks, a content checksum and no content size (FLG 0x64);
+        rosbags writes lz4's defaults. The content (every message byte) is unchanged either way.
+        """
+        if self.compression == "lz4" and self.data[4:5] != b"\x64":
+            return build_record(self.fields, ros_lz4_compress(self.content()))
+        return build_record(self.fields, self.data)
+
+
+def _index_content(content: bytes) -> tuple[dict[int, np.ndarray], list[ConnectionRecord]]:
+    """Index entries and connection records of a chunk whose bag has no index data for it."""
+    entries: dict[int, list[tuple[int, int, int]]] = {}
+    found = []
+    for fields, start, size, offset in records_in(content):
+        op = op_of(fields)
+        if op == OP_MESSAGE:
+            sec, nsec = divmod(time_ns(fields["time"]), 1_000_000_000)
+            entries.setdefault(read_u32(fields["conn"]), []).append((sec, nsec, offset))
+        elif op == OP_CONNECTION:
+            found.append(
+                ConnectionRecord(read_u32(fields["conn"]), fields["topic"].decode(), content[start : start + size])
+            )
+    return {conn: np.array(items, dtype=INDEX_ENTRY) for conn, items in entries.items()}, found
 
 
 class Rosbag1Reader:
-    """Reads a ROS1 bag: every connection first, then the messages in time order."""
+    """Reads a ROS1 bag in file order: connections first (from the index when there is one), then chunks."""
 
     def __init__(self, path: Path) -> None:
-        self._bag = Bag1Reader(path)
+        self.path = str(path)
+        self._file: BinaryIO = path.open("rb")
+        self.damage: list[str] = []
+        self.connections: dict[int, Connection] = {}
+        self._announced: list[Connection] = []
         try:
-            self._bag.open()
-        except (ReaderError, AssertionError, KeyError, ValueError, OSError) as err:
-            raise DamagedInputError(f"{path}: unreadable ROS1 bag: {err or type(err).__name__}") from None
-        names = {func: name for name, func in decompressors.items()}
-        chunk = next(iter(self._bag.chunks.values()), None)
-        compression = names.get(chunk.decompressor, "") if chunk else ""
-        self.info = SourceInfo(
-            family=ROSBAG1,
-            path=str(path),
-            compression="" if compression == "none" else compression,
-            message_count=self._bag.message_count,
-        )
+            self._open()
+        except BaseException:
+            self._file.close()
+            raise
+
+    def _open(self) -> None:
+        if self._file.read(len(MAGIC)) != MAGIC:
+            raise DamagedInputError(f"{self.path}: not a ROS1 bag v2.0")
+        try:
+            fields, size = read_head(self._file, self.path)
+        except EOFError:
+            raise DamagedInputError(f"{self.path}: the bag header is cut off") from None
+        if op_of(fields) != OP_BAG_HEADER:
+            raise DamagedInputError(f"{self.path}: the bag header record is missing")
+        self._data_start = self._file.tell() + size
+        self._index_pos = int.from_bytes(fields.get("index_pos", b""), "little")
+        self.info = SourceInfo(family=ROSBAG1, path=self.path)
+        if self._index_pos:
+            self._read_index(read_u32(fields["conn_count"]), read_u32(fields["chunk_count"]))
+        else:
+            self.damage.append("the bag is not indexed (a recording that was not closed); read chunk by chunk")
+        self.info.compression = self._first_compression()
+
+    def _read_index(self, conn_count: int, chunk_count: int) -> None:
+        """Connections and message count from the index section at the end."""
+        self._file.seek(self._index_pos)
+        records = []
+        try:
+            for _ in range(conn_count + chunk_count):
+                fields, size = read_head(self._file, self.path)
+                records.append((fields, read_exactly(self._file, size)))
+        except (EOFError, DamagedInputError):
+            self.damage.append("the index section is cut off or damaged; read chunk by chunk")
+            self._index_pos = 0
+            return
+        count = 0
+        for fields, data in records:
+            if op_of(fields) == OP_CONNECTION:
+                self._announce(ConnectionRecord(read_u32(fields["conn"]), fields["topic"].decode(), data))
+            elif op_of(fields) == OP_CHUNK_INFO:
+                count += int(np.frombuffer(data, "<u4").reshape(-1, 2)[:, 1].sum())
+        self.info.message_count = count
+        self.info.channel_ids = frozenset(self.connections)
+
+    def _first_compression(self) -> str:
+        self._file.seek(self._data_start)
+        try:
+            fields, _ = read_head(self._file, self.path)
+        except (EOFError, DamagedInputError):
+            return ""
+        compression = fields.get("compression", b"none").decode() if op_of(fields) == OP_CHUNK else "none"
+        return "" if compression == "none" else compression
+
+    def _announce(self, record: ConnectionRecord) -> None:
+        if record.conn not in self.connections:
+            connection = _connection(record)
+            self.connections[record.conn] = connection
+            self._announced.append(connection)
+
+    def _flush(self) -> Iterator[Connection]:
+        announced, self._announced = self._announced, []
+        yield from announced
 
     def records(self) -> Iterator[Record]:
-        connections = {c.id: _connection(c) for c in self._bag.connections}
-        yield from connections.values()
+        yield from self._flush()
+        self._file.seek(self._data_start)
+        record = self._next_record()
+        while record is not None:
+            fields, data = record
+            record = self._next_record()
+            op = op_of(fields)
+            if op == OP_CHUNK:
+                indexes: dict[int, np.ndarray] = {}
+                while record is not None and op_of(record[0]) == OP_INDEX:
+                    indexes[read_u32(record[0]["conn"])] = np.frombuffer(record[1], INDEX_ENTRY)
+                    record = self._next_record()
+                yield from self._chunk(fields, data, indexes)
+            elif op == OP_CONNECTION:
+                self._announce(ConnectionRecord(read_u32(fields["conn"]), fields["topic"].decode(), data))
+                yield from self._flush()
+            elif op == OP_MESSAGE and (connection := self.connections.get(read_u32(fields["conn"]))) is not None:
+                t = time_ns(fields["time"])
+                yield RawMessage(connection, t, t, data)
+
+    def _next_record(self) -> tuple[dict[str, bytes], bytes] | None:
+        """The next record of the data section, or None at its end (a cut-off tail is noted as damage)."""
+        stream = self._file
+        start = stream.tell()
+        if self._index_pos and start >= self._index_pos:
+            return None
         try:
-            for conn, timestamp, data in self._bag.messages():
-                yield RawMessage(connections[conn.id], timestamp, timestamp, data)
-        except (ReaderError, AssertionError, KeyError, ValueError, OSError) as err:
-            raise DamagedInputError(f"{self.info.path}: damaged ROS1 bag: {err or type(err).__name__}") from None
+            fields, size = read_head(stream, self.path)
+            if op_of(fields) == OP_INDEX:
+                size = self._index_size(fields, size, start)
+            return fields, read_exactly(stream, size)
+        except EOFError:
+            end = Path(self.path).stat().st_size
+            if start < end:
+                self.damage.append(f"the bag is cut off: the last {end - start} bytes are not a whole record")
+            return None
+
+    def _index_size(self, fields: dict[str, bytes], size: int, start: int) -> int:
+        """Index data length by its entry count; a record whose length field disagrees is read by its count."""
+        if read_u32(fields.get("ver", u32(1))) != 1:
+            raise DamagedInputError(f"{self.path}: index data version {read_u32(fields['ver'])} is not supported")
+        expected = read_u32(fields["count"]) * INDEX_ENTRY.itemsize
+        if size != expected:
+            # A known defect (scan_tools' demo.bag of 2010, for one): the data length disagrees with the entry
+            # count. The count is right, so read that many entries and go on after them.
+            self.damage.append(
+                f"index data record at byte {start} states {size} bytes for {expected // INDEX_ENTRY.itemsize} "
+                f"entries ({expected} bytes); read by its count"
+            )
+        return expected
+
+    def _chunk(self, fields: dict[str, bytes], data: bytes, indexes: dict[int, np.ndarray]) -> Iterator[Record]:
+        chunk = Bag1Chunk(fields, data, indexes, self.connections, self.path)
+        if not indexes or not chunk.channel_ids <= self.connections.keys():
+            try:
+                found, records = _index_content(chunk.content())
+            except (ValueError, KeyError) as err:
+                self.damage.append(f"a chunk's records are damaged ({err}); its messages are lost")
+                return
+            for record in records:
+                self._announce(record)
+            chunk.indexes = indexes or found
+            yield from self._flush()
+        yield chunk
 
     def close(self) -> None:
-        self._bag.close()
-
-
-def _connection(conn) -> Connection:
-    metadata: dict[str, str] = {}
-    if conn.ext.callerid is not None:
-        metadata["callerid"] = conn.ext.callerid
-    if conn.ext.latching is not None:
-        metadata["latching"] = str(conn.ext.latching)
-    return Connection(
-        id=conn.id,
-        topic=conn.topic,
-        msgtype=_ros1_name(conn.msgtype),
-        encoding="ros1",
-        msgdef=conn.msgdef.data,
-        schema_encoding="ros1msg",
-        digest=conn.digest,
-        metadata=metadata,
-        native=conn,
-    )
-
-
-def ros_lz4_compress(data: bytes) -> bytes:
-    """lz4 frames as ``rosbag record --lz4`` (roslz4) writes them: 1 MB independent blocks, a content
-    checksum and no content size. ROS1's own readers refuse lz4's default frames (linked 64 KB blocks
-    with a content size), which is what rosbags writes."""
-    return lz4.frame.compress(
-        data,
-        block_size=lz4.frame.BLOCKSIZE_MAX1MB,
-        block_linked=False,
-        content_checksum=True,
-        store_size=False,
-    )
+        self._file.close()
 
 
 class Rosbag1Writer:
-    """Writes a ROS1 bag with the input's chunk compression."""
+    """Writes a ROS1 bag: copied input chunks, chunks of new messages (compressed like the input), index."""
 
     def __init__(self, path: Path, source: SourceInfo) -> None:
-        self._bag = Bag1Writer(path)
-        if source.family == ROSBAG1 and source.compression in ("bz2", "lz4"):
-            self._bag.set_compression(Bag1Writer.CompressionFormat[source.compression.upper()])
-            if source.compression == "lz4":
-                self._bag.compressor = ros_lz4_compress
-        self._bag.open()
+        self._file = path.open("wb")
+        self._compression = (source.compression or "none") if source.family == ROSBAG1 else "lz4"
+        self._compress = COMPRESSORS[self._compression]
+        self._mirror = source.family == ROSBAG1
+        self._connections: dict[int, ConnectionRecord] = {}
+        taken = source.channel_ids
+        self._next_id = (max(taken) + 1 if taken else 1 << 30) if self._mirror else 0
+        self._chunk_infos: list[tuple[int, int, int, dict[int, int]]] = []
+        self._in_chunks: set[int] = set()  # connections whose record went into some chunk already
+        self._new_chunk()
+        self._worker = WriteWorker("bag-writer")
+        self._file.write(MAGIC + self._bag_header(0, 0, 0))
 
-    def add_connection(self, like: Connection, topic: str):
+    @staticmethod
+    def _bag_header(index_pos: int, conn_count: int, chunk_count: int) -> bytes:
+        header = build_header(
+            {
+                "op": bytes([OP_BAG_HEADER]),
+                "index_pos": u64(index_pos),
+                "conn_count": u32(conn_count),
+                "chunk_count": u32(chunk_count),
+            }
+        )
+        padding = BAG_HEADER_SIZE - 8 - len(header)
+        return u32(len(header)) + header + u32(padding) + b" " * padding
+
+    def add_connection(self, like: Connection, topic: str) -> int:
         if like.encoding != "ros1":
             raise ScanbatchError(
                 f"{like.topic} holds {like.encoding} messages; a ROS1 bag holds ros1 messages only "
                 "(converting between ROS 2 and ROS1 serialisation is not supported)"
             )
-        latching = like.metadata.get("latching")
-        return self._bag.add_connection(
-            topic,
-            _ros2_name(like.msgtype),
-            msgdef=like.msgdef,
-            md5sum=like.digest or _md5_from_definition(like),
-            callerid=like.metadata.get("callerid"),
-            latching=int(latching) if latching not in (None, "") else None,
-        )
+        native = like.native if isinstance(like.native, ConnectionRecord) else None
+        if self._mirror and native is not None and topic == native.topic and native.conn not in self._connections:
+            self._connections[native.conn] = native
+            return native.conn
+        while self._next_id in self._connections:
+            self._next_id += 1
+        conn = self._next_id
+        self._next_id += 1
+        if native is not None:
+            fields = parse_header(native.header)
+            fields["topic"] = topic.encode()
+        else:
+            fields = {
+                "topic": topic.encode(),
+                "type": _ros1_name(like.msgtype).encode(),
+                "md5sum": (like.digest or _md5_of(like)).encode(),
+                "message_definition": like.msgdef.encode(),
+            }
+            for name in ("callerid", "latching"):
+                if name in like.metadata:
+                    fields[name] = like.metadata[name].encode()
+        self._connections[conn] = ConnectionRecord(conn, topic, build_header(fields))
+        return conn
 
-    def write(self, handle, log_time: int, publish_time: int, data: bytes, sequence: int = 0) -> None:
-        self._bag.write(handle, log_time, data)
+    def _new_chunk(self) -> None:
+        self._buffer = bytearray()
+        self._entries: dict[int, list[tuple[int, int]]] = {}
+        self._start, self._end = None, 0
+
+    def write(self, handle: int, log_time: int, publish_time: int, data: bytes, sequence: int = 0) -> None:
+        if handle not in self._in_chunks:
+            self._in_chunks.add(handle)
+            self._buffer += self._connection_record(self._connections[handle])
+        self._entries.setdefault(handle, []).append((log_time, len(self._buffer)))
+        self._buffer += build_record(
+            {"op": bytes([OP_MESSAGE]), "conn": u32(handle), "time": time_bytes(log_time)}, data
+        )
+        self._start = log_time if self._start is None else min(self._start, log_time)
+        self._end = max(self._end, log_time)
+        if len(self._buffer) >= CHUNK_THRESHOLD:
+            self._finish_chunk()
+
+    @staticmethod
+    def _connection_record(record: ConnectionRecord) -> bytes:
+        fields = {"op": bytes([OP_CONNECTION]), "conn": u32(record.conn), "topic": record.topic.encode()}
+        return build_record(fields, record.header)
+
+    def _finish_chunk(self) -> None:
+        if not self._entries:
+            return
+        content, entries, start, end = bytes(self._buffer), self._entries, self._start, self._end
+        self._new_chunk()
+        indexes = {}
+        for conn, items in entries.items():
+            times, offsets = np.array(items, dtype=np.int64).T
+            indexes[conn] = np.rec.fromarrays([times // 10**9, times % 10**9, offsets], dtype=INDEX_ENTRY)
+
+        def job() -> None:
+            data = self._compress(content) if self._compress else content
+            fields = {"op": bytes([OP_CHUNK]), "compression": self._compression.encode(), "size": u32(len(content))}
+            self._write_chunk(build_record(fields, data), indexes, start, end)
+
+        self._worker.submit(job)
+
+    def copy_chunk(self, chunk) -> bool:
+        if not (self._mirror and isinstance(chunk, Bag1Chunk) and chunk.channel_ids <= self._connections.keys()):
+            return False
+        self._in_chunks.update(chunk.channel_ids)
+        times = np.concatenate([e["sec"].astype(np.int64) * 10**9 + e["nsec"] for e in chunk.indexes.values()])
+        start, end = (int(times.min()), int(times.max())) if len(times) else (0, 0)
+        self._worker.submit(lambda: self._write_chunk(chunk.record_bytes(), chunk.indexes, start, end))
+        return True
+
+    def _write_chunk(self, record: bytes, indexes: dict[int, np.ndarray], start: int, end: int) -> None:
+        """Worker thread: a chunk record and its index data records."""
+        position = self._file.tell()
+        parts = [record]
+        for conn, entries in indexes.items():
+            fields = {"op": bytes([OP_INDEX]), "ver": u32(1), "conn": u32(conn), "count": u32(len(entries))}
+            parts.append(build_record(fields, np.ascontiguousarray(entries, dtype=INDEX_ENTRY).tobytes()))
+        self._file.write(b"".join(parts))
+        self._chunk_infos.append((position, start, end, {conn: len(e) for conn, e in indexes.items()}))
 
     def copy_extra(self, extra: Extra) -> None:
         """ROS1 bags have no attachments or metadata records."""
 
-    def copy_chunk(self, chunk) -> bool:
-        return False
-
     def close(self) -> None:
-        self._bag.close()
+        self._finish_chunk()
+        self._worker.finish()
+        index_pos = self._file.tell()
+        parts = [self._connection_record(record) for record in self._connections.values()]
+        for position, start, end, counts in self._chunk_infos:
+            fields = {
+                "op": bytes([OP_CHUNK_INFO]),
+                "ver": u32(1),
+                "chunk_pos": u64(position),
+                "start_time": time_bytes(start),
+                "end_time": time_bytes(end),
+                "count": u32(len(counts)),
+            }
+            parts.append(build_record(fields, b"".join(u32(c) + u32(n) for c, n in counts.items())))
+        self._file.write(b"".join(parts))
+        self._file.seek(len(MAGIC))
+        self._file.write(self._bag_header(index_pos, len(self._connections), len(self._chunk_infos)))
+        self._file.close()
 
     def abort(self) -> None:
+        self._worker.cancel()
         with contextlib.suppress(Exception):
-            self._bag.abort()
+            self._file.close()
 
 
-def _ros2_name(msgtype: str) -> str:
-    """rosbags' writer wants the ROS 2 spelling (it writes the ROS1 one to the bag)."""
-    if "/msg/" in msgtype:
-        return msgtype
+def _ros1_name(msgtype: str) -> str:
     package, _, name = msgtype.rpartition("/")
-    return f"{package}/msg/{name}"
+    return f"{package.removesuffix('/msg')}/{name}"
 
 
-def _md5_from_definition(like: Connection) -> str:
+def _md5_of(like: Connection) -> str:
     """An MCAP ros1 channel carries no md5sum unless its metadata has one: compute it from the schema."""
     if md5 := like.metadata.get("md5sum"):
         return md5
     from rosbags.typesys import get_types_from_msg
     from rosbags.typesys.store import Typestore
 
+    package, _, name = _ros1_name(like.msgtype).rpartition("/")
+    typename = f"{package}/msg/{name}"
     store = Typestore()
     try:
-        store.register(get_types_from_msg(like.msgdef, _ros2_name(like.msgtype)))
-        return store.generate_msgdef(_ros2_name(like.msgtype))[1]
+        store.register(get_types_from_msg(like.msgdef, typename))
+        return store.generate_msgdef(typename)[1]
     except Exception as err:
         raise ScanbatchError(f"{like.topic}: cannot compute the ROS1 md5sum of {like.msgtype}: {err}") from None

@@ -1,0 +1,143 @@
+"""The ROS1 bag v2.0 record layout: headers of name=value fields, then data; times as sec/nsec pairs."""
+
+from __future__ import annotations
+
+import bz2
+import struct
+from collections.abc import Iterator
+from typing import BinaryIO
+
+import lz4.frame
+import numpy as np
+
+from scanbatch.errors import DamagedInputError
+
+MAGIC = b"#ROSBAG V2.0\n"
+OP_MESSAGE, OP_BAG_HEADER, OP_INDEX, OP_CHUNK, OP_CHUNK_INFO, OP_CONNECTION = 0x02, 0x03, 0x04, 0x05, 0x06, 0x07
+BAG_HEADER_SIZE = 4096  # the bag header record is padded to this size, so it can be rewritten in place
+INDEX_ENTRY = np.dtype([("sec", "<u4"), ("nsec", "<u4"), ("offset", "<u4")])
+_U32 = struct.Struct("<I")
+_TIME = struct.Struct("<II")
+MAX_RECORD = 1 << 31
+
+
+def parse_header(data: bytes | memoryview) -> dict[str, bytes]:
+    """The fields of a record header."""
+    fields = {}
+    pos, end = 0, len(data)
+    while pos < end:
+        (size,) = _U32.unpack_from(data, pos)
+        field = bytes(data[pos + 4 : pos + 4 + size])
+        name, sep, value = field.partition(b"=")
+        if not sep or pos + 4 + size > end:
+            raise ValueError("malformed record header")
+        fields[name.decode("latin-1")] = value
+        pos += 4 + size
+    return fields
+
+
+def build_header(fields: dict[str, bytes]) -> bytes:
+    parts = []
+    for name, value in fields.items():
+        field = name.encode() + b"=" + value
+        parts.append(_U32.pack(len(field)) + field)
+    return b"".join(parts)
+
+
+def build_record(fields: dict[str, bytes], data: bytes) -> bytes:
+    header = build_header(fields)
+    return _U32.pack(len(header)) + header + _U32.pack(len(data)) + data
+
+
+def u32(value: int) -> bytes:
+    return _U32.pack(value)
+
+
+def u64(value: int) -> bytes:
+    return struct.pack("<Q", value)
+
+
+def time_bytes(ns: int) -> bytes:
+    return _TIME.pack(*divmod(ns, 1_000_000_000))
+
+
+def time_ns(raw: bytes) -> int:
+    sec, nsec = _TIME.unpack(raw)
+    return sec * 1_000_000_000 + nsec
+
+
+def read_u32(raw: bytes) -> int:
+    return _U32.unpack(raw)[0]
+
+
+def read_head(stream: BinaryIO, path: str) -> tuple[dict[str, bytes], int]:
+    """The header fields and data size of the record at the stream's position (left at its data)."""
+    start = stream.tell()
+    head = stream.read(4)
+    if len(head) < 4:
+        raise EOFError
+    (header_size,) = _U32.unpack(head)
+    if header_size > MAX_RECORD:
+        raise DamagedInputError(f"{path}: record at byte {start} has an impossible header length")
+    header = stream.read(header_size)
+    size_bytes = stream.read(4)
+    if len(header) < header_size or len(size_bytes) < 4:
+        raise EOFError
+    try:
+        fields = parse_header(header)
+    except (ValueError, struct.error):
+        raise DamagedInputError(f"{path}: record at byte {start} has a malformed header") from None
+    return fields, _U32.unpack(size_bytes)[0]
+
+
+def read_exactly(stream: BinaryIO, size: int) -> bytes:
+    data = stream.read(size)
+    if len(data) < size:
+        raise EOFError
+    return data
+
+
+def op_of(fields: dict[str, bytes]) -> int:
+    return fields.get("op", b"\0")[0]
+
+
+def record_at(content: bytes, offset: int) -> tuple[dict[str, bytes], int, int]:
+    """(fields, data start, data size) of the record at ``offset`` of decompressed chunk content."""
+    (header_size,) = _U32.unpack_from(content, offset)
+    fields = parse_header(memoryview(content)[offset + 4 : offset + 4 + header_size])
+    (size,) = _U32.unpack_from(content, offset + 4 + header_size)
+    data_start = offset + 8 + header_size
+    if data_start + size > len(content):
+        raise ValueError("record runs past the end of its chunk")
+    return fields, data_start, size
+
+
+def records_in(content: bytes) -> Iterator[tuple[dict[str, bytes], int, int, int]]:
+    """(fields, data start, data size, record offset) of each record in decompressed chunk content."""
+    pos = 0
+    while pos < len(content):
+        fields, data_start, size = record_at(content, pos)
+        yield fields, data_start, size, pos
+        pos = data_start + size
+
+
+def decompress(compression: str, data: bytes, size: int) -> bytes:
+    if compression == "none":
+        return data
+    if compression == "bz2":
+        return bz2.decompress(data)
+    if compression == "lz4":
+        return lz4.frame.decompress(data)
+    raise DamagedInputError(f"unknown ROS1 bag chunk compression {compression!r}")
+
+
+def ros_lz4_compress(data: bytes) -> bytes:
+    """lz4 frames as ``rosbag record --lz4`` (roslz4) writes them: 1 MB independent blocks, a content
+    checksum and no content size. ROS1's own readers refuse lz4's default frames (linked 64 KB blocks
+    with a content size), which is what rosbags writes."""
+    return lz4.frame.compress(
+        data, block_size=lz4.frame.BLOCKSIZE_MAX1MB, block_linked=False, content_checksum=True, store_size=False
+    )
+
+
+COMPRESSORS = {"none": None, "bz2": lambda data: bz2.compress(data, 9), "lz4": ros_lz4_compress}

@@ -1,0 +1,45 @@
+"""One background thread that runs write jobs in order, so compression and I/O overlap the filtering."""
+
+from __future__ import annotations
+
+import queue
+import threading
+from collections.abc import Callable
+
+
+class WriteWorker(threading.Thread):
+    """Runs submitted jobs in order; the first failure is kept and re-raised in the submitting thread."""
+
+    def __init__(self, name: str, depth: int = 8) -> None:
+        super().__init__(daemon=True, name=name)
+        self._jobs: queue.Queue[Callable[[], None] | None] = queue.Queue(maxsize=depth)
+        self.error: BaseException | None = None
+        self.start()
+
+    def run(self) -> None:
+        while (job := self._jobs.get()) is not None:
+            if self.error is None:
+                try:
+                    job()
+                except BaseException as err:  # handed to the caller by check()
+                    self.error = err
+
+    def submit(self, job: Callable[[], None]) -> None:
+        self.check()
+        self._jobs.put(job)
+
+    def check(self) -> None:
+        if self.error is not None:
+            raise self.error
+
+    def finish(self) -> None:
+        """Run what is queued, stop, and raise the first failure if any."""
+        self._jobs.put(None)
+        self.join()
+        self.check()
+
+    def cancel(self) -> None:
+        """Drop what is queued and stop."""
+        self.error = self.error or RuntimeError("cancelled")
+        self._jobs.put(None)
+        self.join()
