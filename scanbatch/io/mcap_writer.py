@@ -11,12 +11,12 @@ thread, in order, so compression overlaps the filtering.
 from __future__ import annotations
 
 import contextlib
+import struct
 import zlib
 from typing import IO
 
 import lz4.frame
 import zstandard
-from mcap._chunk_builder import ChunkBuilder
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import (
@@ -27,7 +27,7 @@ from mcap.records import (
     DataEnd,
     Footer,
     Header,
-    Message,
+    MessageIndex,
     MetadataIndex,
     Schema,
     Statistics,
@@ -66,6 +66,29 @@ class _CountingStream:
         self.position += len(data)
 
 
+class _NewChunk:
+    """The content of a chunk being filled with new messages, and its message index.
+
+    Message records are packed here directly (the field layout of mcap.records.Message): building a
+    Message object per filtered scan costs more than everything else the writer does for it.
+    """
+
+    _HEADER = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log time, publish time
+
+    def __init__(self) -> None:
+        self.content = bytearray()
+        self.index: dict[int, list[tuple[int, int]]] = {}
+        self.start, self.end = 0, 0
+
+    def add(self, channel: int, log_time: int, publish_time: int, data: bytes, sequence: int) -> None:
+        if not self.index:
+            self.start = self.end = log_time
+        self.start, self.end = min(self.start, log_time), max(self.end, log_time)
+        self.index.setdefault(channel, []).append((log_time, len(self.content)))
+        self.content += self._HEADER.pack(Opcode.MESSAGE, 22 + len(data), channel, sequence, log_time, publish_time)
+        self.content += data
+
+
 class McapFileWriter:
     """Writes an MCAP file: copied input chunks plus chunks of new messages, then a full summary."""
 
@@ -82,7 +105,7 @@ class McapFileWriter:
         self._next_new_id = _MAX_ID if self._mirror else 1
         self._new_channel_ids: set[int] = set()
         self._input_ids = source.channel_ids
-        self._chunk = ChunkBuilder()
+        self._chunk = _NewChunk()
         self._chunk_indexes: list[ChunkIndex] = []
         self._attachment_indexes: list[AttachmentIndex] = []
         self._metadata_indexes: list[MetadataIndex] = []
@@ -157,11 +180,9 @@ class McapFileWriter:
     # -- messages and chunks ------------------------------------------------------------------------
 
     def write(self, handle: int, log_time: int, publish_time: int, data: bytes, sequence: int = 0) -> None:
-        self._chunk.add_message(
-            Message(channel_id=handle, log_time=log_time, data=data, publish_time=publish_time, sequence=sequence)
-        )
+        self._chunk.add(handle, log_time, publish_time, data, sequence)
         self._count(handle, 1, log_time, log_time)
-        if self._chunk.count >= CHUNK_SIZE:
+        if len(self._chunk.content) >= CHUNK_SIZE:
             self._finish_chunk()
 
     def copy_chunk(self, chunk: McapChunk) -> bool:
@@ -184,12 +205,11 @@ class McapFileWriter:
 
     def _finish_chunk(self) -> None:
         builder = self._chunk
-        if builder.num_messages == 0:
+        if not builder.index:
             return
-        content = builder.end()
-        start, end = builder.message_start_time, builder.message_end_time
-        indexes = list(builder.message_indices.values())
-        self._chunk = ChunkBuilder()
+        content, start, end = bytes(builder.content), builder.start, builder.end
+        indexes = [MessageIndex(channel_id=channel, records=records) for channel, records in builder.index.items()]
+        self._chunk = _NewChunk()
 
         def job() -> None:
             data = self._compress(content) if self._compress else content
