@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import json
+import os
 import signal
 import sys
 from collections.abc import Callable, Iterator
@@ -16,8 +17,9 @@ import click
 from scanbatch import __version__
 from scanbatch.chain.config import FLAVOURS, ChainConfig, load_chain
 from scanbatch.errors import EXIT_DAMAGED, EXIT_INTERRUPTED, ScanbatchError
-from scanbatch.io import FAMILIES, open_reader, open_writer, output_family
+from scanbatch.io import FAMILIES, Reader, Writer, open_reader, open_writer, output_family
 from scanbatch.io.atomic import atomic_output, check_output
+from scanbatch.pipeline import FilterOptions, RunSummary, run_filter
 
 STDIO = "-"
 
@@ -45,6 +47,10 @@ def handles_errors(command: Callable) -> Callable:
         except OSError as err:
             where = f"{err.filename}: " if err.filename else ""
             _fail(f"{where}{err.strerror or err}", EXIT_DAMAGED)
+        except Exception as err:
+            if os.environ.get("SCANBATCH_DEBUG"):
+                raise
+            _fail(f"internal error ({type(err).__name__}: {err}); SCANBATCH_DEBUG=1 shows where", EXIT_DAMAGED)
 
     return wrapper
 
@@ -132,6 +138,7 @@ def _parse_renames(values: tuple[str, ...]) -> dict[str, str]:
 @click.option("--disable", "disabled", multiple=True, metavar="NAME", help="Skip the filter of this name. Repeatable.")
 @click.option("--batch-size", type=click.IntRange(1), default=256, show_default=True, help="Scans per batch.")
 @click.option("--force", is_flag=True, help="Replace OUTPUT if it exists.")
+@click.option("--strict", is_flag=True, help="Any damage in INPUT is an error (default: recover what can be read).")
 @click.option(
     "--json", "as_json", is_flag=True, help="Print the summary as JSON (on stdout, or stderr when OUTPUT is -)."
 )
@@ -150,6 +157,7 @@ def filter_command(
     disabled: tuple[str, ...],
     batch_size: int,
     force: bool,
+    strict: bool,
     as_json: bool,
     quiet: bool,
 ) -> None:
@@ -160,7 +168,6 @@ def filter_command(
     be - for an MCAP stream on stdin/stdout.
     """
     from scanbatch.chain.chain import FilterChain, check_disabled
-    from scanbatch.pipeline import FilterOptions, run_filter
     from scanbatch.report import summary_dict, summary_text
 
     options = FilterOptions(
@@ -181,29 +188,51 @@ def filter_command(
     if output_path != STDIO:
         check_output(Path(output_path), Path(input_path), force)
     with _sigterm_as_exception():
-        reader = open_reader(input_path)
+        reader = open_reader(input_path, strict)
         try:
-            summary = _filter_to(reader, output_path, family, storage, options, quiet, run_filter)
+            with _progress(reader.info.message_count, quiet) as progress:
+                summary = _filter_into(reader, output_path, family, storage, options, progress)
         finally:
             reader.close()
     if as_json:
         click.echo(json.dumps(summary_dict(summary), indent=2), err=output_path == STDIO)
     elif not quiet:
         click.echo(summary_text(summary), err=True)
+    for note in summary.damage:
+        click.echo(f"scanbatch: warning: {summary.input}: {note}", err=True)
+    if summary.data_lost:
+        click.echo(
+            "scanbatch: error: part of the input could not be read; OUTPUT holds everything that could "
+            "(--strict refuses damaged input instead)",
+            err=True,
+        )
+        sys.exit(EXIT_DAMAGED)
 
 
-def _filter_to(reader, output_path, family, storage, options, quiet, run_filter):
-    """Run the filter into OUTPUT through a temporary file (or straight into stdout)."""
-    with _progress(reader.info.message_count, quiet) as progress:
-        if output_path == STDIO:
-            writer = open_writer(None, family, reader.info, storage)
-            return _run(reader, writer, options, output_path, family, progress, run_filter)
-        with atomic_output(Path(output_path)) as temporary:
-            writer = open_writer(temporary, family, reader.info, storage)
-            return _run(reader, writer, options, output_path, family, progress, run_filter)
+def _filter_into(
+    reader: Reader,
+    output_path: str,
+    family: str,
+    storage: str | None,
+    options: FilterOptions,
+    progress: Callable[[int], None] | None,
+) -> RunSummary:
+    """Run the filter into OUTPUT through a temporary file beside it (or straight into stdout)."""
+    if output_path == STDIO:
+        return _write(reader, open_writer(None, family, reader.info, storage), options, output_path, family, progress)
+    with atomic_output(Path(output_path)) as temporary:
+        writer = open_writer(temporary, family, reader.info, storage)
+        return _write(reader, writer, options, output_path, family, progress)
 
 
-def _run(reader, writer, options, output_path, family, progress, run_filter):
+def _write(
+    reader: Reader,
+    writer: Writer,
+    options: FilterOptions,
+    output_path: str,
+    family: str,
+    progress: Callable[[int], None] | None,
+) -> RunSummary:
     try:
         summary = run_filter(reader, writer, options, output_path, family, progress)
     except BaseException:

@@ -10,10 +10,10 @@ from typing import Any
 from scanbatch.chain.chain import FilterChain, FilterStats
 from scanbatch.chain.config import ChainConfig
 from scanbatch.codec import CodecError, Layout, decode_scans, encode_scans, layout_of
-from scanbatch.errors import ScanbatchError
+from scanbatch.errors import DamagedInputError, ScanbatchError
 from scanbatch.filters.base import FilterContext
 from scanbatch.io import Connection, Extra, RawMessage, Reader, Writer
-from scanbatch.io.recording import Chunk
+from scanbatch.io.recording import Chunk, DamageLog
 
 DEFAULT_BATCH_SIZE = 256
 
@@ -53,6 +53,8 @@ class RunSummary:
     messages_written: int = 0
     seconds: float = 0.0
     topics: list[TopicSummary] = field(default_factory=list)
+    damage: list[str] = field(default_factory=list)  # what was damaged in the input, and what became of it
+    data_lost: bool = False  # some of the input could not be read
 
 
 class _TopicRun:
@@ -98,6 +100,7 @@ def run_filter(
 ) -> RunSummary:
     """Copy every record of ``reader`` to ``writer`` and add the filtered scans; return what was done."""
     job = _FilterJob(writer, options, RunSummary(reader.info.path, output, reader.info.family, output_format))
+    job.damage = reader.damage
     started = time.perf_counter()
     for record in reader.records():
         if isinstance(record, RawMessage):
@@ -130,6 +133,7 @@ class _FilterJob:
         self.scan_runs: dict[int, _TopicRun] = {}  # input connection id -> its topic's run
         self.seen_topics: dict[str, Connection] = {}
         self.reported = 0
+        self.damage = DamageLog(summary.input, strict=False)
 
     def connection(self, connection: Connection) -> None:
         if connection.topic in {r.summary.output_topic for r in self.runs.values() if r.output_handle is not None}:
@@ -172,14 +176,24 @@ class _FilterJob:
     def chunk(self, chunk: Chunk) -> None:
         """Copy a chunk whole where the writer can, taking out only its scans; else message by message."""
         scan_ids = chunk.channel_ids & self.scan_runs.keys()
-        if (self.options.replace and scan_ids) or not self.writer.copy_chunk(chunk):
-            for message in chunk.messages():
-                self.message(message)
+        copied = not (self.options.replace and scan_ids) and self.writer.copy_chunk(chunk)
+        if copied:
+            self.summary.messages_in += chunk.message_count
+            self.summary.messages_written += chunk.message_count
+        try:
+            messages = chunk.messages_of(scan_ids) if copied else chunk.messages()
+        except DamagedInputError as err:
+            if copied:
+                fate = f"its {chunk.message_count} messages were copied as they are, its scans not filtered"
+            else:
+                fate = f"its {chunk.message_count} messages could not be read"
+            self.damage.note(str(err), fate, lost=not copied)
             return
-        self.summary.messages_in += chunk.message_count
-        self.summary.messages_written += chunk.message_count
-        for message in chunk.messages_of(scan_ids):
-            self.scan(message)
+        for message in messages:
+            if copied:
+                self.scan(message)
+            else:
+                self.message(message)
 
     def emit(self, message: RawMessage, payload: bytes) -> None:
         """Write one filtered scan (on the filtered topic, or with --replace on its own connection)."""
@@ -193,6 +207,8 @@ class _FilterJob:
             run.flush(self.emit)
         _check_selection(self.options, self.seen_topics)
         self.summary.topics = [run.summary for run in self.runs.values()]
+        self.summary.damage = list(self.damage.notes)
+        self.summary.data_lost = self.damage.lost
         return self.summary
 
 

@@ -82,24 +82,24 @@ def _is_mcap(head: bytes) -> bool:
     return head.startswith(MAGIC)
 
 
-def open_reader(path: str) -> Reader:
-    """Open the recording at ``path`` (``-`` reads an MCAP stream from stdin)."""
+def open_reader(path: str, strict: bool = False) -> Reader:
+    """Open the recording at ``path`` (``-`` reads an MCAP stream from stdin); ``strict``: damage is an error."""
     family, target = detect_input(path)
-    if family == MCAP:
-        from scanbatch.io.mcap import McapReader
+    try:
+        if family == MCAP:
+            from scanbatch.io.mcap import McapReader
 
-        stream = sys.stdin.buffer if path == STDIO else target.open("rb")
-        return McapReader(stream, path)
-    if family == ROSBAG1:
-        from scanbatch.io.rosbag1 import Rosbag1Reader
+            stream = sys.stdin.buffer if path == STDIO else target.open("rb")
+            return McapReader(stream, path, strict)
+        if family == ROSBAG1:
+            from scanbatch.io.rosbag1 import Rosbag1Reader
 
-        try:
-            return Rosbag1Reader(target)
-        except OSError as err:
-            raise ScanbatchError(f"{path}: cannot read: {err.strerror}") from None
-    from scanbatch.io.rosbag2 import Rosbag2Reader
+            return Rosbag1Reader(target, strict)
+        from scanbatch.io.rosbag2 import Rosbag2Reader
 
-    return Rosbag2Reader(target)
+        return Rosbag2Reader(target, strict)
+    except PermissionError as err:
+        raise ScanbatchError(f"{err.filename or path}: permission denied") from None
 
 
 def output_family(path: str, override: str | None) -> str:

@@ -8,19 +8,23 @@ from the summary when the file has one, otherwise from the chunk's own records.
 
 from __future__ import annotations
 
+import contextlib
+import os
 import struct
 import zlib
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import IO, Any
 
-from mcap.exceptions import McapError
+import lz4.frame
+import zstandard
+from mcap.exceptions import EndOfFile, McapError
 from mcap.reader import make_reader
 from mcap.records import Attachment, Channel, Chunk, Header, Message, MessageIndex, Metadata, Schema
 from mcap.stream_reader import StreamReader, get_chunk_data_stream
 
 from scanbatch.errors import DamagedInputError
-from scanbatch.io.recording import MCAP, Connection, Extra, RawMessage, Record, SourceInfo
+from scanbatch.io.recording import MCAP, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo
 
 MAGIC = b"\x89MCAP0\r\n"
 _MESSAGE_OPCODE = 0x05
@@ -109,6 +113,8 @@ def _records_in(content: bytes) -> Iterator[tuple[Any, int]]:
         offset = stream.count
         opcode = stream.read1()
         length = stream.read8()
+        if offset + 9 + length > len(content):
+            raise EndOfFile()  # a record cut off at the end (salvaged chunks)
         if opcode == _MESSAGE_OPCODE:
             yield Message.read(stream, length), offset
         elif opcode == 0x03:
@@ -122,19 +128,25 @@ def _records_in(content: bytes) -> Iterator[tuple[Any, int]]:
 class McapReader:
     """Reads every record of an MCAP file or stream in file order; chunks come whole."""
 
-    def __init__(self, stream: IO[bytes], path: str) -> None:
+    def __init__(self, stream: IO[bytes], path: str, strict: bool = False) -> None:
         self._stream = stream
         self.path = path
+        self.damage = DamageLog(path, strict)
         self.info = SourceInfo(family=MCAP, path=path, compression="zstd")
         self.schemas: dict[int, Schema] = {}
         self.connections: dict[int, Connection] = {}
         self._announced: list[Connection] = []
+        self._salvaged: list[Schema | Channel | Message] = []  # whole records from a chunk the file cuts off
         if stream.seekable():
             self._read_summary()
-        self._records = iter(StreamReader(stream, emit_chunks=True).records)
-        header = self._next()
+        self._reader = StreamReader(stream, emit_chunks=True)
+        self._records = iter(self._reader.records)
+        try:
+            header = next(self._records)
+        except (StopIteration, *_READ_ERRORS):
+            header = None
         if not isinstance(header, Header):
-            raise DamagedInputError(f"{path}: MCAP does not start with a header record")
+            raise DamagedInputError(f"{path}: not a readable MCAP file (no header record after the magic)")
         self.info.profile = header.profile
 
     def _read_summary(self) -> None:
@@ -164,12 +176,57 @@ class McapReader:
             self._announced.append(connection)
 
     def _next(self) -> Any:
+        """The next record; at a cut-off or unreadable tail, a damage note and None (the end)."""
+        good = self._reader._stream.count  # bytes consumed by the records read so far
         try:
             return next(self._records)
         except StopIteration:
             return None
         except _READ_ERRORS as err:
-            raise DamagedInputError(f"{self.path}: unreadable MCAP data: {err or type(err).__name__}") from None
+            reason = (
+                "it ends in the middle of a record" if isinstance(err, EndOfFile) else str(err or type(err).__name__)
+            )
+            size = self._size()
+            tail = f"the last {size - good} bytes" if size is not None else f"everything after byte {good}"
+            self._salvaged = self._salvage(good)
+            if self._salvaged:
+                remedy = f"{len(self._salvaged)} whole records were recovered from the cut chunk, the rest is lost"
+            else:
+                remedy = f"{tail} could not be read"
+            self.damage.note(f"MCAP cut off or damaged after byte {good} ({reason})", remedy, lost=True)
+            return None
+
+    def _salvage(self, offset: int) -> list[Schema | Channel | Message]:
+        """The whole records at the start of a chunk the file cuts off (decompressing what is there)."""
+        if not self._stream.seekable():
+            return []
+        try:
+            self._stream.seek(offset)
+            raw = self._stream.read()
+            if raw[:1] != bytes([0x06]):  # not a chunk
+                return []
+            compression_size = struct.unpack_from("<I", raw, 37)[0]
+            compression = raw[41 : 41 + compression_size].decode()
+            data = raw[41 + compression_size + 8 :]
+            if compression == "zstd":
+                content = zstandard.ZstdDecompressor().decompressobj().decompress(data)
+            elif compression == "lz4":
+                content = lz4.frame.LZ4FrameDecompressor().decompress(data)
+            else:
+                content = data
+        except Exception:  # whatever is left is beyond repair
+            return []
+        saved = []
+        with contextlib.suppress(Exception):  # stop at the first record that is not whole
+            for item, _ in _records_in(content):
+                saved.append(item)
+        return saved
+
+    def _size(self) -> int | None:
+        try:
+            return os.fstat(self._stream.fileno()).st_size if self._stream.seekable() else None
+        except (OSError, ValueError):
+            return None
 
     def records(self) -> Iterator[Record]:
         yield from self._flush_announced()
@@ -196,6 +253,19 @@ class McapReader:
             elif isinstance(record, Metadata):
                 yield Extra(MCAP, "metadata", record)
             record = following if following is not None else self._next()
+        yield from self._salvaged_records()
+
+    def _salvaged_records(self) -> Iterator[Record]:
+        for item in self._salvaged:
+            if isinstance(item, Schema):
+                self.schemas.setdefault(item.id, item)
+            elif isinstance(item, Channel):
+                self._announce(item)
+                yield from self._flush_announced()
+            elif item.channel_id in self.connections:
+                yield RawMessage(
+                    self.connections[item.channel_id], item.log_time, item.publish_time, item.data, item.sequence
+                )
 
     def _chunk(self, record: Chunk, indexes: list[MessageIndex]) -> Iterator[Record]:
         chunk = McapChunk(record, indexes, self.path, self.connections)

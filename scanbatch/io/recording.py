@@ -98,8 +98,31 @@ class SourceInfo:
     channel_ids: frozenset[int] = frozenset()  # MCAP: every channel id the summary lists (new ids avoid them)
 
 
+class DamageLog:
+    """What a reader found damaged and how it went on; with ``strict`` the first finding is an error instead.
+
+    ``lost`` says whether data could not be read (exit code 1) or the damage was worked around with
+    nothing lost (a warning, exit code 0).
+    """
+
+    def __init__(self, path: str, strict: bool) -> None:
+        self.path = path
+        self.strict = strict
+        self.notes: list[str] = []
+        self.lost = False
+
+    def note(self, problem: str, remedy: str, lost: bool) -> None:
+        if self.strict:
+            from scanbatch.errors import DamagedInputError
+
+            raise DamagedInputError(f"{self.path}: {problem} (refused: --strict)")
+        self.notes.append(f"{problem}; {remedy}")
+        self.lost = self.lost or lost
+
+
 class Reader(Protocol):
     info: SourceInfo
+    damage: DamageLog
 
     def records(self) -> Iterator[Record]:
         """Connections (each before its first message), messages, and extras, in file order."""

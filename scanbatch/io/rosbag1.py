@@ -46,7 +46,7 @@ from scanbatch.io.bag1_format import (
     u32,
     u64,
 )
-from scanbatch.io.recording import ROSBAG1, Connection, Extra, RawMessage, Record, SourceInfo
+from scanbatch.io.recording import ROSBAG1, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo
 from scanbatch.io.worker import WriteWorker
 
 CHUNK_THRESHOLD = 768 * 1024  # rosbag record's default chunk size
@@ -160,10 +160,10 @@ def _index_content(content: bytes) -> tuple[dict[int, np.ndarray], list[Connecti
 class Rosbag1Reader:
     """Reads a ROS1 bag in file order: connections first (from the index when there is one), then chunks."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, strict: bool = False) -> None:
         self.path = str(path)
         self._file: BinaryIO = path.open("rb")
-        self.damage: list[str] = []
+        self.damage = DamageLog(self.path, strict)
         self.connections: dict[int, Connection] = {}
         self._announced: list[Connection] = []
         try:
@@ -187,7 +187,9 @@ class Rosbag1Reader:
         if self._index_pos:
             self._read_index(read_u32(fields["conn_count"]), read_u32(fields["chunk_count"]))
         else:
-            self.damage.append("the bag is not indexed (a recording that was not closed); read chunk by chunk")
+            self.damage.note(
+                "the bag is not indexed (a recording that was not closed)", "read chunk by chunk", lost=False
+            )
         self.info.compression = self._first_compression()
 
     def _read_index(self, conn_count: int, chunk_count: int) -> None:
@@ -199,7 +201,7 @@ class Rosbag1Reader:
                 fields, size = read_head(self._file, self.path)
                 records.append((fields, read_exactly(self._file, size)))
         except (EOFError, DamagedInputError):
-            self.damage.append("the index section is cut off or damaged; read chunk by chunk")
+            self.damage.note("the index section is cut off or damaged", "read chunk by chunk", lost=False)
             self._index_pos = 0
             return
         count = 0
@@ -265,7 +267,11 @@ class Rosbag1Reader:
         except EOFError:
             end = Path(self.path).stat().st_size
             if start < end:
-                self.damage.append(f"the bag is cut off: the last {end - start} bytes are not a whole record")
+                self.damage.note(
+                    f"the bag is cut off: its last {end - start} bytes are not a whole record",
+                    "everything before them was read",
+                    lost=True,
+                )
             return None
 
     def _index_size(self, fields: dict[str, bytes], size: int, start: int) -> int:
@@ -276,9 +282,11 @@ class Rosbag1Reader:
         if size != expected:
             # A known defect (scan_tools' demo.bag of 2010, for one): the data length disagrees with the entry
             # count. The count is right, so read that many entries and go on after them.
-            self.damage.append(
-                f"index data record at byte {start} states {size} bytes for {expected // INDEX_ENTRY.itemsize} "
-                f"entries ({expected} bytes); read by its count"
+            self.damage.note(
+                f"the index data record at byte {start} states {size} bytes for {expected // INDEX_ENTRY.itemsize} "
+                f"entries ({expected} bytes)",
+                "read by its entry count (nothing lost; `rosbag reindex` rewrites the index)",
+                lost=False,
             )
         return expected
 
@@ -288,7 +296,7 @@ class Rosbag1Reader:
             try:
                 found, records = _index_content(chunk.content())
             except (ValueError, KeyError) as err:
-                self.damage.append(f"a chunk's records are damaged ({err}); its messages are lost")
+                self.damage.note(f"a chunk's records are damaged ({err})", "its messages could not be read", lost=True)
                 return
             for record in records:
                 self._announce(record)

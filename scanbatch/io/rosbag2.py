@@ -17,7 +17,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 from scanbatch.errors import DamagedInputError, ScanbatchError
-from scanbatch.io.recording import ROSBAG2, Connection, Extra, RawMessage, Record, SourceInfo
+from scanbatch.io.recording import ROSBAG2, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo
 
 _SCHEMA_ENCODING = {MessageDefinitionFormat.MSG: "ros2msg", MessageDefinitionFormat.IDL: "ros2idl"}
 _READ_ERRORS = (ReaderError, AssertionError, KeyError, ValueError, TypeError, OSError, yaml.YAMLError)
@@ -38,7 +38,8 @@ def bag_metadata(directory: Path) -> dict:
 class Rosbag2Reader:
     """Reads a ROS 2 bag directory: every connection first, then the messages."""
 
-    def __init__(self, directory: Path) -> None:
+    def __init__(self, directory: Path, strict: bool = False) -> None:
+        self.damage = DamageLog(str(directory), strict)
         meta = bag_metadata(directory)
         self._bag = Bag2Reader(directory)
         try:
