@@ -48,9 +48,11 @@ def detect_input(path: str) -> tuple[str, Path]:
     if not target.exists():
         raise ScanbatchError(f"{path}: no such file or directory")
     if target.is_dir():
-        if (target / "metadata.yaml").is_file():
+        from scanbatch.io.rosbag2 import storage_files
+
+        if (target / "metadata.yaml").is_file() or storage_files(target):
             return ROSBAG2, target
-        raise ScanbatchError(f"{path}: a directory without metadata.yaml is not a ROS 2 bag")
+        raise ScanbatchError(f"{path}: a directory without metadata.yaml or .db3/.mcap files is not a ROS 2 bag")
     head = _head(target)
     if (target.parent / "metadata.yaml").is_file() and (head.startswith(_SQLITE_MAGIC) or _is_mcap(head)):
         return ROSBAG2, target.parent
@@ -62,7 +64,7 @@ def detect_input(path: str) -> tuple[str, Path]:
         version = head.split(b"\n", 1)[0].decode("ascii", "replace")
         raise ScanbatchError(f"{path}: {version!r} is not supported; only ROS1 bag format 2.0 is")
     if head.startswith(_SQLITE_MAGIC):
-        raise ScanbatchError(f"{path}: a .db3 file needs the metadata.yaml of its ROS 2 bag directory beside it")
+        return ROSBAG2, target.parent  # a .db3 without metadata.yaml: its storage file is read on its own
     if not head:
         raise ScanbatchError(f"{path}: empty file, not a recording")
     raise ScanbatchError(f"{path}: not an MCAP file, ROS1 bag or ROS 2 bag")

@@ -96,7 +96,10 @@ class McapFileWriter:
         self._raw = stream
         self._owns_stream = owns_stream
         self._out = _CountingStream(stream)
-        self._compression = source.compression if source.compression in ("zstd", "lz4", "") else "zstd"
+        # Like the input when it is MCAP; zstd (the MCAP default) for a bag's messages.
+        self._compression = (
+            source.compression if source.family == MCAP and source.compression in ("zstd", "lz4", "") else "zstd"
+        )
         self._compress = _compressor(self._compression)
         self._mirror = source.family == MCAP  # input ids are kept; new channels count down from the top
         self._schemas: dict[int, Schema] = {}

@@ -6,6 +6,7 @@ import contextlib
 from collections.abc import Iterator
 from pathlib import Path
 
+import apsw
 import yaml
 from rosbags.interfaces import MessageDefinitionFormat
 from rosbags.rosbag2 import Reader as Bag2Reader
@@ -20,7 +21,8 @@ from scanbatch.errors import DamagedInputError, ScanbatchError
 from scanbatch.io.recording import ROSBAG2, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo
 
 _SCHEMA_ENCODING = {MessageDefinitionFormat.MSG: "ros2msg", MessageDefinitionFormat.IDL: "ros2idl"}
-_READ_ERRORS = (ReaderError, AssertionError, KeyError, ValueError, TypeError, OSError, yaml.YAMLError)
+_READ_ERRORS = (ReaderError, AssertionError, KeyError, ValueError, TypeError, OSError, yaml.YAMLError, apsw.Error)
+STORAGE_SUFFIXES = {".db3": "sqlite3", ".mcap": "mcap"}
 
 
 def bag_metadata(directory: Path) -> dict:
@@ -35,43 +37,97 @@ def bag_metadata(directory: Path) -> dict:
     return info
 
 
+def storage_files(directory: Path) -> list[Path]:
+    return sorted(p for p in directory.iterdir() if p.suffix in STORAGE_SUFFIXES and p.is_file())
+
+
 class Rosbag2Reader:
-    """Reads a ROS 2 bag directory: every connection first, then the messages."""
+    """Reads a ROS 2 bag directory: every connection first, then the messages.
+
+    When metadata.yaml is missing or does not match the files beside it, the storage files are read
+    on their own (rosbags reads a .db3 or .mcap without its metadata), with a damage note.
+    """
 
     def __init__(self, directory: Path, strict: bool = False) -> None:
         self.damage = DamageLog(str(directory), strict)
-        meta = bag_metadata(directory)
-        self._bag = Bag2Reader(directory)
+        meta: dict = {}
         try:
-            self._bag.open()
-        except _READ_ERRORS as err:
-            raise DamagedInputError(f"{directory}: unreadable ROS 2 bag: {err or type(err).__name__}") from None
+            meta = bag_metadata(directory)
+            bags = [self._open(directory)]
+        except DamagedInputError as err:
+            files = storage_files(directory)
+            if not files:
+                raise DamagedInputError(f"{err}; and no .db3 or .mcap storage file is there to read") from None
+            self.damage.note(
+                str(err).removeprefix(f"{directory}: "),
+                f"read {', '.join(f.name for f in files)} on their own (`ros2 bag reindex {directory}` rebuilds "
+                "metadata.yaml)",
+                lost=False,
+            )
+            bags = [self._open(f) for f in files]
+        self._bags = bags
+        storage = meta.get("storage_identifier") or STORAGE_SUFFIXES[_first_file(directory, bags).suffix]
         self.info = SourceInfo(
             family=ROSBAG2,
             path=str(directory),
-            storage=str(meta.get("storage_identifier", "sqlite3")),
-            compression=self._bag.compression_format or "",
-            compression_mode=self._bag.compression_mode or "",
+            storage=str(storage),
+            compression=bags[0].compression_format or "",
+            compression_mode=bags[0].compression_mode or "",
             custom_data=dict(meta.get("custom_data") or {}),
-            message_count=self._bag.message_count,
+            message_count=sum(b.message_count for b in bags),
         )
 
-    def records(self) -> Iterator[Record]:
-        connections = {c.id: _connection(c) for c in self._bag.connections}
-        yield from connections.values()
+    @staticmethod
+    def _open(path: Path) -> Bag2Reader:
         try:
-            for conn, timestamp, data in self._bag.messages():
-                yield RawMessage(connections[conn.id], timestamp, timestamp, data)
+            bag = Bag2Reader(path)
+            bag.open()
         except _READ_ERRORS as err:
-            raise DamagedInputError(f"{self.info.path}: damaged ROS 2 bag: {err or type(err).__name__}") from None
+            raise DamagedInputError(f"{path}: {_explain(err)}") from None
+        return bag
+
+    def records(self) -> Iterator[Record]:
+        merged: dict[tuple[str, str], Connection] = {}  # storage files read on their own number topics anew
+        per_bag = []
+        for bag in self._bags:
+            mapping = {}
+            for conn in bag.connections:
+                key = (conn.topic, conn.msgtype)
+                if key not in merged:
+                    merged[key] = _connection(conn, len(merged) + 1)
+                    yield merged[key]
+                mapping[conn.id] = merged[key]
+            per_bag.append(mapping)
+        for bag, mapping in zip(self._bags, per_bag, strict=True):
+            try:
+                for conn, timestamp, data in bag.messages():
+                    yield RawMessage(mapping[conn.id], timestamp, timestamp, data)
+            except _READ_ERRORS as err:
+                self.damage.note(f"{bag.path}: {_explain(err)}", "the messages before the damage were read", True)
 
     def close(self) -> None:
-        self._bag.close()
+        for bag in self._bags:
+            with contextlib.suppress(Exception):
+                bag.close()
 
 
-def _connection(conn) -> Connection:
+def _first_file(directory: Path, bags: list[Bag2Reader]) -> Path:
+    files = storage_files(directory)
+    return files[0] if files else Path(str(bags[0].path))
+
+
+def _explain(err: BaseException) -> str:
+    text = str(err) or type(err).__name__
+    if "locked" in text:
+        return f"{text} (another process holds the database: is a recorder still running?)"
+    if isinstance(err, apsw.Error) or "malformed" in text or "not a database" in text:
+        return f"the SQLite database is damaged ({text}); `sqlite3 FILE .recover` may rescue what is left"
+    return text
+
+
+def _connection(conn, connection_id: int) -> Connection:
     return Connection(
-        id=conn.id,
+        id=connection_id,
         topic=conn.topic,
         msgtype=conn.msgtype,
         encoding=conn.ext.serialization_format,
