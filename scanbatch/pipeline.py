@@ -187,7 +187,7 @@ class _FilterJob:
                 fate = f"its {chunk.message_count} messages were copied as they are, its scans not filtered"
             else:
                 fate = f"its {chunk.message_count} messages could not be read"
-            self.damage.note(str(err), fate, lost=not copied)
+            self.damage.note(str(err), fate, lost=True)
             return
         for message in messages:
             if copied:

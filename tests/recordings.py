@@ -204,13 +204,16 @@ def write_recording(
     log_times: list[int] | None = None,
     transforms: list[dict] | None = None,
     more_scans: dict[str, list[Scan]] | None = None,
+    extra_messages: list[tuple[str, str, int, Any]] | None = None,
+    chunk_size: int = 1024 * 1024,
 ) -> Path:
     """Write ``scans`` on ``topic`` (plus a few other topics) as a real recording of the given kind.
 
     ``detail`` is the message encoding for MCAP (cdr/ros1), the chunk compression for ROS1 bags
     (none/bz2/lz4) and the storage for ROS 2 bags (sqlite3/mcap). Scan log times are the scans'
     stamps unless ``log_times`` is given. ``transforms`` (parity-vector form) go on /tf_static and /tf.
-    ``more_scans`` adds other scan topics (log time = stamp).
+    ``more_scans`` adds other scan topics (log time = stamp); ``extra_messages`` (topic, type, log time,
+    rosbags message) anything else.
     """
     encoding = encoding_of(family, detail)
     times = log_times or [s.sec * 10**9 + s.nsec for s in scans]
@@ -221,6 +224,7 @@ def write_recording(
     for other_topic, other in (more_scans or {}).items():
         store = ROS1_STORE if encoding == "ros1" else ROS2_STORE
         messages += [(other_topic, SCAN, s.sec * 10**9 + s.nsec, _scan_message(s, store)) for s in other]
+    messages += extra_messages or []
     first = min(times) if times else 10**9
     if transforms:
         messages += tf_messages(transforms, encoding, first)
@@ -228,7 +232,7 @@ def write_recording(
         messages += _other_messages(encoding, first)
     messages.sort(key=lambda m: m[2])
     if family == "mcap":
-        _write_mcap(path, messages, encoding)
+        _write_mcap(path, messages, encoding, chunk_size)
     elif family == "rosbag1":
         _write_bag1(path, messages, detail)
     else:
@@ -236,10 +240,10 @@ def write_recording(
     return path
 
 
-def _write_mcap(path: Path, messages, encoding: str) -> None:
+def _write_mcap(path: Path, messages, encoding: str, chunk_size: int) -> None:
     store = ROS1_STORE if encoding == "ros1" else ROS2_STORE
     with path.open("wb") as stream:
-        writer = McapWriter(stream, compression=CompressionType.ZSTD)
+        writer = McapWriter(stream, compression=CompressionType.ZSTD, chunk_size=chunk_size)
         writer.start(profile="ros1" if encoding == "ros1" else "ros2", library="tests")
         channels: dict[str, int] = {}
         for topic, msgtype, t, msg in messages:

@@ -35,18 +35,21 @@ def check_output(output: Path, inputs: Path, force: bool) -> None:
 
 @contextlib.contextmanager
 def atomic_output(output: Path) -> Iterator[Path]:
-    """Yield a temporary path beside ``output``; on success it replaces ``output``, else it is removed."""
-    temporary = output.with_name(f".{output.name}.scanbatch-{os.getpid()}.tmp")
-    _remove(temporary)
+    """Yield a temporary path beside ``output``; on success it replaces ``output``, else it is removed.
+
+    The temporary path keeps OUTPUT's own name inside a hidden folder beside it, so writers that name
+    their files after the output (rosbag2 names its storage file after the bag directory) write the
+    names the final output will have.
+    """
+    folder = output.with_name(f".{output.name}.scanbatch-{os.getpid()}")
+    _remove(folder)
+    folder.mkdir()
+    temporary = folder / output.name
     try:
         yield temporary
         if output.exists() or output.is_symlink():  # --force: retire the old one only once the new one is whole
-            retired = output.with_name(f".{output.name}.scanbatch-{os.getpid()}.old")
+            retired = folder / f"{output.name}.old"
             os.replace(output, retired)
-            os.replace(temporary, output)
-            _remove(retired)
-        else:
-            os.replace(temporary, output)
-    except BaseException:
-        _remove(temporary)
-        raise
+        os.replace(temporary, output)
+    finally:
+        _remove(folder)

@@ -30,7 +30,9 @@ MAGIC = b"\x89MCAP0\r\n"
 _MESSAGE_OPCODE = 0x05
 _MESSAGE_HEADER = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log time, publish time
 _RECORD_HEADER = struct.Struct("<BQ")
-_READ_ERRORS = (McapError, struct.error, EOFError, ValueError, KeyError, zlib.error, RuntimeError)
+# MemoryError too: a damaged length field can ask for terabytes.
+_READ_ERRORS = (McapError, struct.error, EOFError, ValueError, KeyError, zlib.error, RuntimeError, MemoryError)
+_MAX_EXPANSION = 1 << 30  # a chunk's stated uncompressed size beyond its compressed size (zstd peaks near 10**4x)
 
 
 @dataclass
@@ -55,8 +57,11 @@ class McapChunk:
     def content(self) -> bytes:
         """The decompressed records, checked against the chunk's CRC."""
         if self._content is None:
+            record = self.record
+            if record.compression and record.uncompressed_size > len(record.data) * 10**4 + _MAX_EXPANSION:
+                raise DamagedInputError(f"{self.path}: a chunk states an impossible uncompressed size")
             try:
-                stream, _ = get_chunk_data_stream(self.record, validate_crc=True)
+                stream, _ = get_chunk_data_stream(record, validate_crc=True)
             except _READ_ERRORS as err:
                 raise DamagedInputError(f"{self.path}: damaged MCAP chunk: {err}") from None
             self._content = stream.read(self.record.uncompressed_size) if self.record.uncompressed_size else b""
@@ -139,7 +144,8 @@ class McapReader:
         self._salvaged: list[Schema | Channel | Message] = []  # whole records from a chunk the file cuts off
         if stream.seekable():
             self._read_summary()
-        self._reader = StreamReader(stream, emit_chunks=True)
+        size = self._size()  # no record is larger than the file
+        self._reader = StreamReader(stream, emit_chunks=True, record_size_limit=size or 4 * 2**30)
         self._records = iter(self._reader.records)
         try:
             header = next(self._records)

@@ -50,6 +50,12 @@ from scanbatch.io.recording import ROSBAG1, Connection, DamageLog, Extra, RawMes
 from scanbatch.io.worker import WriteWorker
 
 CHUNK_THRESHOLD = 768 * 1024  # rosbag record's default chunk size
+# A damaged record shows as a missing or short field, or a field of the wrong kind.
+_FIELD_ERRORS = (KeyError, struct.error, ValueError, IndexError, UnicodeDecodeError, OverflowError)
+
+
+def _describe(err: BaseException) -> str:
+    return f"no {err.args[0]!r} field" if isinstance(err, KeyError) else str(err) or type(err).__name__
 
 
 @dataclass(frozen=True)
@@ -168,6 +174,9 @@ class Rosbag1Reader:
         self._announced: list[Connection] = []
         try:
             self._open()
+        except _FIELD_ERRORS as err:
+            self._file.close()
+            raise DamagedInputError(f"{self.path}: the bag header or index is damaged ({_describe(err)})") from None
         except BaseException:
             self._file.close()
             raise
@@ -233,6 +242,17 @@ class Rosbag1Reader:
         yield from announced
 
     def records(self) -> Iterator[Record]:
+        try:
+            yield from self._records()
+        except _FIELD_ERRORS as err:
+            where = self._file.tell()
+            self.damage.note(
+                f"a damaged record near byte {where} ({_describe(err)})",
+                "the records before it were read, the rest could not be",
+                lost=True,
+            )
+
+    def _records(self) -> Iterator[Record]:
         yield from self._flush()
         self._file.seek(self._data_start)
         record = self._next_record()
