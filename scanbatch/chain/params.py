@@ -29,12 +29,13 @@ def param(
     minimum: float | None = None,
     maximum: float | None = None,
     flavours: tuple[str, ...] = FLAVOURS,
-    convert: Callable[[Any], Any] | None = None,
+    convert: Callable[[Any], Any] | dict[str, Callable[[Any], Any]] | None = None,
 ) -> Any:
     """A filter parameter: its ROS1 default (``ros2=`` when ROS 2's differs), limits and documentation.
 
     ``convert`` takes the raw YAML value and returns the parameter's value or raises ValueError with
-    the reason; it replaces the type check. ``flavours`` lists the releases that have the parameter.
+    the reason; it replaces the type check (a dict of them gives each flavour its own). ``flavours``
+    lists the releases that have the parameter.
     """
     metadata = {
         "defaults": {ROS1: default, ROS2: default if ros2 is _SAME else ros2},
@@ -85,7 +86,7 @@ def build_params(params_class: type, spec: FilterSpec, flavour: str) -> Any:
                     f"{spec.type.split('/')[-1]}; this chain is read as {flavour} (see --compat)"
                 )
             try:
-                values[name] = _check(spec.params[name], hints[name], meta)
+                values[name] = _check(spec.params[name], hints[name], meta, flavour)
             except ValueError as err:
                 raise ScanbatchError(f"{spec.where(name)}: filter {spec.name!r}: parameter {name!r} {err}") from None
         else:
@@ -96,9 +97,9 @@ def build_params(params_class: type, spec: FilterSpec, flavour: str) -> Any:
     return params_class(**values)
 
 
-def _check(value: Any, kind: Any, meta: dict) -> Any:
-    if meta["convert"] is not None:
-        return meta["convert"](value)
+def _check(value: Any, kind: Any, meta: dict, flavour: str) -> Any:
+    if (convert := meta["convert"]) is not None:
+        return convert[flavour](value) if isinstance(convert, dict) else convert(value)
     if kind == float | None:  # an optional number: YAML null (~) keeps the C++ behaviour
         if value is None:
             return None

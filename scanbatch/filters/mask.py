@@ -1,0 +1,134 @@
+"""LaserScanMaskFilter: blank fixed beam indices, chosen per frame id."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from scanbatch.chain.config import ROS1, ROS2
+from scanbatch.chain.params import param
+from scanbatch.chain.registry import register
+from scanbatch.filters.base import FilterContext, ScanFilter
+from scanbatch.scan import ScanBatch
+
+#: A mask: inclusive (first, last) index spans (a single index i is (i, i)).
+Spans = tuple[tuple[int, int], ...]
+
+
+def _index(item: Any, flavour: str) -> int:
+    """One mask index as the C++ reads it: an int in Noetic (XmlRpc), a double cast to int in ROS 2."""
+    if isinstance(item, bool) or not isinstance(item, int | float):
+        raise ValueError(f"holds {item!r}; an index is a number")
+    if isinstance(item, int):
+        return item
+    if flavour == ROS1:
+        hint = f" (write {int(item)})" if item.is_integer() else ""
+        raise ValueError(f"holds {item!r}: Noetic reads mask indices as integers{hint}")
+    if not math.isfinite(item):
+        raise ValueError(f"holds {item!r}; an index is a finite number")
+    return int(item)  # static_cast<int>: truncation toward zero, as the C++ does
+
+
+def _spans(items: Any, frame: str, flavour: str) -> Spans:
+    if not isinstance(items, list):
+        raise ValueError(f"for frame {frame!r} must be a list of beam indices, not {items!r}")
+    spans = []
+    for item in items:
+        try:
+            if isinstance(item, list):  # extension: [first, last], inclusive
+                if len(item) != 2:
+                    raise ValueError(f"holds {item!r}; a range of indices is [first, last]")
+                first, last = (_index(i, flavour) for i in item)
+                if first > last:
+                    raise ValueError(f"holds the range {item!r}, whose first index is after its last")
+                spans.append((first, last))
+            else:
+                i = _index(item, flavour)
+                spans.append((i, i))
+        except ValueError as err:
+            raise ValueError(f"for frame {frame!r} {err}") from None
+    return tuple(spans)
+
+
+def _masks(value: Any, flavour: str) -> dict[str, Spans]:
+    if not isinstance(value, dict):
+        kind = "a list" if isinstance(value, list) else repr(value)
+        raise ValueError(f"must map each frame_id to a list of beam indices ({{laser: [0, 1, 2]}}), not {kind}")
+    masks = {}
+    for frame, items in value.items():
+        if not isinstance(frame, str):
+            raise ValueError(f"has the key {frame!r}; frame ids are strings")
+        masks[frame] = _spans(items, frame, flavour)
+    if flavour == ROS2 and not masks:
+        raise ValueError("is empty: the ROS 2 filter fails to configure without a mask")
+    return masks
+
+
+@dataclass(frozen=True, kw_only=True)
+class MaskParams:
+    masks: Mapping[str, Spans] = param(
+        doc="{frame_id: [index, ...]}: the beams to blank in scans of that frame. An entry may be an inclusive "
+        "range [first, last] (scanbatch extension). Noetic wants integer indices; ROS 2 reads numbers and "
+        "truncates them to integers (its C++ needs doubles such as 100.). Indices outside the scan are ignored.",
+        convert={ROS1: lambda v: _masks(v, ROS1), ROS2: lambda v: _masks(v, ROS2)},
+    )
+    replacement_value: float = param(math.nan, "value written at the masked beams (scanbatch extension)")
+
+
+@register
+class LaserScanMaskFilter(ScanFilter):
+    """Set the ranges at fixed beam indices to NaN, with one list of indices per frame id.
+
+    Scans whose frame id has no mask pass unchanged (the C++ warns on each). The C++ skips indices
+    above the beam count (negative ones wrap to huge unsigned values and are skipped too), but its
+    guard is ``index > len``, so an index equal to the beam count writes one past the end of the
+    array; scanbatch ignores every index outside ``[0, beams)``.
+    """
+
+    type_names = ("laser_filters/LaserScanMaskFilter",)
+    Params = MaskParams
+    differences = (
+        "An index equal to the beam count is ignored (the C++ writes one past the end of the ranges). "
+        "Extensions: an inclusive range [first, last] may stand among the indices (negative and out-of-scan parts "
+        "are ignored, like single indices), and replacement_value (default NaN) sets the value written. "
+        "Noetic: masks must be a map (a list fails configure) and indices must be integers; an entry that is not "
+        "a list, which the C++ silently ignores, is refused. ROS 2: indices are numbers truncated to integers (the "
+        "C++ reads masks.<frame_id> as double arrays, so it needs 100. where scanbatch also takes 100), and a chain "
+        "without any mask fails configure, as in the C++."
+    )
+
+    def __init__(self, params: MaskParams, flavour: str) -> None:
+        super().__init__(params, flavour)
+        self._columns: dict[tuple[str, int], np.ndarray] = {}
+
+    def columns(self, frame: str, beams: int) -> np.ndarray:
+        """The beam indices the mask of ``frame`` blanks in a scan of ``beams`` beams (sorted, unique)."""
+        key = (frame, beams)
+        if key not in self._columns:
+            hit = np.zeros(beams, bool)
+            for first, last in self.params.masks[frame]:
+                hit[max(first, 0) : max(min(last + 1, beams), 0)] = True
+            self._columns[key] = np.flatnonzero(hit)
+        return self._columns[key]
+
+    def update(self, batch: ScanBatch, context: FilterContext) -> ScanBatch:
+        masks = self.params.masks
+        frames = [f for f in dict.fromkeys(batch.frame_id.tolist()) if f in masks]
+        value = np.float32(self.params.replacement_value)
+        out = None
+        for frame in frames:
+            cols = self.columns(frame, batch.beams)
+            if not cols.size:
+                continue
+            if out is None:
+                out = batch.ranges.copy()
+            rows = batch.frame_id == frame
+            if rows.all():
+                out[:, cols] = value
+            else:
+                out[np.ix_(np.flatnonzero(rows), cols)] = value
+        return batch if out is None else batch.replace(ranges=out)
