@@ -108,7 +108,7 @@ def test_random_scans_match_the_reference(seed):
     ranges = rng.uniform(0.0, 11.0, (8, beams)).astype(np.float32)
     special = rng.random((8, beams)) < rng.uniform(0.05, 0.9)
     ranges[special] = rng.choice(values, special.sum())
-    check(ranges)
+    check(ranges, range_min=rng.choice([0.0, 0.05, 1.0], 8), range_max=rng.choice([10.0, 5.0, np.inf], 8))
 
 
 def test_simulated_scans_with_many_invalid_readings():

@@ -40,8 +40,9 @@ class ScanBlobFilter(ScanFilter):
     ``|centre - x|`` or ``|centre - y|``, NaN differences ignored. When the radius is below
     ``max_radius``, the reading at ``first + size / 2`` gets its ``|r|`` back.
 
-    Runs are found from the transitions of the member mask and measured with ``reduceat``; the maximum
-    deviation is reached at the smallest or largest member, so it needs no per-beam pass.
+    Runs are found from the transitions of the member mask and measured with ``reduceat``: sums in
+    double (taken in the C++ order where rounding could make the order matter) and the smallest and
+    largest member, where the largest deviation from the centre is reached.
     """
 
     type_names = ("laser_filters/ScanBlobFilter",)
@@ -88,12 +89,14 @@ def _radius(y: np.ndarray, x: np.ndarray, start: np.ndarray, length: np.ndarray,
     if bounds[-1] == x.size:
         bounds = bounds[:-1]
 
-    def per_run(ufunc: np.ufunc, values: np.ndarray, **kw) -> np.ndarray:
-        return ufunc.reduceat(values, bounds, **kw)[0::2]
+    def per_run(ufunc: np.ufunc, values: np.ndarray) -> np.ndarray:
+        return ufunc.reduceat(values, bounds)[0::2]
 
-    sum_x = per_run(np.add, x, dtype=np.float64)
-    sum_y = per_run(np.add, y, dtype=np.float64)
-    low, high = per_run(np.minimum, x), per_run(np.maximum, x)
+    sum_x = per_run(np.add, x.astype(np.float64))  # casting inside reduceat is slower
+    sum_y = per_run(np.add, y.astype(np.float64))
+    # Members are >= 0 or -0.0, whose bits order like int32 (-0.0 lowest): integer reductions are faster.
+    low = per_run(np.minimum, x.view(np.int32)).view(np.float32)
+    high = per_run(np.maximum, x.view(np.int32)).view(np.float32)
     tiny = low.astype(np.float64)  # the smallest nonzero member; a run holding a zero needs another look
     if (zero := low == 0).any():
         tiny[zero] = per_run(np.minimum, np.where(x > 0, x, np.float32(np.inf)))[zero]

@@ -30,8 +30,8 @@ class InterpolationFilter(ScanFilter):
       run of the same scan (the first reading after it), or ``range_max - 0.01`` if there was none;
     - the mean is ``(previous + next) / 2`` in double, rounded once to float.
 
-    Every run is found at once (flat indices of the invalid beams, split into runs), so there is no
-    loop over beams.
+    Every run of every scan is found at once (the first and last invalid beam of each, from the mask's
+    edges), its mean taken from the beams around it and spread over it with ``np.repeat``.
     """
 
     type_names = ("laser_filters/InterpolationFilter",)
@@ -43,31 +43,32 @@ class InterpolationFilter(ScanFilter):
 
     def update(self, batch: ScanBatch, context: FilterContext) -> ScanBatch:
         ranges = batch.ranges
-        n, beams = ranges.shape
         invalid = (ranges <= batch.range_min[:, None]) | (ranges >= batch.range_max[:, None])
-        pos = np.flatnonzero(invalid)
-        if not pos.size:
+        if not invalid.any():
             return batch
-        flat = ranges.ravel()
-        row, col = np.divmod(pos, beams)
-        starts = np.ones(pos.size, bool)
-        starts[1:] = (pos[1:] != pos[:-1] + 1) | (col[1:] == 0)
-        last = np.append(starts[1:], True)  # the last beam of each run
-        first_pos, last_pos = pos[starts], pos[last]
-        run_row, first_col, last_col = row[starts], col[starts], col[last]
-        fallback = batch.range_max[run_row].astype(np.float64) - 0.01
+        before = np.zeros_like(invalid)  # the beam before is invalid too (same scan)
+        before[:, 1:] = invalid[:, :-1]
+        after = np.zeros_like(invalid)
+        after[:, :-1] = invalid[:, 1:]
+        first = np.flatnonzero(invalid & ~before)  # flat index of the first and last beam of each run
+        last = np.flatnonzero(invalid & ~after)
+        per_scan = np.count_nonzero(invalid & ~before, axis=1)
+        last_run = np.cumsum(per_scan) - 1  # each scan's last run (first run: last_run - per_scan + 1)
 
-        previous = np.where(first_col > 0, flat[np.maximum(first_pos - 1, 0)], fallback)
-        following = flat[np.minimum(last_pos + 1, flat.size - 1)].astype(np.float64)
-        trailing = last_col == beams - 1
-        if trailing.any():
-            # The C++ keeps next_valid_range from the run before (same scan): the reading right after it.
-            k = np.flatnonzero(trailing)
-            has_before = (k > 0) & (run_row[np.maximum(k - 1, 0)] == run_row[k])
-            stale = flat[np.minimum(last_pos[np.maximum(k - 1, 0)] + 1, flat.size - 1)]
-            following[k] = np.where(has_before, stale, fallback[k])
+        flat = ranges.ravel()
+        previous = flat[first - 1].astype(np.float64)  # wraps at 0: replaced below, as every leading run
+        following = np.take(flat, last + 1, mode="clip").astype(np.float64)  # idem for trailing runs
+        fallback = batch.range_max.astype(np.float64) - 0.01
+        lead = np.flatnonzero(invalid[:, 0])
+        previous[last_run[lead] - per_scan[lead] + 1] = fallback[lead]
+        trail = np.flatnonzero(invalid[:, -1])
+        if trail.size:
+            # The C++ keeps next_valid_range from the run before in the scan: the reading right after it.
+            k = last_run[trail]
+            stale = np.take(flat, last[k - 1] + 1, mode="clip")  # k - 1 < 0 only where per_scan is 1
+            following[k] = np.where(per_scan[trail] > 1, stale, fallback[trail])
         mean = ((previous + following) / 2.0).astype(np.float32)
 
-        out = flat.copy()
-        out[pos] = np.repeat(mean, np.diff(np.append(np.flatnonzero(starts), pos.size)))
-        return batch.replace(ranges=out.reshape(n, beams))
+        out = ranges.copy()
+        out.ravel()[np.flatnonzero(invalid)] = np.repeat(mean, last - first + 1)  # faster than a mask here
+        return batch.replace(ranges=out)
