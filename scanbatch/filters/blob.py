@@ -62,9 +62,9 @@ class ScanBlobFilter(ScanFilter):
         start, length = start[big], length[big]
         if start.size:
             inc = batch.angle_increment[start // batch.beams]
-            with np.errstate(invalid="ignore", over="ignore"):  # inf * 0 and overflow, as in the C++
+            with np.errstate(invalid="ignore", over="ignore"):  # inf * 0, inf - inf, overflow: as in the C++
                 y = ranges * batch.angle_increment[:, None]
-            kept = _radius(y, ranges, start, length, inc) < self.params.max_radius
+                kept = _radius(y, ranges, start, length, inc) < self.params.max_radius
             centre = start[kept] + length[kept] // 2
             out.view(np.uint32).ravel()[centre] = bits.ravel()[centre] & ~_SIGN  # |r|
         return batch.replace(ranges=out)
@@ -107,10 +107,9 @@ def _radius(y: np.ndarray, x: np.ndarray, start: np.ndarray, length: np.ndarray,
     centre_x, centre_y = sum_x / length, sum_y / length
     # |centre - v| is largest at the smallest or the largest v (rounding is monotonic), and y = r * inc
     # is monotonic in r, so the extremes of y are those of r times inc (swapped when inc < 0).
-    with np.errstate(invalid="ignore", over="ignore"):  # inf - inf: NaN, ignored by the C++ `<` and by fmax
-        ends_y = np.stack([low * inc, high * inc]).astype(np.float64)
-        deviations = [centre_x - low, high - centre_x, centre_y - ends_y.min(0), ends_y.max(0) - centre_y]
-    return np.fmax.reduce([*deviations, np.zeros(start.size)])
+    ends_y = np.stack([low * inc, high * inc]).astype(np.float64)
+    deviations = [centre_x - low, high - centre_x, centre_y - ends_y.min(0), ends_y.max(0) - centre_y]
+    return np.fmax.reduce([*deviations, np.zeros(start.size)])  # NaN (inf - inf) ignored, like the C++ `<`
 
 
 def _exact(total: np.ndarray, smallest: np.ndarray) -> np.ndarray:
