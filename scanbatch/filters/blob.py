@@ -89,11 +89,11 @@ def _radius(y: np.ndarray, x: np.ndarray, start: np.ndarray, length: np.ndarray,
     if bounds[-1] == x.size:
         bounds = bounds[:-1]
 
-    def per_run(ufunc: np.ufunc, values: np.ndarray) -> np.ndarray:
-        return ufunc.reduceat(values, bounds)[0::2]
+    def per_run(ufunc: np.ufunc, values: np.ndarray, **kw) -> np.ndarray:
+        return ufunc.reduceat(values, bounds, **kw)[0::2]
 
-    sum_x = per_run(np.add, x.astype(np.float64))  # casting inside reduceat is slower
-    sum_y = per_run(np.add, y.astype(np.float64))
+    sum_x = per_run(np.add, x, dtype=np.float64)  # widened as reduceat goes: no double copy of the batch
+    sum_y = per_run(np.add, y, dtype=np.float64)
     # Members are >= 0 or -0.0, whose bits order like int32 (-0.0 lowest): integer reductions are faster.
     low = per_run(np.minimum, x.view(np.int32)).view(np.float32)
     high = per_run(np.maximum, x.view(np.int32)).view(np.float32)
