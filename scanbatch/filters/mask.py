@@ -98,7 +98,8 @@ class LaserScanMaskFilter(ScanFilter):
         "Noetic: masks must be a map (a list fails configure) and indices must be integers; an entry that is not "
         "a list, which the C++ silently ignores, is refused. ROS 2: indices are numbers truncated to integers (the "
         "C++ reads masks.<frame_id> as double arrays, so it needs 100. where scanbatch also takes 100), and a chain "
-        "without any mask fails configure, as in the C++."
+        "without any mask fails configure, as in the C++. Scans of a frame without a mask pass unchanged and "
+        "silently (the C++ logs a warning for each)."
     )
 
     def __init__(self, params: MaskParams, flavour: str) -> None:
