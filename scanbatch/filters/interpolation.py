@@ -52,15 +52,16 @@ class InterpolationFilter(ScanFilter):
         after[:, :-1] = invalid[:, 1:]
         first = np.flatnonzero(invalid & ~before)  # flat index of the first and last beam of each run
         last = np.flatnonzero(invalid & ~after)
-        per_scan = np.count_nonzero(invalid & ~before, axis=1)
-        last_run = np.cumsum(per_scan) - 1  # each scan's last run (first run: last_run - per_scan + 1)
+        runs_of_scan = np.searchsorted(first, np.arange(len(ranges) + 1) * ranges.shape[1])
+        per_scan = np.diff(runs_of_scan)
+        last_run = runs_of_scan[1:] - 1  # each scan's last run (its first: runs_of_scan[:-1])
 
         flat = ranges.ravel()
-        previous = flat[first - 1].astype(np.float64)  # wraps at 0: replaced below, as every leading run
-        following = np.take(flat, last + 1, mode="clip").astype(np.float64)  # idem for trailing runs
+        previous = flat[first - 1].astype(np.float64)  # from the scan before for a leading run: replaced below
+        following = np.take(flat, last + 1, mode="clip").astype(np.float64)  # the same for a trailing run
         fallback = batch.range_max.astype(np.float64) - 0.01
         lead = np.flatnonzero(invalid[:, 0])
-        previous[last_run[lead] - per_scan[lead] + 1] = fallback[lead]
+        previous[runs_of_scan[lead]] = fallback[lead]
         trail = np.flatnonzero(invalid[:, -1])
         if trail.size:
             # The C++ keeps next_valid_range from the run before in the scan: the reading right after it.
