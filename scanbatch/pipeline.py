@@ -80,11 +80,13 @@ class _TopicRun:
         layouts = [layout for _, layout in self.pending]
         self.pending = []
         batch = decode_scans([m.data for m in messages], layouts)
-        out = self.chain.update(batch, FilterContext())
-        self.summary.scans_dropped += len(batch) - len(out)
-        self.summary.scans_out += len(out)
-        for index, payload in zip(out.index.tolist(), encode_scans(out, layouts[0].variant)):
-            emit(messages[index], payload)
+        runs = self.chain.runs(batch, FilterContext())  # several when a filter changed beam counts unevenly
+        passed = sum(len(out) for out in runs)
+        self.summary.scans_dropped += len(batch) - passed
+        self.summary.scans_out += passed
+        for out in runs:
+            for index, payload in zip(out.index.tolist(), encode_scans(out, layouts[0].variant)):
+                emit(messages[index], payload)
 
 
 def run_filter(

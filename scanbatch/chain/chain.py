@@ -43,19 +43,48 @@ class FilterChain:
     def stateful(self) -> bool:
         return any(f.stateful for f, _ in self.stages)
 
-    def update(self, batch: ScanBatch, context: FilterContext) -> ScanBatch:
-        """The scans that passed every filter, filtered."""
+    def runs(self, batch: ScanBatch, context: FilterContext) -> list[ScanBatch]:
+        """The scans that passed every filter, filtered, as consecutive runs in input order.
+
+        A filter may return a list of batches instead of one (see ``ScanFilter.update``): consecutive runs
+        of its input whose output beam counts differ (LaserScanAngularBoundsFilter when angle_min changes
+        from scan to scan). Each run goes through the rest of the chain on its own, in order, so a stateful
+        filter further down still sees every scan in time order. Empty runs are dropped.
+        """
+        pending = [batch]
         for filt, stats in self.stages:
-            if not len(batch):
-                break
-            out = filt.update(batch, context)
-            stats.scans += len(batch)
-            stats.beams_changed += _beams_changed(batch, out)
-            if not out.ok.all():
-                stats.scans_failed += int(np.count_nonzero(~out.ok))
-                out = out.select(out.ok)
-            batch = out
-        return batch
+            passed = []
+            for part in pending:
+                if not len(part):
+                    continue
+                out = filt.update(part, context)
+                stats.scans += len(part)
+                pieces = out if isinstance(out, list) else [out]
+                if sum(len(p) for p in pieces) != len(part):
+                    raise RuntimeError(f"{type(filt).__name__} returned runs that do not cover its input")
+                start = 0
+                for piece in pieces:
+                    before = part if len(pieces) == 1 else part.select(slice(start, start + len(piece)))
+                    start += len(piece)
+                    stats.beams_changed += _beams_changed(before, piece)
+                    if not piece.ok.all():
+                        stats.scans_failed += int(np.count_nonzero(~piece.ok))
+                        piece = piece.select(piece.ok)
+                    passed.append(piece)
+            pending = passed
+        return [part for part in pending if len(part)]
+
+    def update(self, batch: ScanBatch, context: FilterContext) -> ScanBatch:
+        """The scans that passed every filter, filtered, as one batch (see ``runs`` for a chain whose runs may
+        differ in beam count: joining those is impossible, and this raises ValueError)."""
+        parts = self.runs(batch, context)
+        if not parts:
+            return batch.select(np.zeros(len(batch), bool))
+        if len(parts) == 1:
+            return parts[0]
+        if len({(p.ranges.shape[1], p.intensities.shape[1]) for p in parts}) > 1:
+            raise ValueError("the chain's output runs differ in beam count; use FilterChain.runs()")
+        return ScanBatch.concatenate(parts)
 
 
 def check_disabled(configs: Collection[ChainConfig], disabled: Collection[str]) -> None:

@@ -93,7 +93,10 @@ def build_params(params_class: type, spec: FilterSpec, flavour: str) -> Any:
             if default is REQUIRED:
                 raise ScanbatchError(f"{spec.where()}: filter {spec.name!r} ({spec.type}) needs parameter {name!r}")
             values[name] = default
-    return params_class(**values)
+    try:
+        return params_class(**values)
+    except ValueError as err:  # a check across parameters, in the class's __post_init__
+        raise ScanbatchError(f"{spec.where()}: filter {spec.name!r} ({spec.type}) {err}") from None
 
 
 def _check(value: Any, kind: Any, meta: dict) -> Any:

@@ -1,0 +1,69 @@
+"""What the angular filters share: beam angles as the C++ accumulates them, and clearing beams in place."""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from scanbatch.scan import ScanBatch
+
+TWO_PI = 2.0 * math.pi  # M_PI * 2, as sector_filter.cpp writes it
+
+
+class BeamAngles(NamedTuple):
+    """Beam angles per distinct scan geometry; ``angles[rows[j], i]`` belongs to beam i of scan j."""
+
+    angles: np.ndarray  # (geometries, beams + 1) float64
+    rows: np.ndarray  # (n,) the geometry row of each scan
+    first: np.ndarray  # (geometries,) one scan of each geometry
+
+
+def beam_angles(batch: ScanBatch) -> BeamAngles:
+    """The angle the C++ loop holds at each beam: a double started at angle_min, plus angle_increment per beam.
+
+    ``np.add.accumulate`` adds in that same order (it never sums pairwise, unlike np.sum), so every angle
+    is bit-identical to the C++. There are ``beams + 1`` columns: the last is the value after the final
+    increment, which the copying bounds filter can report as angle_max. One row per distinct
+    (angle_min, angle_increment) pair: scans of one recording share it, so the per-beam work is done once.
+    """
+    key = (batch.angle_min.view(np.uint32).astype(np.uint64) << np.uint64(32)) | batch.angle_increment.view(np.uint32)
+    if len(key) and (key == key[0]).all():
+        first = np.zeros(1, np.intp)
+        rows = np.zeros(len(key), np.intp)
+    else:
+        _, first, rows = np.unique(key, return_index=True, return_inverse=True)
+    steps = np.empty((len(first), batch.beams + 1), np.float64)
+    steps[:, 0] = batch.angle_min[first]
+    steps[:, 1:] = batch.angle_increment[first, None]
+    return BeamAngles(np.add.accumulate(steps, axis=1), rows.reshape(-1), first)
+
+
+def per_scan(values: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """Per-geometry rows spread to every scan; one shared row stays one row (numpy broadcasts it)."""
+    return values if len(values) == 1 else values[rows]
+
+
+def removal_value(batch: ScanBatch) -> np.ndarray:
+    """``input_scan.range_max + 1.0``: computed in double, stored as float (one value per scan)."""
+    return (batch.range_max.astype(np.float64) + 1.0).astype(np.float32)
+
+
+def clear_beams(batch: ScanBatch, mask: np.ndarray, value: np.ndarray | float) -> ScanBatch:
+    """Set ranges to ``value`` (per scan, or one number) and intensities to 0 where ``mask`` holds.
+
+    ``mask`` is ``(n, beams)`` or ``(1, beams)``. As in the C++, only intensities that exist are zeroed:
+    the first min(len(intensities), beams) of each scan.
+    """
+    value = np.asarray(value, np.float32)
+    fill = value[:, None] if value.ndim else value
+    ranges = np.where(mask, fill, batch.ranges)
+    intensities = batch.intensities
+    k = intensities.shape[1]
+    if k:
+        hit = mask[:, :k]
+        if k > batch.beams:
+            hit = np.pad(hit, ((0, 0), (0, k - batch.beams)))
+        intensities = np.where(hit, np.float32(0.0), intensities)
+    return batch.replace(ranges=ranges, intensities=intensities)

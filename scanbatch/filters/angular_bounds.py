@@ -1,0 +1,210 @@
+"""LaserScanAngularBoundsFilter (cut the scan to an angular span) and its in-place variant (blank a span)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from scanbatch.chain.config import ROS1, ROS2
+from scanbatch.chain.params import REQUIRED, param
+from scanbatch.chain.registry import register
+from scanbatch.filters.angular import TWO_PI, beam_angles, clear_beams, per_scan, removal_value
+from scanbatch.filters.base import FilterContext, ScanFilter
+from scanbatch.filters.stamps import shift_stamps
+from scanbatch.scan import ScanBatch
+
+
+@dataclass(frozen=True, kw_only=True)
+class AngularBoundsParams:
+    lower_angle: float = param(REQUIRED, "keep beams from the first whose angle is >= this (radians)")
+    upper_angle: float = param(REQUIRED, "stop after the last beam whose next angle would pass this (radians)")
+
+
+@register
+class LaserScanAngularBoundsFilter(ScanFilter):
+    """Cut each scan to the beams between lower_angle and upper_angle (fewer beams, new angle_min/angle_max).
+
+    The C++ walks the beams with a double angle: it skips beams while ``angle < lower_angle`` (moving
+    the stamp by time_increment for each), keeps beams until ``angle + angle_increment > upper_angle``,
+    and reports the angle it stopped at as angle_max (after the last beam, one increment past it). Noetic
+    has a mirrored branch for angle_increment <= 0 (skip while ``angle > upper_angle``, stop when the next
+    angle is ``< lower_angle``); ROS 2 has not, and a ROS 2 chain runs the counter-clockwise rule always.
+
+    Scans of one batch can keep different beam counts (angle_min differs). update() then returns a list of
+    batches, one per run of consecutive scans with the same count, in order; the chain carries each run
+    through the later filters in order (see FilterChain.runs).
+    """
+
+    type_names = ("laser_filters/LaserScanAngularBoundsFilter",)
+    Params = AngularBoundsParams
+    differences = (
+        "ROS 2 has no clockwise branch: a ROS 2 chain treats angle_increment < 0 with the counter-clockwise rule "
+        "(it usually keeps one beam), as the ros2 code does. The stamp moves by time_increment per skipped beam "
+        "with ros::Duration rounding to the nanosecond (Noetic) or rclcpp::Duration truncating (ROS 2). Where "
+        "intensities are shorter than the kept beams, the C++ leaves stale values of its reused output buffer "
+        "in the output; scanbatch writes 0 there (what the C++ gives on a fresh buffer) and keeps the C++ "
+        "lengths. A scan whose moved stamp is out of range or whose time_increment is not finite (the C++ "
+        "throws) gets no output. Several intervals are not supported here (a cut scan is one span): chain this "
+        "filter for the outer span and LaserScanAngularBoundsFilterInPlace with intervals for the gaps."
+    )
+
+    def update(self, batch: ScanBatch, context: FilterContext) -> ScanBatch | list[ScanBatch]:
+        p = self.params
+        angles, rows, first = beam_angles(batch)
+        n = batch.beams
+        here, after = angles[:, :n], angles[:, 1:]
+        clockwise = ((batch.angle_increment[first] <= 0) & (self.flavour == ROS1))[:, None]
+        skip = np.where(clockwise, here > p.upper_angle, here < p.lower_angle)
+        stop = np.where(clockwise, after < p.lower_angle, after > p.upper_angle)
+        start = _first_true(~skip)  # n: every beam skipped
+        stop &= np.arange(n) >= start[:, None]
+        last = _first_true(stop)  # n: no stop, the loop ran to the end
+        count = np.minimum(last, n - 1) - start + 1
+        geometry = np.arange(len(angles))
+        angle_min = angles[geometry, start].astype(np.float32)
+        angle_max = angles[geometry, last].astype(np.float32)  # the angle after the last beam if no stop
+
+        start, count = start[rows], count[rows]
+        sec, nsec, bad = shift_stamps(batch.stamp_sec, batch.stamp_nsec, start, batch.time_increment, self.flavour)
+        out = batch.replace(angle_min=angle_min[rows], angle_max=angle_max[rows], stamp_sec=sec, stamp_nsec=nsec)
+        if bad.any():
+            out = out.failed(bad)
+        cuts = (np.flatnonzero(np.diff(count)) + 1).tolist()
+        runs = [_cut(out, slice(a, b), start[a:b], int(count[a])) for a, b in zip([0, *cuts], [*cuts, len(batch)])]
+        return runs[0] if len(runs) == 1 else runs
+
+
+def _first_true(mask: np.ndarray) -> np.ndarray:
+    """Per row, the index of the first True, or the row length when there is none."""
+    if not mask.shape[1]:
+        return np.zeros(len(mask), np.intp)
+    return np.where(mask.any(axis=1), np.argmax(mask, axis=1), mask.shape[1])
+
+
+def _cut(batch: ScanBatch, scans: slice, start: np.ndarray, count: int) -> ScanBatch:
+    """Scans ``scans`` of ``batch``, each cut to ``count`` beams from its ``start``.
+
+    Intensities follow the C++: ``count`` of them when the input has at least that many, else as many
+    as the input has; entry p comes from input beam start + p when that exists, and is 0 otherwise.
+    """
+    part = batch.select(scans)
+    if len(np.unique(start)) == 1:
+        s = int(start[0])
+        ranges = np.ascontiguousarray(part.ranges[:, s : s + count])
+    else:
+        ranges = np.take_along_axis(part.ranges, start[:, None] + np.arange(count), axis=1)
+    k = part.intensities.shape[1]
+    length = count if k >= count else k
+    source = start[:, None] + np.arange(length)
+    exists = source < k
+    if k:
+        picked = np.take_along_axis(part.intensities, np.minimum(source, k - 1), axis=1)
+        intensities = np.where(exists, picked, np.float32(0.0))
+    else:
+        intensities = np.zeros((len(part), 0), np.float32)
+    return part.replace(ranges=ranges, intensities=np.ascontiguousarray(intensities, np.float32))
+
+
+def _intervals(value: Any) -> tuple[tuple[float, float], ...]:
+    """``intervals``: a list of [lower, upper] pairs of numbers."""
+    if not isinstance(value, list) or not value:
+        raise ValueError(f"must be a list of [lower, upper] pairs, not {value!r}")
+    pairs = []
+    for pair in value:
+        if (
+            not isinstance(pair, list)
+            or len(pair) != 2
+            or any(isinstance(x, bool) or not isinstance(x, int | float) for x in pair)
+        ):
+            raise ValueError(f"must be a list of [lower, upper] pairs of numbers; {pair!r} is not one")
+        pairs.append((float(pair[0]), float(pair[1])))
+    return tuple(pairs)
+
+
+@dataclass(frozen=True, kw_only=True)
+class AngularBoundsInPlaceParams:
+    lower_angle: float | None = param(None, "blank beams whose angle is > this and < upper_angle (radians; required)")
+    upper_angle: float | None = param(None, "see lower_angle (radians; required unless intervals is given)")
+    intervals: tuple[tuple[float, float], ...] | None = param(
+        None,
+        "scanbatch extension: several [lower, upper] spans to blank, instead of lower/upper_angle",
+        convert=_intervals,
+    )
+    wrap_angles: bool = param(
+        False,
+        "scanbatch extension: read spans on the circle (lower > upper runs through pi; angles match modulo 2 pi)",
+    )
+    replace_with_nan: bool = param(False, "write NaN instead of range_max + 1 (ROS 2 2.0.8+)", flavours=(ROS2,))
+    replacement_value: float | None = param(
+        None, "scanbatch extension: the range to write (default: range_max + 1, as the C++)"
+    )
+
+    def __post_init__(self) -> None:
+        if self.intervals is None:
+            for name in ("lower_angle", "upper_angle"):
+                if getattr(self, name) is None:
+                    raise ValueError(f"needs parameter {name!r} (or intervals)")
+        elif self.lower_angle is not None or self.upper_angle is not None:
+            raise ValueError("takes either lower_angle and upper_angle or intervals, not both")
+        if self.replace_with_nan and self.replacement_value is not None:
+            raise ValueError("takes either replace_with_nan or replacement_value, not both")
+
+
+@register
+class LaserScanAngularBoundsFilterInPlace(ScanFilter):
+    """Blank the beams with lower_angle < angle < upper_angle: range -> range_max + 1, intensity -> 0.
+
+    Angles are the C++ double accumulation from angle_min; the comparisons are strict, and with
+    lower_angle >= upper_angle nothing is blanked (unless wrap_angles).
+    """
+
+    type_names = ("laser_filters/LaserScanAngularBoundsFilterInPlace",)
+    Params = AngularBoundsInPlaceParams
+    differences = (
+        "replace_with_nan (ROS 2 2.0.8+, default false) exists only in a ROS 2 chain. scanbatch extensions, off "
+        "by default: intervals (several spans in one filter), replacement_value (any range to write; intensities "
+        "still become 0), wrap_angles (a span with lower > upper runs through pi, e.g. 3.0..-3.0, and every span "
+        "also matches beam angles shifted by multiples of 2 pi; without it, lower > upper blanks nothing, as in "
+        "laser_filters)."
+    )
+
+    def update(self, batch: ScanBatch, context: FilterContext) -> ScanBatch:
+        p = self.params
+        angles, rows, _ = beam_angles(batch)
+        here = angles[:, : batch.beams]
+        spans = p.intervals if p.intervals is not None else ((p.lower_angle, p.upper_angle),)
+        mask = np.zeros(here.shape, bool)
+        for lower, upper in spans:
+            mask |= _span(here, lower, upper, p.wrap_angles)
+        if p.replacement_value is not None:
+            value: np.ndarray | float = np.float32(p.replacement_value)
+        elif p.replace_with_nan:
+            value = np.float32(math.nan)
+        else:
+            value = removal_value(batch)
+        return clear_beams(batch, per_scan(mask, rows), value)
+
+
+def _span(angles: np.ndarray, lower: float, upper: float, wrap: bool) -> np.ndarray:
+    """``lower < angle < upper`` as the C++ tests it; with ``wrap``, also the same span on the circle.
+
+    On the circle the span runs counter-clockwise from lower for ``upper - lower`` (plus 2 pi when
+    negative); an angle is in it when ``(angle - lower) mod 2 pi`` is strictly inside that width. A width
+    of 2 pi or more is the whole circle. Inside [lower, lower + 2 pi) this adds nothing to the C++ test.
+    """
+    inside = (angles > lower) & (angles < upper)
+    if not wrap:
+        return inside
+    width = upper - lower
+    if width < 0:
+        width += TWO_PI
+    if width >= TWO_PI:
+        return inside | np.isfinite(angles)
+    if not width > 0:  # zero or NaN
+        return inside
+    with np.errstate(invalid="ignore"):
+        offset = np.mod(angles - lower, TWO_PI)
+    return inside | ((offset > 0) & (offset < width))
