@@ -155,12 +155,12 @@ def test_random_scans_match_the_cpp_loop_bit_for_bit():
         k = int(rng.choice([0, beams, max(beams - 3, 0), beams + 2]))
         scans = []
         for _ in range(int(rng.integers(1, 5))):
-            inc = float(rng.choice([rng.uniform(0.005, 0.3), -rng.uniform(0.005, 0.3), 0.0]))
+            inc = float(rng.choice([rng.uniform(0.005, 0.3), -rng.uniform(0.005, 0.3), 0.0, -0.0, math.nan]))
             scans.append(
                 scan(
                     rng.uniform(0, 10, beams),
                     rng.uniform(0, 1000, k),
-                    angle_min=float(rng.choice([rng.uniform(-3.5, 3.5), -3.1415927, 0.0])),
+                    angle_min=float(rng.choice([rng.uniform(-3.5, 3.5), -3.1415927, 0.0, math.nan])),
                     angle_increment=inc,
                     time_increment=float(rng.choice([0.0, 1e-4, 2.5e-5, rng.uniform(0, 1e-3)])),
                     sec=int(rng.integers(0, 2**31)),
@@ -249,6 +249,20 @@ def test_intervals():
     one = make(IN_PLACE, lower_angle=0, upper_angle=0.75).update(batch_of([s]), FilterContext())
     two = make(IN_PLACE, lower_angle=2, upper_angle=3.2).update(one, FilterContext())
     assert bits(two.ranges) == bits(out.ranges)  # the same as two chained filters
+
+
+def test_many_intervals_in_one_filter():
+    """More spans than clear_spans takes: the general mask path, still equal to one filter per span."""
+    rng = np.random.default_rng(2)
+    s = scan(rng.uniform(0, 9, 400), rng.uniform(0, 9, 390), angle_min=-3.0, angle_increment=0.015)
+    edges = np.sort(rng.uniform(-3.2, 3.2, 60))
+    spans = [[float(a), float(b)] for a, b in zip(edges[::2], edges[1::2])]
+    got = make(IN_PLACE, intervals=spans).update(batch_of([s]), FilterContext())
+    want = batch_of([s])
+    for lower, upper in spans:
+        want = make(IN_PLACE, lower_angle=lower, upper_angle=upper).update(want, FilterContext())
+    assert bits(got.ranges) == bits(want.ranges) and bits(got.intensities) == bits(want.intensities)
+    assert (got.ranges == np.float32(11)).sum() > 100
 
 
 @pytest.mark.parametrize(

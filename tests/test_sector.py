@@ -91,7 +91,7 @@ def test_random_scans_match_the_cpp_loop(flavour):
                 np.where(rng.random(beams) < 0.1, np.nan, rng.uniform(-1, 12, beams)),
                 rng.uniform(0, 100, k),
                 angle_min=float(rng.uniform(-3.5, 3.5)),
-                angle_increment=float(rng.choice([rng.uniform(0.01, 0.3), -rng.uniform(0.01, 0.3)])),
+                angle_increment=float(rng.choice([rng.uniform(0.01, 0.3), -rng.uniform(0.01, 0.3), math.nan])),
                 range_max=float(rng.choice([10.0, 25.5])),
             )
             for _ in range(int(rng.integers(1, 4)))

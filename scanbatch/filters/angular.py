@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
@@ -50,14 +51,26 @@ def removal_value(batch: ScanBatch) -> np.ndarray:
     return (batch.range_max.astype(np.float64) + 1.0).astype(np.float32)
 
 
+def spans_of(row: np.ndarray, limit: int = 16) -> list[tuple[int, int]] | None:
+    """The ``[a, b)`` column spans where a boolean row holds; None when there are more than ``limit``."""
+    edges = np.flatnonzero(np.diff(row.astype(np.int8), prepend=np.int8(0), append=np.int8(0)))
+    if len(edges) > 2 * limit:
+        return None
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
+
+
+Test = Callable[[np.ndarray], np.ndarray]
+
+
 def clear_beams(batch: ScanBatch, mask: np.ndarray, value: np.ndarray | float) -> ScanBatch:
     """Set ranges to ``value`` (per scan, or one number) and intensities to 0 where ``mask`` holds.
 
-    ``mask`` is ``(n, beams)`` or ``(1, beams)``. As in the C++, only intensities that exist are zeroed:
-    the first min(len(intensities), beams) of each scan.
+    ``mask`` is ``(n, beams)`` or ``(1, beams)`` (one row for every scan). As in the C++, only
+    intensities that exist are zeroed: the first min(len(intensities), beams) of each scan.
     """
-    value = np.asarray(value, np.float32)
-    fill = value[:, None] if value.ndim else value
+    if mask.shape[0] == 1 and (spans := spans_of(mask[0])) is not None:
+        return clear_spans(batch, value, [(spans, None)])
+    fill = _fill(value)
     ranges = np.where(mask, fill, batch.ranges)
     intensities = batch.intensities
     k = intensities.shape[1]
@@ -67,3 +80,33 @@ def clear_beams(batch: ScanBatch, mask: np.ndarray, value: np.ndarray | float) -
             hit = np.pad(hit, ((0, 0), (0, k - batch.beams)))
         intensities = np.where(hit, np.float32(0.0), intensities)
     return batch.replace(ranges=ranges, intensities=intensities)
+
+
+def clear_spans(
+    batch: ScanBatch, value: np.ndarray | float, parts: list[tuple[list[tuple[int, int]], Test | None]]
+) -> ScanBatch:
+    """``clear_beams`` for column spans shared by every scan: a copy, then writes into the spans only.
+
+    Each part is ``(spans, test)``: every beam of the spans is cleared, or, with a test, those for which
+    ``test(ranges of the span)`` holds. Spans of different parts must not overlap.
+    """
+    fill = _fill(value)
+    ranges = batch.ranges.copy()
+    k = batch.intensities.shape[1]
+    intensities = batch.intensities.copy() if k else batch.intensities
+    for spans, test in parts:
+        for a, b in spans:
+            given = batch.ranges[:, a:b]
+            hit = None if test is None else test(given)
+            ranges[:, a:b] = fill if hit is None else np.where(hit, fill, given)
+            e = min(b, k)
+            if e > a:
+                intensities[:, a:e] = (
+                    0.0 if hit is None else np.where(hit[:, : e - a], np.float32(0.0), intensities[:, a:e])
+                )
+    return batch.replace(ranges=ranges, intensities=intensities)
+
+
+def _fill(value: np.ndarray | float) -> np.ndarray:
+    value = np.asarray(value, np.float32)
+    return value[:, None] if value.ndim else value

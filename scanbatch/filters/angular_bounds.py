@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -56,9 +57,12 @@ class LaserScanAngularBoundsFilter(ScanFilter):
         angles, rows, first = beam_angles(batch)
         n = batch.beams
         here, after = angles[:, :n], angles[:, 1:]
-        clockwise = ((batch.angle_increment[first] <= 0) & (self.flavour == ROS1))[:, None]
-        skip = np.where(clockwise, here > p.upper_angle, here < p.lower_angle)
-        stop = np.where(clockwise, after < p.lower_angle, after > p.upper_angle)
+        clockwise = ~(batch.angle_increment[first] > 0) & (self.flavour == ROS1)  # NaN takes the else branch too
+        skip, stop = here < p.lower_angle, after > p.upper_angle
+        if clockwise.any():  # Noetic's mirrored branch, for the geometries that turn clockwise
+            cw = clockwise[:, None]
+            skip = np.where(cw, here > p.upper_angle, skip)
+            stop = np.where(cw, after < p.lower_angle, stop)
         start = _first_true(~skip)  # n: every beam skipped
         stop &= np.arange(n) >= start[:, None]
         last = _first_true(stop)  # n: no stop, the loop ran to the end
@@ -72,9 +76,14 @@ class LaserScanAngularBoundsFilter(ScanFilter):
         out = batch.replace(angle_min=angle_min[rows], angle_max=angle_max[rows], stamp_sec=sec, stamp_nsec=nsec)
         if bad.any():
             out = out.failed(bad)
+        ranges, intensities, lengths = _cut(out, start, count)
         cuts = (np.flatnonzero(np.diff(count)) + 1).tolist()
-        runs = [_cut(out, slice(a, b), start[a:b], int(count[a])) for a, b in zip([0, *cuts], [*cuts, len(batch)])]
-        return runs[0] if len(runs) == 1 else runs
+        if not cuts:
+            return out.replace(ranges=ranges, intensities=intensities)
+        return [
+            _run(out, a, b, ranges[a:b, : count[a]], intensities[a:b, : lengths[a]])
+            for a, b in zip([0, *cuts], [*cuts, len(batch)])
+        ]
 
 
 def _first_true(mask: np.ndarray) -> np.ndarray:
@@ -84,28 +93,41 @@ def _first_true(mask: np.ndarray) -> np.ndarray:
     return np.where(mask.any(axis=1), np.argmax(mask, axis=1), mask.shape[1])
 
 
-def _cut(batch: ScanBatch, scans: slice, start: np.ndarray, count: int) -> ScanBatch:
-    """Scans ``scans`` of ``batch``, each cut to ``count`` beams from its ``start``.
+def _cut(batch: ScanBatch, start: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Ranges and intensities of every scan cut to its ``count`` beams from ``start``, padded to the widest.
 
-    Intensities follow the C++: ``count`` of them when the input has at least that many, else as many
-    as the input has; entry p comes from input beam start + p when that exists, and is 0 otherwise.
+    Intensities follow the C++: ``count`` of them when the input has at least that many, else as many as
+    the input has (``lengths``); entry p comes from input beam start + p when that exists, and is 0 otherwise
+    (the C++ leaves whatever its reused output buffer held there).
     """
-    part = batch.select(scans)
-    if len(np.unique(start)) == 1:
-        s = int(start[0])
-        ranges = np.ascontiguousarray(part.ranges[:, s : s + count])
+    beams, k = batch.beams, batch.intensities.shape[1]
+    lengths = np.where(k >= count, count, k)
+    width, length = int(count.max(initial=0)), int(lengths.max(initial=0))
+    same = bool(len(start)) and bool((start == start[0]).all())
+    s = int(start[0]) if same else 0
+    if same:  # one cut for every scan (a recording's usual case): slices, no gather
+        ranges = batch.ranges[:, s : s + width]
     else:
-        ranges = np.take_along_axis(part.ranges, start[:, None] + np.arange(count), axis=1)
-    k = part.intensities.shape[1]
-    length = count if k >= count else k
+        ranges = np.take_along_axis(batch.ranges, np.minimum(start[:, None] + np.arange(width), beams - 1), axis=1)
     source = start[:, None] + np.arange(length)
-    exists = source < k
-    if k:
-        picked = np.take_along_axis(part.intensities, np.minimum(source, k - 1), axis=1)
-        intensities = np.where(exists, picked, np.float32(0.0))
+    if same and s + length <= k:
+        intensities = batch.intensities[:, s : s + length]
+    elif k:
+        picked = np.take_along_axis(batch.intensities, np.minimum(source, k - 1), axis=1)
+        intensities = np.where(source < k, picked, np.float32(0.0))
     else:
-        intensities = np.zeros((len(part), 0), np.float32)
-    return part.replace(ranges=ranges, intensities=np.ascontiguousarray(intensities, np.float32))
+        intensities = np.zeros(source.shape, np.float32)
+    return np.ascontiguousarray(ranges), np.ascontiguousarray(intensities, np.float32), lengths
+
+
+_FIELDS = tuple(f.name for f in dataclasses.fields(ScanBatch))
+
+
+def _run(batch: ScanBatch, a: int, b: int, ranges: np.ndarray, intensities: np.ndarray) -> ScanBatch:
+    """Scans a..b of ``batch`` with these (already cut) ranges and intensities."""
+    fields = {name: getattr(batch, name)[a:b] for name in _FIELDS}
+    fields.update(ranges=np.ascontiguousarray(ranges), intensities=np.ascontiguousarray(intensities))
+    return ScanBatch(**fields)
 
 
 def _intervals(value: Any) -> tuple[tuple[float, float], ...]:
@@ -126,7 +148,9 @@ def _intervals(value: Any) -> tuple[tuple[float, float], ...]:
 
 @dataclass(frozen=True, kw_only=True)
 class AngularBoundsInPlaceParams:
-    lower_angle: float | None = param(None, "blank beams whose angle is > this and < upper_angle (radians; required)")
+    lower_angle: float | None = param(
+        None, "blank beams whose angle is > this and < upper_angle (radians; required unless intervals is given)"
+    )
     upper_angle: float | None = param(None, "see lower_angle (radians; required unless intervals is given)")
     intervals: tuple[tuple[float, float], ...] | None = param(
         None,
@@ -164,11 +188,11 @@ class LaserScanAngularBoundsFilterInPlace(ScanFilter):
     type_names = ("laser_filters/LaserScanAngularBoundsFilterInPlace",)
     Params = AngularBoundsInPlaceParams
     differences = (
-        "replace_with_nan (ROS 2 2.0.8+, default false) exists only in a ROS 2 chain. scanbatch extensions, off "
-        "by default: intervals (several spans in one filter), replacement_value (any range to write; intensities "
-        "still become 0), wrap_angles (a span with lower > upper runs through pi, e.g. 3.0..-3.0, and every span "
-        "also matches beam angles shifted by multiples of 2 pi; without it, lower > upper blanks nothing, as in "
-        "laser_filters)."
+        "replace_with_nan (ROS 2 2.0.8+, default false; only the range changes, the intensity still becomes 0) "
+        "exists only in a ROS 2 chain. scanbatch extensions, off by default: intervals (several spans in one "
+        "filter), replacement_value (any range to write; intensities still become 0), wrap_angles (a span with "
+        "lower > upper runs through pi, e.g. 3.0..-3.0, and every span also matches beam angles shifted by "
+        "multiples of 2 pi; without it, lower > upper blanks nothing, as in laser_filters)."
     )
 
     def update(self, batch: ScanBatch, context: FilterContext) -> ScanBatch:

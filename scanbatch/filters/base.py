@@ -26,6 +26,10 @@ class ScanFilter:
     is marked with ``batch.failed(mask)``. Temporal filters keep their history on the instance
     (``stateful = True``), so results never depend on how scans are batched. ``differences`` says
     where the behaviour departs from the C++ package, for ``scanbatch filters``.
+
+    A filter whose output beam count differs from scan to scan (LaserScanAngularBoundsFilter) returns
+    a list of batches instead: consecutive runs of its input, in order, that together hold every scan
+    (see ``FilterChain.runs``).
     """
 
     type_names: ClassVar[tuple[str, ...]] = ()
@@ -37,7 +41,7 @@ class ScanFilter:
         self.params = params
         self.flavour = flavour
 
-    def update(self, batch: ScanBatch, context: FilterContext) -> ScanBatch:
+    def update(self, batch: ScanBatch, context: FilterContext) -> ScanBatch | list[ScanBatch]:
         raise NotImplementedError
 
 

@@ -8,7 +8,7 @@ import numpy as np
 
 from scanbatch.chain.params import param
 from scanbatch.chain.registry import register
-from scanbatch.filters.angular import TWO_PI, beam_angles, clear_beams, per_scan, removal_value
+from scanbatch.filters.angular import TWO_PI, beam_angles, clear_beams, clear_spans, per_scan, removal_value, spans_of
 from scanbatch.filters.base import FilterContext, ScanFilter, at_least, at_most
 from scanbatch.scan import ScanBatch
 
@@ -50,8 +50,16 @@ class LaserScanSectorFilter(ScanFilter):
         if p.angle_max < p.angle_min:
             width += TWO_PI
             delta = np.where(delta < 0, delta + TWO_PI, delta)
-        in_angle = per_scan((delta > 0) & (delta < width), rows)
+        in_angle = (delta > 0) & (delta < width)
+        lo, hi = at_most(p.range_min), at_least(p.range_max)
+        clear_inside = p.clear_inside and not p.invert
+        value = removal_value(batch)
+        if len(in_angle) == 1:  # one geometry: work on the sector's columns only
+            inside, outside = spans_of(in_angle[0]), spans_of(~in_angle[0])
+            if inside is not None and outside is not None:
+                if clear_inside:
+                    return clear_spans(batch, value, [(inside, lambda r: (r > lo) & (r < hi))])
+                return clear_spans(batch, value, [(outside, None), (inside, lambda r: ~((r > lo) & (r < hi)))])
         ranges = batch.ranges
-        inside = in_angle & (ranges > at_most(p.range_min)) & (ranges < at_least(p.range_max))
-        clear = inside if (p.clear_inside and not p.invert) else ~inside
-        return clear_beams(batch, clear, removal_value(batch))
+        inside = per_scan(in_angle, rows) & (ranges > lo) & (ranges < hi)
+        return clear_beams(batch, inside if clear_inside else ~inside, value)
