@@ -332,3 +332,84 @@ PARITY_CASES = [
 @pytest.mark.parametrize("name", PARITY_CASES)
 def test_parity_vectors_bit_for_bit(name):
     check_parity_bits(json.loads((needs_shared("parity") / f"{name}.json").read_text()))
+
+
+# --- through the CLI ---------------------------------------------------------------------------------------------
+
+ROS2_CHAIN = """scan_to_scan_filter_chain:
+  ros__parameters:
+    filter1:
+      name: ab
+      type: laser_filters/LaserScanAngularBoundsFilter
+      params: {lower_angle: -0.8, upper_angle: 0.8}
+    filter2:
+      name: abi
+      type: laser_filters/LaserScanAngularBoundsFilterInPlace
+      params: {lower_angle: 0.6, upper_angle: 0.9, replace_with_nan: true}
+"""
+
+
+def _filter_via_cli(tmp_path, run_cli, scans, chain_text, *options):
+    from recordings import Scan, decode_scan, read_back, write_recording
+
+    recorded = [
+        Scan(s["ranges"], s["intensities"], angle_min=s["angle_min"], angle_increment=s["angle_increment"],
+             time_increment=s["time_increment"], sec=s["sec"], nsec=s["nsec"])
+        for s in scans
+    ]  # fmt: skip
+    source = write_recording(tmp_path / "in.mcap", "mcap", "cdr", recorded)
+    chain = tmp_path / "chain.yaml"
+    chain.write_text(chain_text)
+    output = tmp_path / "out.mcap"
+    result = run_cli("filter", source, output, "--chain", chain, "--quiet", *options)
+    if result.exit_code:
+        return result, []
+    return result, [decode_scan(m.data, "cdr") for m in read_back(output) if m.topic == "/scan_filtered"]
+
+
+def test_ros2_chain_through_the_cli(tmp_path, run_cli):
+    ccw = scan([1, 2, 3, 4, 5, 6], [1, 2, 3, 4, 5, 6], angle_min=-1.25, angle_increment=0.5, time_increment=1e-4)
+    cw = scan([1, 2, 3, 4, 5, 6], [1, 2, 3, 4, 5, 6], angle_min=3.0, angle_increment=-0.5, sec=101)
+    result, got = _filter_via_cli(tmp_path, run_cli, [ccw, cw], ROS2_CHAIN)
+    assert result.exit_code == 0, result.output
+    first, second = got
+    # ccw: -0.75 .. 0.75 kept; 0.75 is then blanked with NaN; the stamp moved by one truncated 1e-4f
+    assert bits(first.ranges) == bits([2, 3, 4, math.nan]) and first.intensities.tolist() == [2, 3, 4, 0]
+    assert (first.header.stamp.sec, first.header.stamp.nanosec) == (100, 99_999)
+    # cw in ROS 2: the first beam only (no clockwise branch)
+    assert second.ranges.tolist() == [1] and np.float32(second.angle_max) == np.float32(3.0)
+    result, got = _filter_via_cli(tmp_path, run_cli, [ccw], ROS2_CHAIN, "--compat", "ros1")
+    assert result.exit_code == 2 and "replace_with_nan" in result.stderr and "ROS 2" in result.stderr
+
+
+def test_in_place_extensions_through_the_cli(tmp_path, run_cli):
+    chain = """scan_filter_chain:
+- name: rear
+  type: laser_filters/LaserScanAngularBoundsFilterInPlace
+  params:
+    intervals: [[2.5, -2.5], [-0.3, 0.3]]
+    wrap_angles: true
+    replacement_value: .inf
+"""
+    s = scan([1.0] * 12, [5.0] * 12, angle_min=-math.pi, angle_increment=math.pi / 6)
+    result, got = _filter_via_cli(tmp_path, run_cli, [s], chain)
+    assert result.exit_code == 0, result.output
+    assert np.isinf(got[0].ranges).tolist() == [True, True] + [False] * 4 + [True] + [False] * 4 + [True]
+    assert (np.asarray(got[0].intensities) == 0).sum() == 4
+
+
+@pytest.mark.parametrize(
+    ("params", "message"),
+    [
+        ("{lower_angle: 0.5}", "filter 'abi' (laser_filters/LaserScanAngularBoundsFilterInPlace) needs parameter"),
+        ("{intervals: [[0, 1]], upper_angle: 1}", "either lower_angle and upper_angle or intervals"),
+        ("{intervals: [[0, x]]}", "parameter 'intervals' must be a list of"),
+        ("{lower_angle: 0, upper_angle: 1, wrap_angles: 1}", "'wrap_angles' must be true or false"),
+    ],
+)
+def test_configure_errors_through_the_cli(tmp_path, run_cli, params, message):
+    chain = f"scan_filter_chain:\n- name: abi\n  type: {IN_PLACE}\n  params: {params}\n"
+    result, _ = _filter_via_cli(tmp_path, run_cli, [scan([1.0, 2.0])], chain)
+    assert result.exit_code == 2
+    assert message in result.stderr and result.stderr.strip().count("\n") == 0
+    assert "chain.yaml:" in result.stderr
