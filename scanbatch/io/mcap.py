@@ -31,7 +31,18 @@ _MESSAGE_OPCODE = 0x05
 _MESSAGE_HEADER = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log time, publish time
 _RECORD_HEADER = struct.Struct("<BQ")
 # MemoryError too: a damaged length field can ask for terabytes.
-_READ_ERRORS = (McapError, struct.error, EOFError, ValueError, KeyError, zlib.error, RuntimeError, MemoryError)
+_READ_ERRORS = (
+    McapError,
+    struct.error,
+    EOFError,
+    ValueError,
+    KeyError,
+    zlib.error,
+    RuntimeError,
+    MemoryError,
+    OverflowError,
+    zstandard.ZstdError,
+)
 _MAX_EXPANSION = 1 << 30  # a chunk's stated uncompressed size beyond its compressed size (zstd peaks near 10**4x)
 
 
