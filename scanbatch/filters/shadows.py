@@ -1,0 +1,167 @@
+"""ScanShadowsFilter: remove the veiling points ("shadows", mixed pixels) seen at grazing depth edges."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from scanbatch.chain.config import ROS1
+from scanbatch.chain.params import REQUIRED, param
+from scanbatch.chain.registry import register
+from scanbatch.filters import libm, pairs
+from scanbatch.filters.base import FilterContext, ScanFilter
+from scanbatch.scan import ScanBatch
+
+_PAIRWISE_NEIGHBORS = 6  # up to this many neighbours, pair by pair; beyond, one sliding minimum
+
+
+@dataclass(frozen=True, kw_only=True)
+class ShadowsParams:
+    min_angle: float = param(
+        REQUIRED, "degrees: a beam whose line to a neighbour's point meets its ray under this angle is a shadow start",
+        minimum=0.0, maximum=90.0,
+    )  # fmt: skip
+    max_angle: float = param(REQUIRED, "degrees: ... or over this angle", minimum=90.0, maximum=180.0)
+    window: int = param(REQUIRED, "neighbours either side each beam is compared with", minimum=0)
+    neighbors: int = param(
+        0, "beams either side of a shadow start that are removed when farther than it (Noetic's .cfg says 20, but "
+        "configure() makes the default 0)", minimum=0,
+    )  # fmt: skip
+    remove_shadow_start_point: bool = param(False, "remove the shadow start point itself as well")
+
+
+@register
+class ScanShadowsFilter(ScanFilter):
+    """Set to NaN the beams behind a shadow start point: a point that sees a neighbour at a grazing angle.
+
+    Beam i is a shadow start when, for some neighbour j = i + y (0 < |y| <= window), the float32 tangent
+    ``|r_j sin(y inc)| / (r_i - r_j cos(y inc))`` is in (0, tan min_angle) or is <= 0 and above
+    ``-|tan max_angle|`` (tangents by C ``tanf`` of the float32 angle, as the C++ does). Every beam
+    within ``neighbors`` of a start that is strictly farther than it becomes NaN (and the start itself
+    with remove_shadow_start_point). NaN ranges are never starts and never farther.
+    """
+
+    type_names = ("laser_filters/ScanShadowsFilter",)
+    Params = ShadowsParams
+    differences = (
+        "min_angle outside 0..90 and max_angle outside 90..180 are refused (the C++ logs an error and clamps them). "
+        "window, neighbors and the bool must have their YAML types: `window: 1.0` fails configure in the C++ too, "
+        "while a bool given as 1 (or neighbors as 2.0) is silently ignored by Noetic and refused here; negative window "
+        "or neighbors are refused (the C++ then does nothing). Noetic takes sin/cos from a table built by float32 "
+        "accumulation (a = -window*inc; a += inc); ROS 2 computes sinf/cosf(y*inc) per pair: the two can differ by "
+        "one ulp for window >= 3, and each flavour reproduces its own. remove_shadow_start_point exists in ROS 2 "
+        "since 2.0.9. Noetic reads an empty table (crash) when the first scan's angle_increment is 0; scanbatch uses "
+        "sin 0 = 0, cos 0 = 1 there, as ROS 2 does."
+    )
+
+    def __init__(self, params: ShadowsParams, flavour: str) -> None:
+        super().__init__(params, flavour)
+        # ScanShadowDetector::configure: tanf of the float angles, signs forced (min >= 0, max <= 0).
+        self.min_tan = abs(libm.tanf(np.float32(params.min_angle * math.pi / 180.0)))
+        self.max_tan = -abs(libm.tanf(np.float32(params.max_angle * math.pi / 180.0)))
+        self._tables: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def update(self, batch: ScanBatch, context: FilterContext) -> ScanBatch:
+        ranges = batch.ranges
+        n, beams = ranges.shape
+        if self.params.window == 0 or beams < 2 or n == 0:
+            return batch
+        sines, cosines = self._geometry(batch.angle_increment)
+        flat = ranges.reshape(-1)
+        start = np.zeros(n * beams, bool)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            for rows in pairs.blocks(n, beams):
+                span = slice(rows.start * beams, rows.stop * beams)
+                tables = (sines, cosines) if len(sines) == 1 else (sines[rows], cosines[rows])
+                self._starts(flat[span], *tables, beams, start[span])
+        return self._remove(batch, start.reshape(n, beams))
+
+    def _starts(self, r: np.ndarray, sines: np.ndarray, cosines: np.ndarray, beams: int, out: np.ndarray) -> None:
+        """OR into ``out`` the shadow starts of a flat block of whole scans."""
+        w = self.params.window
+        size = r.size
+        magnitude = np.abs(r)  # |r2 * sin| == |r2| * |sin|
+        perpendicular, tangent = np.empty(size, np.float32), np.empty(size, np.float32)
+        hit, above = np.empty(size, bool), np.empty(size, bool)
+        for y in range(-w, w + 1):
+            if y == 0 or abs(y) >= beams:
+                continue
+            here, there = pairs.pair(y, size)
+            s = pairs.per_beam(sines, y + w, beams)
+            c = pairs.per_beam(cosines, y + w, beams)
+            if np.ndim(s):
+                s, c = s[here], c[here]
+            length = size - abs(y)
+            x, t, h, a = perpendicular[:length], tangent[:length], hit[:length], above[:length]
+            np.multiply(r[there], c, out=x)
+            np.subtract(r[here], x, out=x)  # r1 - r2 * cos
+            np.multiply(magnitude[there], s, out=t)
+            np.divide(t, x, out=t)  # |r2 * sin| / (r1 - r2 * cos)
+            self._is_shadow(t, h, a)
+            h[pairs.wrapped(y, size // beams, beams)] = False
+            out[here] |= h
+
+    def _is_shadow(self, tangent: np.ndarray, out: np.ndarray, work: np.ndarray) -> None:
+        """ScanShadowDetector::isShadow: t > 0 ? t < min_tan : t > max_tan (NaN never), with max_tan < 0 <= min_tan."""
+        if self.min_tan > 0:
+            np.less(tangent, self.min_tan, out=out)
+        else:
+            np.less_equal(tangent, 0, out=out)
+        np.greater(tangent, self.max_tan, out=work)
+        out &= work
+
+    def _geometry(self, increment: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """|sin| and cos of y * angle_increment for y in -window..window: (1, 2w+1) or (n, 2w+1) tables."""
+        bits, inverse = np.unique(increment.view(np.uint32), return_inverse=True)
+        tables = [self._table(int(b)) for b in bits]
+        sines = np.stack([t[0] for t in tables])
+        cosines = np.stack([t[1] for t in tables])
+        if len(bits) == 1:
+            return sines, cosines
+        return sines[inverse], cosines[inverse]
+
+    def _table(self, bits: int) -> tuple[np.ndarray, np.ndarray]:
+        if bits not in self._tables:
+            increment = np.uint32(bits).view(np.float32)
+            w = self.params.window
+            if self.flavour == ROS1:  # prepareForInput: float32 accumulation from -window * increment
+                angles = np.empty(2 * w + 1, np.float32)
+                angle = np.float32(-w) * increment
+                for k in range(2 * w + 1):
+                    angles[k] = angle
+                    angle = np.float32(angle + increment)
+            else:  # ROS 2: y * angle_increment for each pair
+                angles = np.arange(-w, w + 1, dtype=np.float32) * increment
+            if len(self._tables) > 64:
+                self._tables.clear()
+            self._tables[bits] = (np.abs(libm.sinf(angles)), libm.cosf(angles))
+        return self._tables[bits]
+
+    def _remove(self, batch: ScanBatch, start: np.ndarray) -> ScanBatch:
+        """NaN every beam within ``neighbors`` of a shadow start and farther than it (the start too, if asked)."""
+        starts = start.reshape(-1)
+        if not starts.any():
+            return batch
+        n, beams = batch.ranges.shape
+        r = batch.ranges.reshape(-1)
+        k = self.params.neighbors
+        if k <= _PAIRWISE_NEIGHBORS:
+            remove = starts.copy() if self.params.remove_shadow_start_point else np.zeros(r.size, bool)
+            for y in range(-k, k + 1):  # start i, neighbour j = i + y: removed when r[i] < r[j]
+                if y == 0 or abs(y) >= beams:
+                    continue
+                here, there = pairs.pair(y, r.size)
+                farther = np.less(r[here], r[there])
+                farther &= starts[here]
+                farther[pairs.wrapped(y, n, beams)] = False
+                remove[there] |= farther
+        else:  # farther than some start within k beams == farther than the nearest of them (never NaN)
+            nearest = pairs.window_reduce(np.where(start, batch.ranges, np.float32(np.inf)), k, k, np.minimum, np.inf)
+            remove = (batch.ranges > nearest).reshape(-1)
+            if self.params.remove_shadow_start_point:
+                remove |= starts
+        out = batch.ranges.copy()
+        out.reshape(-1)[np.flatnonzero(remove)] = np.nan
+        return batch.replace(ranges=out)
