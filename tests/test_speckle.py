@@ -229,6 +229,13 @@ def test_clockwise_and_per_scan_geometry():
     check_against_cpp(batch, filter_type=1, max_range=3.0, max_range_difference=0.15, filter_window=3)
 
 
+def test_increments_an_ulp_apart():
+    rng = np.random.default_rng(15)
+    batch = batch_of(random_ranges(rng, 6, 30))
+    batch.angle_increment[:] = np.float32(0.01) + np.arange(6, dtype=np.float32) * np.float32(1e-9)
+    check_against_cpp(batch, filter_type=1, max_range=3.0, max_range_difference=0.05, filter_window=2)
+
+
 def test_huge_ranges_use_both_products():
     """(2 * r1) * r2 != (2 * r2) * r1 when a doubling overflows: each beam gets its own distance."""
     # beam 0: (2 * 3e38) * 0.5 = inf, no neighbour; beam 1: (2 * 0.5) * 3e38 is finite, beam 0 is its neighbour.

@@ -20,24 +20,27 @@ import numpy as np
 Function = Callable[[float], float]
 
 
-def _load() -> dict[str, Function]:
+def _load(library: str | None) -> dict[str, Function]:
+    """sin/cos/tan as the C float functions of ``library``, or as rounded doubles where it has none."""
     functions: dict[str, Function] = {
         name: (lambda f: lambda x: float(np.float32(f(float(np.float32(x))))))(getattr(math, name))
         for name in ("sin", "cos", "tan")
     }
+    if library is None:
+        return functions
     try:
-        library = ctypes.CDLL(ctypes.util.find_library("m") or ctypes.util.find_library("c"))
-    except (OSError, TypeError):
+        loaded = ctypes.CDLL(library)
+    except OSError:
         return functions
     for name in functions:
-        function = getattr(library, name + "f", None)
+        function = getattr(loaded, name + "f", None)
         if function is not None:
             function.restype, function.argtypes = ctypes.c_float, [ctypes.c_float]
             functions[name] = function
     return functions
 
 
-_FUNCTIONS = _load()
+_FUNCTIONS = _load(ctypes.util.find_library("m") or ctypes.util.find_library("c"))
 
 
 def _apply(name: str, x: np.ndarray) -> np.ndarray:

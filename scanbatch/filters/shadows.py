@@ -20,15 +20,22 @@ _PAIRWISE_NEIGHBORS = 6  # up to this many neighbours, pair by pair; beyond, one
 @dataclass(frozen=True, kw_only=True)
 class ShadowsParams:
     min_angle: float = param(
-        REQUIRED, "degrees: a beam whose line to a neighbour's point meets its ray under this angle is a shadow start",
-        minimum=0.0, maximum=90.0,
-    )  # fmt: skip
-    max_angle: float = param(REQUIRED, "degrees: ... or over this angle", minimum=90.0, maximum=180.0)
-    window: int = param(REQUIRED, "neighbours either side each beam is compared with", minimum=0)
+        REQUIRED,
+        "degrees: a beam is a shadow start when the line from its point to a neighbour's meets its ray at less than "
+        "this (0: never)",
+        minimum=0.0,
+        maximum=90.0,
+    )
+    max_angle: float = param(
+        REQUIRED, "degrees: ... or at more than this (180: almost never)", minimum=90.0, maximum=180.0
+    )
+    window: int = param(REQUIRED, "neighbours either side that each beam is compared with", minimum=0)
     neighbors: int = param(
-        0, "beams either side of a shadow start that are removed when farther than it (Noetic's .cfg says 20, but "
-        "configure() makes the default 0)", minimum=0,
-    )  # fmt: skip
+        0,
+        "beams either side of a shadow start that become NaN when farther than it (Noetic's .cfg says 20, but "
+        "configure() makes the default 0)",
+        minimum=0,
+    )
     remove_shadow_start_point: bool = param(False, "remove the shadow start point itself as well")
 
 
@@ -61,7 +68,6 @@ class ScanShadowsFilter(ScanFilter):
         # ScanShadowDetector::configure: tanf of the float angles, signs forced (min >= 0, max <= 0).
         self.min_tan = abs(libm.tanf(np.float32(params.min_angle * math.pi / 180.0)))
         self.max_tan = -abs(libm.tanf(np.float32(params.max_angle * math.pi / 180.0)))
-        self._tables: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def update(self, batch: ScanBatch, context: FilterContext) -> ScanBatch:
         ranges = batch.ranges
@@ -89,10 +95,10 @@ class ScanShadowsFilter(ScanFilter):
             if y == 0 or abs(y) >= beams:
                 continue
             here, there = pairs.pair(y, size)
-            s = pairs.per_beam(sines, y + w, beams)
+            s = pairs.per_beam(sines, y + w, beams)  # a scalar, or one value per beam (scans differ)
             c = pairs.per_beam(cosines, y + w, beams)
-            if np.ndim(s):
-                s, c = s[here], c[here]
+            s = s[here] if np.ndim(s) else s
+            c = c[here] if np.ndim(c) else c
             length = size - abs(y)
             x, t, h, a = perpendicular[:length], tangent[:length], hit[:length], above[:length]
             np.multiply(r[there], c, out=x)
@@ -113,31 +119,23 @@ class ScanShadowsFilter(ScanFilter):
         out &= work
 
     def _geometry(self, increment: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """|sin| and cos of y * angle_increment for y in -window..window: (1, 2w+1) or (n, 2w+1) tables."""
-        bits, inverse = np.unique(increment.view(np.uint32), return_inverse=True)
-        tables = [self._table(int(b)) for b in bits]
-        sines = np.stack([t[0] for t in tables])
-        cosines = np.stack([t[1] for t in tables])
-        if len(bits) == 1:
-            return sines, cosines
-        return sines[inverse], cosines[inverse]
+        """|sin| and cos of the angle of offset y = -window..window: a (1, 2w+1) table, or (n, 2w+1) if scans differ.
 
-    def _table(self, bits: int) -> tuple[np.ndarray, np.ndarray]:
-        if bits not in self._tables:
-            increment = np.uint32(bits).view(np.float32)
-            w = self.params.window
-            if self.flavour == ROS1:  # prepareForInput: float32 accumulation from -window * increment
-                angles = np.empty(2 * w + 1, np.float32)
-                angle = np.float32(-w) * increment
-                for k in range(2 * w + 1):
-                    angles[k] = angle
-                    angle = np.float32(angle + increment)
-            else:  # ROS 2: y * angle_increment for each pair
-                angles = np.arange(-w, w + 1, dtype=np.float32) * increment
-            if len(self._tables) > 64:
-                self._tables.clear()
-            self._tables[bits] = (np.abs(libm.sinf(angles)), libm.cosf(angles))
-        return self._tables[bits]
+        Noetic (prepareForInput) accumulates in float32 from -window * increment; ROS 2 uses y * increment.
+        """
+        bits, inverse = np.unique(increment.view(np.uint32), return_inverse=True)
+        increments = bits.view(np.float32)
+        w = self.params.window
+        if self.flavour == ROS1:
+            angles = np.empty((len(increments), 2 * w + 1), np.float32)
+            angle = np.float32(-w) * increments
+            for k in range(2 * w + 1):
+                angles[:, k] = angle
+                angle = angle + increments
+        else:
+            angles = np.arange(-w, w + 1, dtype=np.float32)[None, :] * increments[:, None]
+        sines, cosines = np.abs(libm.sinf(angles)), libm.cosf(angles)
+        return (sines, cosines) if len(increments) == 1 else (sines[inverse], cosines[inverse])
 
     def _remove(self, batch: ScanBatch, start: np.ndarray) -> ScanBatch:
         """NaN every beam within ``neighbors`` of a shadow start and farther than it (the start too, if asked)."""
