@@ -435,3 +435,18 @@ def test_cli_window_as_double_exits_2(tmp_path, run_cli):
     message = result.stderr.strip()
     assert "\n" not in message and "chain.yaml:3" in message and "window" in message and "write 1" in message
     assert not (tmp_path / "out.mcap").exists()
+
+
+@pytest.mark.parametrize("flavour", [ROS1, ROS2])
+def test_batching_does_not_change_results(flavour):
+    """Several blocks of scans at once == one scan at a time == the C++ (on a sample)."""
+    from scanbatch.simulate import simulate_scans
+
+    batch = simulate_scans(70, 1081, fov=math.radians(270))
+    f = shadows(flavour, min_angle=10, max_angle=170, window=3, neighbors=2)
+    whole = f.update(batch, None).ranges
+    for i in (0, 29, 30, 69):
+        assert same_bits(whole[i], f.update(batch.select(np.array([i])), None).ranges[0])
+    oracle = noetic_shadows if flavour == ROS1 else ros2_shadows
+    assert same_bits(whole[30], oracle(batch.ranges[30], batch.angle_increment[30], 10, 170, 3, 2))
+    assert np.isnan(whole).sum() > np.isnan(batch.ranges).sum()

@@ -473,3 +473,17 @@ def test_catalog_states_the_departure(run_cli):
     text = result.output
     entry = text[text.index("laser_filters/LaserScanSpeckleFilter") :]
     assert "filter_type is honoured as written" in entry.split("\nlaser_filters/")[0]
+
+
+@pytest.mark.parametrize("filter_type", [0, 1])
+def test_batching_does_not_change_results(filter_type):
+    """Several blocks of scans at once == one scan at a time == the C++ (on a sample)."""
+    from scanbatch.simulate import simulate_scans
+
+    batch = simulate_scans(70, 1081, fov=math.radians(270))
+    f = speckle(filter_type=filter_type, max_range=6.0, max_range_difference=0.05, filter_window=3)
+    whole = f.update(batch, None).ranges
+    for i in (0, 31, 32, 69):
+        assert same_bits(whole[i], f.update(batch.select(np.array([i])), None).ranges[0])
+    want = cpp_speckle(batch.ranges[31], batch.angle_increment[31], filter_type, 6.0, 0.05, 3)
+    assert same_bits(whole[31], want)
