@@ -192,7 +192,6 @@ def test_thresholds_to_the_ulp(filter_type):
         s, c = math.sin(inc), math.cos(inc)
         partner = (base * c + np.sqrt(np.maximum(mrd**2 - (base * s) ** 2, 0))).astype(np.float32)
     steps = rng.integers(-3, 4, base.shape)
-    partner = np.array([p + 0 for p in partner], np.float32)
     for i, k in enumerate(steps):
         for _ in range(abs(int(k))):
             partner[i] = np.nextafter(partner[i], np.float32(np.inf) if k > 0 else np.float32(0))
