@@ -8,4 +8,6 @@ from scanbatch.filters import (  # noqa: F401
     mask,
     range,
     sector,
+    shadows,
+    speckle,
 )
