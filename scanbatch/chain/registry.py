@@ -42,6 +42,13 @@ def filter_class(spec: FilterSpec) -> type[ScanFilter]:
 
 
 def build_filter(spec: FilterSpec, flavour: str) -> ScanFilter:
-    """A configured filter for ``spec``, read as ``flavour`` (ros1 or ros2)."""
+    """A configured filter for ``spec``, read as ``flavour`` (ros1 or ros2).
+
+    A filter's constructor raises ValueError for parameters that are valid one by one but not together.
+    """
     cls = filter_class(spec)
-    return cls(build_params(cls.Params, spec, flavour), flavour)
+    params = build_params(cls.Params, spec, flavour)
+    try:
+        return cls(params, flavour)
+    except ValueError as err:
+        raise ScanbatchError(f"{spec.where()}: filter {spec.name!r} ({spec.type}): {err}") from None
