@@ -238,3 +238,24 @@ def test_long_windows(size):
     want = oracle_run(ArrayFilter(config, config), scans)
     for batch_size in (3, 1000):
         assert not mismatches(run_chain(array_yaml(config, config), scans, batch_size), want)
+
+
+def _floats(values) -> np.ndarray:
+    return np.array([float(v) for v in values], np.float32)
+
+
+@pytest.mark.parametrize("name", ["array_mean3", "array_median3_resize", "array_median5", "array_median5_with_nan_inf",
+                                  "median_legacy_3"])  # fmt: skip
+@pytest.mark.parametrize("batch_size", [1, 3])
+def test_parity_vectors_in_small_batches(name, batch_size):
+    """The C++ vectors (test_parity.py runs them in one batch), bit for bit, in batches of 1 and 3."""
+    import json
+
+    from conftest import needs_shared
+
+    case = json.loads((needs_shared("parity") / f"{name}.json").read_text())
+    scans = [(_floats(s["ranges"]), _floats(s["intensities"])) for s in case["inputs"]]
+    got = run_chain(case["chain_yaml"], scans, batch_size)
+    want = [(_floats(o["scan"]["ranges"]), _floats(o["scan"]["intensities"])) for o in case["outputs"]]
+    assert all(o["ok"] for o in case["outputs"])
+    assert not mismatches(got, want)

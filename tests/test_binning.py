@@ -80,6 +80,16 @@ def test_matches_the_cpp_transcription(bins):
         assert out.angle_min[t] == s["angle_min"] and out.scan_time[t] == f32(0.1)
 
 
+def test_many_geometries_in_one_batch():
+    rng = np.random.default_rng(2)
+    scans = [scan(300, -1.0 - 0.01 * t, 0.006 + 0.0001 * t, rng) for t in range(40)]
+    scans[5] = scan(300, 1.0, -0.006, rng)
+    out = run(50, scans)
+    for t, s in enumerate(scans):
+        want = binning(s, 50)
+        assert same(out.ranges[t], want["ranges"]) and same(out.intensities[t], want["intensities"]), t
+
+
 def test_by_hand():
     s = {
         "ranges": np.array([1, 2, 3, 4, 5], f32),

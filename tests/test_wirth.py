@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from temporal_oracle import kth_smallest
 
-from scanbatch.filters.wirth import kth_smallest_index, select, selection_network, sort_wires, sorting_network
+from scanbatch.filters.wirth import kth_smallest_index, order_statistic, select, selection_network, sorting_network
 
 VALUES = np.array([np.nan, 0.0, -0.0, 1.0, 2.0, np.inf, -np.inf, 3.0, 5.0, -2.5], np.float32)
 
@@ -60,4 +60,6 @@ def test_select_without_nan_is_the_order_statistic():
     data = rng.normal(size=(5, 3, 7)).astype(np.float32)
     for k in range(5):
         assert np.array_equal(select(list(data), k), np.sort(data, axis=0)[k])
-    assert np.array_equal(np.stack(sort_wires(list(data))), np.sort(data, axis=0))
+        assert np.array_equal(order_statistic(list(data), k), np.sort(data, axis=0)[k])
+    big = rng.normal(size=(3, 700, 100)).astype(np.float32)  # several blocks
+    assert np.array_equal(order_statistic(list(big), 1), np.median(big, axis=0))

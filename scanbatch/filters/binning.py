@@ -44,26 +44,50 @@ class LaserScanBinningFilter(ScanFilter):
         n, beams = batch.ranges.shape
         increment = (batch.angle_max - batch.angle_min) / np.float32(bins)  # float32, as the C++
         angle_max = batch.angle_min + np.float32(bins) * increment
-        with np.errstate(invalid="ignore", divide="ignore"):
-            position = np.arange(beams, dtype=np.float32) * batch.angle_increment[:, None] / increment[:, None]
-            index = np.floor(position)
-        valid = (index >= 0) & (index < bins)  # False for NaN
-        index = np.where(valid, index, -1).astype(np.int64)
-        # The last beam landing in a bin wins: keep a beam unless a later beam of its scan has its bin.
-        prefix = bool(np.all(valid[:, 1:] <= valid[:, :-1]))  # the usual case: only trailing beams fall out
-        if prefix and np.all((np.diff(index, axis=1) >= 0) | ~valid[:, 1:]):
-            later = np.zeros((n, beams), bool)
-            later[:, :-1] = index[:, :-1] == index[:, 1:]  # -1 never equals a bin
-        else:
-            later = _shadowed(index, bins)
-        keep = valid & ~later
-        rows, cols = np.nonzero(keep)
         ranges = np.full((n, bins), np.nan, np.float32)
-        ranges[rows, index[rows, cols]] = batch.ranges[rows, cols]
         intensities = np.full((n, bins), np.nan, np.float32)
-        has = cols < batch.intensities.shape[1]
-        intensities[rows[has], index[rows[has], cols[has]]] = batch.intensities[rows[has], cols[has]]
+        n_intensities = batch.intensities.shape[1]
+        # The bins depend on (angle_increment, new increment) only: scans of one geometry share them.
+        key = batch.angle_increment.view(np.uint32).astype(np.uint64) << np.uint64(32)
+        key |= increment.view(np.uint32)
+        geometries, group = np.unique(key, return_inverse=True)
+        if len(geometries) <= _GROUPS:
+            for g in range(len(geometries)):
+                rows = np.flatnonzero(group == g)
+                _, source, target = _bin_map(batch.angle_increment[rows[:1]], increment[rows[:1]], beams, bins)
+                sel = slice(None) if len(rows) == n else rows
+                ranges[sel, target] = batch.ranges[sel][:, source]
+                has = source < n_intensities
+                intensities[sel, target[has]] = batch.intensities[sel][:, source[has]]
+        else:
+            rows, source, target = _bin_map(batch.angle_increment, increment, beams, bins)
+            ranges[rows, target] = batch.ranges[rows, source]
+            has = source < n_intensities
+            intensities[rows[has], target[has]] = batch.intensities[rows[has], source[has]]
         return batch.replace(ranges=ranges, intensities=intensities, angle_increment=increment, angle_max=angle_max)
+
+
+_GROUPS = 16  # up to this many scan geometries in a batch are binned one geometry at a time
+
+
+def _bin_map(
+    increment_in: np.ndarray, increment_out: np.ndarray, beams: int, bins: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(scan, beam, bin) of every beam that ends up in a bin (the last one of its scan to land there)."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        position = np.arange(beams, dtype=np.float32) * increment_in[:, None] / increment_out[:, None]
+        index = np.floor(position)
+    valid = (index >= 0) & (index < bins)  # False for NaN
+    index = np.where(valid, index, -1).astype(np.int64)
+    # The last beam landing in a bin wins: keep a beam unless a later beam of its scan has its bin.
+    prefix = bool(np.all(valid[:, 1:] <= valid[:, :-1]))  # the usual case: only trailing beams fall out
+    if prefix and np.all((np.diff(index, axis=1) >= 0) | ~valid[:, 1:]):
+        later = np.zeros(index.shape, bool)
+        later[:, :-1] = index[:, :-1] == index[:, 1:]  # -1 never equals a bin
+    else:
+        later = _shadowed(index, bins)
+    rows, sources = np.nonzero(valid & ~later)
+    return rows, sources, index[rows, sources]
 
 
 def _shadowed(index: np.ndarray, bins: int) -> np.ndarray:

@@ -19,7 +19,7 @@ import numpy as np
 from scanbatch.chain.config import ROS1, FilterSpec, parse_filter_list
 from scanbatch.chain.params import REQUIRED, build_params, param
 from scanbatch.errors import ScanbatchError
-from scanbatch.filters.wirth import median_rank, select
+from scanbatch.filters.wirth import blocks, median_rank, select
 
 #: Type-name prefixes a chain may use: ros/filters' own, and laser_filters' (its examples write that).
 PREFIXES = ("filters/", "laser_filters/", "")
@@ -73,26 +73,22 @@ class WindowFilter:
     def update(self, data: np.ndarray) -> np.ndarray:
         n, channels = data.shape
         size = self.size
+        if size == 1:
+            return self.combine([data])
         history = self._history if self._history is not None else data[:0]
         if history.shape[1] != channels:
             raise ValueError(f"{self.name}: {channels} channels, history has {history.shape[1]}")
-        out = np.empty_like(data)
-        head = min(n, size - 1)  # outputs whose window reaches into the history or is not yet full
-        if head:
-            seen = np.concatenate([history, data[:head]])
-            for t in range(head):
-                end = len(history) + t + 1
-                length = min(end, size)
-                out[t] = self.combine([seen[end - length + j] for j in range(length)])
-        if n > head:  # full windows inside this call: row t holds data[t - size + 1 .. t]
-            m = n - head
-            out[head:] = self.combine([data[j : j + m] for j in range(size)])
-        if size > 1:
-            keep = size - 1
-            self._history = data[-keep:].copy() if n >= keep else np.concatenate([history, data])[-keep:]
-        else:
-            self._history = data[:0].copy()
-        return out
+        seen = np.concatenate([history, data])  # output t's window ends at row len(history) + t
+        self._history = seen[-(size - 1) :].copy()
+        start = len(history) - (size - 1)  # where output 0's full window would start (< 0: not yet full)
+        head = min(n, -start) if start < 0 else 0  # outputs whose window is still filling up
+        parts = [self.combine(list(seen[: len(history) + t + 1]))[None] for t in range(head)]
+        if n > head:  # full windows: output t holds seen[start + t .. start + t + size - 1]
+            first = start + head
+            parts.append(self.combine([seen[first + j : first + j + n - head] for j in range(size)]))
+        if len(parts) == 1:
+            return parts[0]
+        return np.concatenate(parts) if parts else data.copy()
 
     def combine(self, window: list[np.ndarray]) -> np.ndarray:
         """The outputs for windows given as their elements, oldest first (arrays of one shape)."""
@@ -115,10 +111,14 @@ class WindowMean(WindowFilter):
 
     def combine(self, window: list[np.ndarray]) -> np.ndarray:
         total = np.zeros_like(window[0])  # data_out = 0, then += each row, in float as the C++ does
+        length = np.float32(len(window))
         with np.errstate(invalid="ignore"):  # inf + -inf is NaN, as in the C++
-            for row in window:
-                total += row
-        return total / np.float32(len(window))
+            for part in blocks(total.shape):  # the block stays in the CPU cache through the sum
+                block = total[part]
+                for row in window:
+                    block += row[part]
+                block /= length
+        return total
 
 
 FILTERS: dict[str, type[WindowFilter]] = {cls.name: cls for cls in (WindowMedian, WindowMean)}

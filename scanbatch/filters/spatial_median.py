@@ -15,7 +15,7 @@ import numpy as np
 from scanbatch.chain.params import REQUIRED, param
 from scanbatch.chain.registry import register
 from scanbatch.filters.base import FilterContext, ScanFilter
-from scanbatch.filters.wirth import sort_wires
+from scanbatch.filters.wirth import order_statistic
 from scanbatch.scan import ScanBatch
 
 
@@ -51,60 +51,51 @@ class LaserScanMedianSpatialFilter(ScanFilter):
         ranges = batch.ranges
         n, beams = ranges.shape
         half = self.half
-        if beams == 0 or half == 0:
+        if beams == 0 or half == 0:  # a window of one beam: every value wins its own vote
             return batch
-        width = 2 * half + 1
-        finite = np.isfinite(ranges)
-        nan = np.isnan(ranges)
-        counts = [_window_sum(m, half) for m in (finite, nan, ranges == -np.inf, ranges == np.inf)]
-        n_finite, n_nan, n_neg, n_pos = counts
-
-        padded = np.full((n, beams + 2 * half), np.inf, np.float32)  # outside the scan, or not finite: +inf
-        padded[:, half : half + beams] = np.where(finite, ranges, np.float32(np.inf))
-        ordered = sort_wires([padded[:, j : j + beams] for j in range(width)])
-        rank = n_finite // 2
-        median = (
-            np.choose(rank, ordered)
-            if width <= 32
-            else np.take_along_axis(np.stack(ordered, axis=-1), rank[..., None], axis=-1)[..., 0]
-        )
-        _fix_zero_signs(median, padded, rank, width, beams)
-
-        out = np.full_like(ranges, np.inf)
-        out = np.where((n_neg >= n_finite) & (n_neg >= n_nan) & (n_neg >= n_pos), np.float32(-np.inf), out)
-        out = np.where((n_nan >= n_finite) & (n_nan >= n_neg) & (n_nan >= n_pos), np.float32(np.nan), out)
-        out = np.where((n_finite >= n_nan) & (n_finite >= n_neg) & (n_finite >= n_pos), median, out)
-        return batch.replace(ranges=out.astype(np.float32, copy=False))
+        out = ranges.copy()
+        slow = np.ones((n, beams), bool)  # beams whose window is not all finite, or is cut by the scan's ends
+        inner = beams - 2 * half
+        if inner > 0:
+            # The common case: a whole window of finite values, whose plain median it is.
+            wires = [ranges[:, j : j + inner] for j in range(2 * half + 1)]
+            median = order_statistic(wires, half)
+            out[:, half : half + inner] = median
+            other = ~np.isfinite(ranges)
+            spoilt = other[:, :inner].copy()
+            for j in range(1, 2 * half + 1):
+                spoilt |= other[:, j : j + inner]
+            slow[:, half : half + inner] = spoilt
+            zero = median == 0  # -0.0 and +0.0 in one window: std::sort's order decides the sign
+            if zero.any() and (np.signbit(ranges) & (ranges == 0)).any():
+                slow[:, half : half + inner] |= zero
+        rows, cols = np.nonzero(slow)
+        if len(rows):
+            out[rows, cols] = _window_vote(ranges, rows, cols, half)
+        return batch.replace(ranges=out)
 
 
-def _window_sum(mask: np.ndarray, half: int) -> np.ndarray:
-    """For each beam, how many beams within ``half`` of it (inside the scan) are set in ``mask``."""
-    n, beams = mask.shape
-    total = np.zeros((n, beams + 1), np.int32)
-    np.cumsum(mask, axis=1, out=total[:, 1:])
-    hi = np.minimum(np.arange(beams) + half + 1, beams)
-    lo = np.maximum(np.arange(beams) - half, 0)
-    return total[:, hi] - total[:, lo]
+def _window_vote(ranges: np.ndarray, rows: np.ndarray, cols: np.ndarray, half: int) -> np.ndarray:
+    """The C++ result for the given beams, from their windows gathered as (m, window) arrays."""
+    beams = ranges.shape[1]
+    index = cols[:, None] + np.arange(-half, half + 1)
+    inside = (index >= 0) & (index < beams)
+    window = ranges[rows[:, None], np.clip(index, 0, beams - 1)]
+    finite = inside & np.isfinite(window)
+    n_finite = finite.sum(axis=1)
+    n_nan = (inside & np.isnan(window)).sum(axis=1)
+    n_neg = (inside & (window == -np.inf)).sum(axis=1)
+    n_pos = (inside & (window == np.inf)).sum(axis=1)
 
+    values = np.where(finite, window, np.float32(np.inf))
+    rank = n_finite // 2
+    lane = np.arange(len(rows))
+    order = np.argsort(values, axis=1, kind="stable")  # std::sort is an insertion sort up to 16 values
+    median = values[lane, order[lane, rank]]
 
-def _fix_zero_signs(median: np.ndarray, padded: np.ndarray, rank: np.ndarray, width: int, beams: int) -> None:
-    """Where a zero median's window holds -0.0 and +0.0, take the zero std::sort puts at that rank.
-
-    std::sort on up to 16 values is an insertion sort, which keeps equal values in their order, so the
-    rank-th value is the (rank - values below zero)-th zero of the window, in beam order.
-    """
-    lanes = np.flatnonzero(median == 0)
-    if not len(lanes) or not (np.signbit(padded) & (padded == 0)).any():
-        return
-    row, beam = np.divmod(lanes, beams)
-    window = padded[row[:, None], beam[:, None] + np.arange(width)]
-    zero = window == 0
-    signs = np.signbit(window) & zero
-    mixed = signs.any(axis=1) & (zero & ~signs).any(axis=1)
-    if not mixed.any():
-        return
-    window, zero, lanes = window[mixed], zero[mixed], lanes[mixed]
-    wanted = rank.reshape(-1)[lanes] - (window < 0).sum(axis=1)
-    ordinal = np.cumsum(zero, axis=1) - 1
-    pick = np.argmax(zero & (ordinal == wanted[:, None]), axis=1)
-    median.reshape(-1)[lanes] = window[np.arange(len(lanes)), pick]
+    out = np.full(len(rows), np.inf, np.float32)
+    out[(n_neg >= n_finite) & (n_neg >= n_nan) & (n_neg >= n_pos)] = -np.inf
+    out[(n_nan >= n_finite) & (n_nan >= n_neg) & (n_nan >= n_pos)] = np.nan
+    wins = (n_finite >= n_nan) & (n_finite >= n_neg) & (n_finite >= n_pos)
+    out[wins] = median[wins]
+    return out

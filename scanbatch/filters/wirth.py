@@ -18,6 +18,7 @@ import numpy as np
 
 _DENSE_TABLE_MAX = 1 << 22  # patterns (L+1)^L up to this get a lookup array, larger ones a dict
 _NETWORK_MAX = 32  # windows up to this length use a sorting network, longer ones np.partition
+_BLOCK = 1 << 15  # elements per block of the network: its working set stays in the CPU cache
 
 
 def kth_smallest_index(values: Sequence[float], k: int) -> int:
@@ -65,7 +66,7 @@ def select(wires: Sequence[np.ndarray], k: int) -> np.ndarray:
     if length == 1:
         return wires[0].copy()
     if length <= _NETWORK_MAX:
-        result = _network_select(wires, k)
+        result = order_statistic(wires, k)
         special = np.isnan(result)  # min/max propagate NaN: a NaN anywhere in a window shows here
     else:
         stacked = np.stack(wires, axis=-1)
@@ -77,7 +78,10 @@ def select(wires: Sequence[np.ndarray], k: int) -> np.ndarray:
     if special.any():
         lanes = np.flatnonzero(special)
         window = np.stack([w.reshape(-1)[lanes] for w in wires])  # (L, m): one row per window element
-        chosen = _pattern_choice(window, k)
+        chosen = np.full(len(lanes), kth_smallest_index([float("nan")] * length, k), np.intp)
+        mixed = ~np.isnan(window).all(axis=0)  # all-NaN windows (no return, scan after scan) need no pattern
+        if mixed.any():
+            chosen[mixed] = _pattern_choice(window[:, mixed], k)
         result.reshape(-1)[lanes] = window[chosen, np.arange(len(lanes))]
     return result
 
@@ -98,18 +102,45 @@ def _mixed_zeros(wires: Sequence[np.ndarray], where: np.ndarray) -> np.ndarray:
     return mixed
 
 
-def _network_select(wires: Sequence[np.ndarray], k: int) -> np.ndarray:
-    """The k-th smallest of each lane's window (NaN-free lanes), by the pruned sorting network.
+def order_statistic(wires: Sequence[np.ndarray], k: int) -> np.ndarray:
+    """Each lane's k-th smallest (meaningless where a NaN is), as a new array; block by block."""
+    result = np.empty(wires[0].shape, wires[0].dtype)
+    pool: list[np.ndarray] = []
+    for part in blocks(result.shape):  # a block's arrays stay in the CPU cache through the whole network
+        network_select([w[part] for w in wires], k, out=result[part], pool=pool)
+    return result
 
-    Works in place in the buffers it allocated (a fresh temporary per step costs more than the step).
+
+def blocks(shape: tuple[int, ...], size: int = _BLOCK) -> list[tuple[slice, ...]]:
+    """Index tuples cutting an array of ``shape`` along its first axis into blocks of about ``size`` elements."""
+    if len(shape) < 2:
+        return [(slice(None),)]
+    rows = max(1, size // max(1, int(np.prod(shape[1:]))))
+    return [(slice(start, start + rows),) for start in range(0, shape[0], rows)] or [(slice(None),)]
+
+
+def network_select(
+    wires: Sequence[np.ndarray], k: int, out: np.ndarray, pool: list[np.ndarray] | None = None
+) -> np.ndarray:
+    """Write the k-th smallest of each lane's window to ``out``, by the pruned sorting network.
+
+    Meaningless for lanes with a NaN. Works in place in scratch buffers (a fresh temporary per step
+    costs more than the step); ``pool`` keeps them (flat arrays) for the next call.
     """
-    w: list[np.ndarray | None] = list(wires)
-    owned = [False] * len(w)
+    pool = [] if pool is None else pool
+    shape, size = wires[0].shape, wires[0].size
+    taken: list[np.ndarray] = []
     spare: list[np.ndarray] = []
 
     def buffer() -> np.ndarray:
-        return spare.pop() if spare else np.empty_like(wires[0])
+        if spare:
+            return spare.pop()
+        base = pool.pop() if pool and pool[-1].size >= size else np.empty(size, wires[0].dtype)
+        taken.append(base)
+        return base[:size].reshape(shape)
 
+    w: list[np.ndarray | None] = list(wires)
+    owned = [False] * len(w)
     for i, j, want_min, want_max in selection_network(len(wires), k):
         a, b = w[i], w[j]
         if want_min and want_max:
@@ -122,14 +153,15 @@ def _network_select(wires: Sequence[np.ndarray], k: int) -> np.ndarray:
             owned[i] = owned[j] = True
             continue
         keep, drop = (i, j) if want_min else (j, i)
-        out = w[keep] if owned[keep] else w[drop] if owned[drop] else buffer()
-        (np.minimum if want_min else np.maximum)(a, b, out=out)
-        if owned[drop] and out is not w[drop]:
+        target = w[keep] if owned[keep] else w[drop] if owned[drop] else buffer()
+        (np.minimum if want_min else np.maximum)(a, b, out=target)
+        if owned[drop] and target is not w[drop]:
             spare.append(w[drop])
-        w[keep], w[drop] = out, None
+        w[keep], w[drop] = target, None
         owned[keep], owned[drop] = True, False
-    result = w[k]
-    return result if owned[k] else result.copy()
+    np.copyto(out, w[k])
+    pool.extend(taken)
+    return out
 
 
 @cache
@@ -163,17 +195,6 @@ def selection_network(n: int, k: int) -> tuple[tuple[int, int, bool, bool], ...]
             kept.append((i, j, want_min, want_max))
             needed |= {i, j}
     return tuple(reversed(kept))
-
-
-def sort_wires(wires: Sequence[np.ndarray]) -> list[np.ndarray]:
-    """Each lane's window sorted (NaN-free lanes): new arrays, smallest first; the inputs are not written."""
-    w = [x.copy() for x in wires]
-    spare = np.empty_like(w[0]) if w else None
-    for i, j in sorting_network(len(w)):
-        low = np.minimum(w[i], w[j], out=spare)
-        np.maximum(w[i], w[j], out=w[j])
-        spare, w[i] = w[i], low
-    return w
 
 
 def _pattern_choice(window: np.ndarray, k: int) -> np.ndarray:
