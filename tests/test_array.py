@@ -259,3 +259,12 @@ def test_parity_vectors_in_small_batches(name, batch_size):
     want = [(_floats(o["scan"]["ranges"]), _floats(o["scan"]["intensities"])) for o in case["outputs"]]
     assert all(o["ok"] for o in case["outputs"])
     assert not mismatches(got, want)
+
+
+def test_scans_without_beams_and_with_one():
+    empty, one = np.zeros(0, np.float32), np.ones(1, np.float32)
+    scans = [(empty, empty)] * 3 + [(one, one), (one * 3, one * 5), (empty, empty), (one * 2, empty)]
+    config = [(MEDIAN, 3)]
+    want = oracle_run(ArrayFilter(config, [(MEAN, 2)]), scans)
+    for batch_size in (1, 2, 1000):
+        assert not mismatches(run_chain(array_yaml(config, [(MEAN, 2)]), scans, batch_size), want)

@@ -20,8 +20,8 @@ from scanbatch.scan import ScanBatch
 
 _CHAIN_DOC = (
     "a chain of filters/MultiChannelMedianFilterFloat or filters/MultiChannelMeanFilterFloat (also "
-    "laser_filters/... or no prefix), each with number_of_observations; a ROS1 list or a ROS 2 "
-    "{filter1: ..., filter2: ...} mapping"
+    "laser_filters/... or no prefix), each with number_of_observations (and `unused`, which the laser_filters "
+    "examples carry: accepted and ignored); a ROS1 list or a ROS 2 {filter1: ..., filter2: ...} mapping"
 )
 _TEMPORAL_DIFFERENCES = (
     "Nested chains may be ROS1 lists or ROS 2 filterN mappings in either flavour. Channel types are accepted "
