@@ -2,6 +2,8 @@
 
 from scanbatch.filters import (  # noqa: F401
     angular_bounds,
+    array,
+    binning,
     blob,
     intensity,
     interpolation,
@@ -9,5 +11,6 @@ from scanbatch.filters import (  # noqa: F401
     range,
     sector,
     shadows,
+    spatial_median,
     speckle,
 )
