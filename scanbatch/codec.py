@@ -130,35 +130,47 @@ def _frame_ids(records: np.ndarray, layout: Layout) -> np.ndarray | str:
     return np.array([f.decode("utf-8", "replace") for f in raw], dtype=object)
 
 
+def encode_groups(batch: ScanBatch, variant: str) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Encode a batch as (rows, payloads) groups, one per frame_id length: ``payloads`` is a
+    ``(len(rows), size)`` uint8 array holding one serialised LaserScan per row."""
+    frame_ids = batch.frame_id
+    if len(batch) and (frame_ids == frame_ids[0]).all():  # the usual case: one frame for the whole batch
+        groups = {frame_ids[0].encode("utf-8"): np.arange(len(batch))}
+    else:
+        by_frame: dict[bytes, list[int]] = {}
+        for i, frame in enumerate(frame_ids):
+            by_frame.setdefault(frame.encode("utf-8"), []).append(i)
+        groups = {frame: np.asarray(rows) for frame, rows in by_frame.items()}
+    return [(rows, _encode_group(batch, rows, frame, variant)) for frame, rows in groups.items()]
+
+
+def _encode_group(batch: ScanBatch, rows: np.ndarray, frame: bytes, variant: str) -> np.ndarray:
+    layout = Layout(variant, len(frame), batch.beams, batch.intensities.shape[1])
+    dtype = message_dtype(layout)
+    take = slice(None) if len(rows) == len(batch) else rows
+    records = np.zeros(len(rows), dtype)
+    if variant == ROS1:
+        records["seq"] = batch.seq[take]
+        records["frame_size"] = len(frame)
+    else:
+        records["encap"] = np.frombuffer(_CDR_HEADER[variant], np.uint8)
+        records["frame_size"] = len(frame) + 1
+    records["sec"] = batch.stamp_sec[take]
+    records["nsec"] = batch.stamp_nsec[take]
+    if frame:
+        records["frame"] = frame
+    records["geometry"] = np.stack([getattr(batch, name)[take] for name in GEOMETRY_FIELDS], axis=1)
+    records["beams"] = layout.beams
+    records["ranges"] = batch.ranges[take]
+    records["n_intensities"] = layout.n_intensities
+    records["intensities"] = batch.intensities[take]
+    return records.view(np.uint8).reshape(len(rows), dtype.itemsize)
+
+
 def encode_scans(batch: ScanBatch, variant: str) -> list[bytes]:
     """Encode every scan of a batch into payloads of the given variant (ROS1, CDR_LE or CDR_BE)."""
     out: list[bytes] = [b""] * len(batch)
-    frames = [f.encode("utf-8") for f in batch.frame_id]
-    groups: dict[bytes, list[int]] = {}
-    for i, frame in enumerate(frames):
-        groups.setdefault(frame, []).append(i)
-    for frame, where in groups.items():
-        layout = Layout(variant, len(frame), batch.beams, batch.intensities.shape[1])
-        dtype = message_dtype(layout)
-        rows = slice(None) if len(where) == len(batch) else np.asarray(where)
-        records = np.zeros(len(where), dtype)
-        if variant == ROS1:
-            records["seq"] = batch.seq[rows]
-            records["frame_size"] = len(frame)
-        else:
-            records["encap"] = np.frombuffer(_CDR_HEADER[variant], np.uint8)
-            records["frame_size"] = len(frame) + 1
-        records["sec"] = batch.stamp_sec[rows]
-        records["nsec"] = batch.stamp_nsec[rows]
-        if frame:
-            records["frame"] = frame
-        records["geometry"] = np.stack([getattr(batch, name)[rows] for name in GEOMETRY_FIELDS], axis=1)
-        records["beams"] = layout.beams
-        records["ranges"] = batch.ranges[rows]
-        records["n_intensities"] = layout.n_intensities
-        records["intensities"] = batch.intensities[rows]
-        blob = records.tobytes()
-        size = dtype.itemsize
-        for k, i in enumerate(where):
-            out[i] = blob[k * size : (k + 1) * size]
+    for rows, payloads in encode_groups(batch, variant):
+        for i, payload in zip(rows.tolist(), payloads, strict=True):
+            out[i] = payload.tobytes()
     return out

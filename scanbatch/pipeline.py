@@ -7,9 +7,11 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from scanbatch.chain.chain import FilterChain, FilterStats
 from scanbatch.chain.config import ChainConfig
-from scanbatch.codec import CodecError, Layout, decode_scans, encode_scans, layout_of
+from scanbatch.codec import CodecError, Layout, decode_scans, encode_groups, layout_of
 from scanbatch.errors import DamagedInputError, ScanbatchError
 from scanbatch.filters.base import FilterContext
 from scanbatch.io import Connection, Extra, RawMessage, Reader, Writer
@@ -57,6 +59,10 @@ class RunSummary:
     data_lost: bool = False  # some of the input could not be read
 
 
+# Writes filtered scans: the input messages they replace and one payload row per message.
+Emit = Callable[[list[RawMessage], np.ndarray], None]
+
+
 class _TopicRun:
     """One scan topic: its chain, its output connection(s), and the run of scans waiting for a batch."""
 
@@ -67,7 +73,7 @@ class _TopicRun:
         self.output_handle: Any = None  # the filtered topic's connection (not with --replace)
         self.pending: list[tuple[RawMessage, Layout]] = []
 
-    def add(self, message: RawMessage, layout: Layout, emit: Callable[[RawMessage, bytes], None]) -> None:
+    def add(self, message: RawMessage, layout: Layout, emit: Emit) -> None:
         """Queue a scan; a scan of another beam count (or byte order) first flushes the run before it."""
         if self.pending and _batch_key(self.pending[-1][1]) != _batch_key(layout):
             self.flush(emit)
@@ -75,7 +81,7 @@ class _TopicRun:
         if len(self.pending) >= self.batch_size:
             self.flush(emit)
 
-    def flush(self, emit: Callable[[RawMessage, bytes], None]) -> None:
+    def flush(self, emit: Emit) -> None:
         """Filter the pending run and emit one payload per scan that passed the chain."""
         if not self.pending:
             return
@@ -88,8 +94,8 @@ class _TopicRun:
         self.summary.scans_dropped += len(batch) - passed
         self.summary.scans_out += passed
         for out in runs:
-            for index, payload in zip(out.index.tolist(), encode_scans(out, layouts[0].variant)):
-                emit(messages[index], payload)
+            for rows, payloads in encode_groups(out, layouts[0].variant):
+                emit([messages[i] for i in out.index[rows].tolist()], payloads)
 
 
 def run_filter(
@@ -197,12 +203,16 @@ class _FilterJob:
             else:
                 self.message(message)
 
-    def emit(self, message: RawMessage, payload: bytes) -> None:
-        """Write one filtered scan (on the filtered topic, or with --replace on its own connection)."""
-        run = self.scan_runs[message.connection.id]
-        handle = self.handles[message.connection.id] if self.options.replace else run.output_handle
-        self.writer.write(handle, message.log_time, message.publish_time, payload, message.sequence)
-        self.summary.messages_written += 1
+    def emit(self, messages: list[RawMessage], payloads: np.ndarray) -> None:
+        """Write filtered scans (on the filtered topic, or with --replace on their own connections)."""
+        first = messages[0].connection.id
+        if self.options.replace and any(m.connection.id != first for m in messages):
+            for message, payload in zip(messages, payloads, strict=True):
+                self.emit([message], payload[None])
+            return
+        handle = self.handles[first] if self.options.replace else self.scan_runs[first].output_handle
+        self.writer.write_block(handle, messages, payloads)
+        self.summary.messages_written += len(messages)
 
     def finish(self) -> RunSummary:
         for run in self.runs.values():

@@ -11,11 +11,13 @@ thread, in order, so compression overlaps the filtering.
 from __future__ import annotations
 
 import contextlib
+import functools
 import struct
 import zlib
 from typing import IO
 
 import lz4.frame
+import numpy as np
 import zstandard
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
@@ -37,7 +39,7 @@ from mcap.records import (
 from scanbatch import __version__
 from scanbatch.errors import ScanbatchError
 from scanbatch.io.mcap import MAGIC, McapChunk
-from scanbatch.io.recording import MCAP, ROSBAG1, Connection, Extra, SourceInfo
+from scanbatch.io.recording import MCAP, ROSBAG1, Connection, Extra, RawMessage, SourceInfo
 from scanbatch.io.worker import WriteWorker
 
 LIBRARY = f"scanbatch {__version__}"
@@ -68,6 +70,22 @@ class _CountingStream:
         self.position += len(data)
 
 
+@functools.lru_cache(maxsize=64)
+def _message_dtype(size: int) -> np.dtype:
+    """An MCAP message record with a payload of ``size`` bytes, packed."""
+    return np.dtype(
+        [
+            ("opcode", "u1"),
+            ("length", "<u8"),
+            ("channel", "<u2"),
+            ("sequence", "<u4"),
+            ("log_time", "<u8"),
+            ("publish_time", "<u8"),
+            ("data", "u1", (size,)),
+        ]
+    )
+
+
 class _NewChunk:
     """The content of a chunk being filled with new messages, and its message index.
 
@@ -89,6 +107,26 @@ class _NewChunk:
         self.index.setdefault(channel, []).append((log_time, len(self.content)))
         self.content += self._HEADER.pack(Opcode.MESSAGE, 22 + len(data), channel, sequence, log_time, publish_time)
         self.content += data
+
+    def add_block(self, channel: int, like: list[RawMessage], payloads: np.ndarray) -> None:
+        """One message record per payload row, all packed at once (same layout as ``add``)."""
+        count, size = payloads.shape
+        records = np.empty(count, _message_dtype(size))
+        records["opcode"] = Opcode.MESSAGE
+        records["length"] = 22 + size
+        records["channel"] = channel
+        records["sequence"] = [m.sequence for m in like]
+        log_times = [m.log_time for m in like]
+        records["log_time"] = log_times
+        records["publish_time"] = [m.publish_time for m in like]
+        records["data"] = payloads
+        first = len(self.content)
+        if not self.index:
+            self.start = self.end = log_times[0]
+        self.start, self.end = min(self.start, *log_times), max(self.end, *log_times)
+        offsets = range(first, first + count * records.itemsize, records.itemsize)
+        self.index.setdefault(channel, []).extend(zip(log_times, offsets, strict=True))
+        self.content += records.tobytes()
 
 
 class McapFileWriter:
@@ -187,6 +225,13 @@ class McapFileWriter:
     def write(self, handle: int, log_time: int, publish_time: int, data: bytes, sequence: int = 0) -> None:
         self._chunk.add(handle, log_time, publish_time, data, sequence)
         self._count(handle, 1, log_time, log_time)
+        if len(self._chunk.content) >= CHUNK_SIZE:
+            self._finish_chunk()
+
+    def write_block(self, handle: int, like: list[RawMessage], payloads: np.ndarray) -> None:
+        self._chunk.add_block(handle, like, payloads)
+        times = [m.log_time for m in like]
+        self._count(handle, len(like), min(times), max(times))
         if len(self._chunk.content) >= CHUNK_SIZE:
             self._finish_chunk()
 

@@ -46,7 +46,7 @@ from scanbatch.io.bag1_format import (
     u32,
     u64,
 )
-from scanbatch.io.recording import ROSBAG1, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo
+from scanbatch.io.recording import ROSBAG1, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo, WriteEach
 from scanbatch.io.worker import WriteWorker
 
 CHUNK_THRESHOLD = 768 * 1024  # rosbag record's default chunk size
@@ -328,7 +328,7 @@ class Rosbag1Reader:
         self._file.close()
 
 
-class Rosbag1Writer:
+class Rosbag1Writer(WriteEach):
     """Writes a ROS1 bag: copied input chunks, chunks of new messages (compressed like the input), index."""
 
     def __init__(self, path: Path, source: SourceInfo) -> None:

@@ -18,7 +18,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 from scanbatch.errors import DamagedInputError, ScanbatchError
-from scanbatch.io.recording import ROSBAG2, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo
+from scanbatch.io.recording import ROSBAG2, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo, WriteEach
 
 _SCHEMA_ENCODING = {MessageDefinitionFormat.MSG: "ros2msg", MessageDefinitionFormat.IDL: "ros2idl"}
 _READ_ERRORS = (ReaderError, AssertionError, KeyError, ValueError, TypeError, OSError, yaml.YAMLError, apsw.Error)
@@ -139,7 +139,7 @@ def _connection(conn, connection_id: int) -> Connection:
     )
 
 
-class Rosbag2Writer:
+class Rosbag2Writer(WriteEach):
     """Writes a ROS 2 bag directory with the input's storage and compression (or ``storage``)."""
 
     def __init__(self, directory: Path, source: SourceInfo, storage: str) -> None:
