@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import apsw
 import yaml
@@ -18,7 +19,8 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 from scanbatch.errors import DamagedInputError, ScanbatchError
-from scanbatch.io.recording import ROSBAG2, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo, WriteEach
+from scanbatch.io.recording import ROSBAG2, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo
+from scanbatch.io.worker import WriteWorker
 
 _SCHEMA_ENCODING = {MessageDefinitionFormat.MSG: "ros2msg", MessageDefinitionFormat.IDL: "ros2idl"}
 _READ_ERRORS = (ReaderError, AssertionError, KeyError, ValueError, TypeError, OSError, yaml.YAMLError, apsw.Error)
@@ -139,17 +141,30 @@ def _connection(conn, connection_id: int) -> Connection:
     )
 
 
-class Rosbag2Writer(WriteEach):
-    """Writes a ROS 2 bag directory with the input's storage and compression (or ``storage``)."""
+class Rosbag2Writer:
+    """Writes a ROS 2 bag directory with the input's compression, in ``storage`` (sqlite3 or mcap).
+
+    rosbags' writer runs on a worker thread (sqlite and its I/O release the GIL, so storing overlaps the
+    filtering); messages travel to it in blocks.
+    """
+
+    BLOCK = 512
 
     def __init__(self, directory: Path, source: SourceInfo, storage: str) -> None:
-        plugin = StoragePlugin.SQLITE3 if storage == "sqlite3" else StoragePlugin.MCAP
-        self._bag = Bag2Writer(directory, version=Bag2Writer.VERSION_LATEST, storage_plugin=plugin)
-        if source.family == ROSBAG2 and source.compression_mode:
-            self._bag.set_compression(CompressionMode[source.compression_mode.upper()], CompressionFormat.ZSTD)
-        for key, value in source.custom_data.items():
-            self._bag.set_custom_data(str(key), str(value))
-        self._bag.open()
+        self._worker = WriteWorker("bag2-writer")
+        self._pending: list[tuple[Any, int, bytes]] = []
+
+        def open_bag() -> Bag2Writer:
+            plugin = StoragePlugin.SQLITE3 if storage == "sqlite3" else StoragePlugin.MCAP
+            bag = Bag2Writer(directory, version=Bag2Writer.VERSION_LATEST, storage_plugin=plugin)
+            if source.family == ROSBAG2 and source.compression_mode:
+                bag.set_compression(CompressionMode[source.compression_mode.upper()], CompressionFormat.ZSTD)
+            for key, value in source.custom_data.items():
+                bag.set_custom_data(str(key), str(value))
+            bag.open()
+            return bag
+
+        self._bag = self._worker.call(open_bag)
 
     def add_connection(self, like: Connection, topic: str):
         if like.encoding != "cdr":
@@ -162,10 +177,27 @@ class Rosbag2Writer(WriteEach):
             qos = like.native.ext.offered_qos_profiles
         else:
             qos = parse_qos(like.metadata.get("offered_qos_profiles") or [])
-        return self._bag.add_connection(topic, like.msgtype, msgdef=msgdef, rihs01=rihs01, offered_qos_profiles=qos)
+        self._send()
+        return self._worker.call(
+            lambda: self._bag.add_connection(
+                topic, like.msgtype, msgdef=msgdef, rihs01=rihs01, offered_qos_profiles=qos
+            )
+        )
 
     def write(self, handle, log_time: int, publish_time: int, data: bytes, sequence: int = 0) -> None:
-        self._bag.write(handle, log_time, data)
+        self._pending.append((handle, log_time, data))
+        if len(self._pending) >= self.BLOCK:
+            self._send()
+
+    def write_block(self, handle, like: list[RawMessage], payloads) -> None:
+        self._pending.extend((handle, m.log_time, p.tobytes()) for m, p in zip(like, payloads, strict=True))
+        self._send()
+
+    def _send(self) -> None:
+        if self._pending:
+            block, self._pending = self._pending, []
+            bag = self._bag
+            self._worker.submit(lambda: [bag.write(handle, t, data) for handle, t, data in block])
 
     def copy_extra(self, extra: Extra) -> None:
         """ROS 2 bags keep no attachments or metadata records."""
@@ -174,13 +206,16 @@ class Rosbag2Writer(WriteEach):
         return False
 
     def close(self) -> None:
-        self._bag.close()
+        self._send()
+        self._worker.call(self._bag.close)
+        self._worker.finish()
 
     def abort(self) -> None:
         storage = self._bag.storage
-        if storage is not None:
+        if storage is not None and self._worker.error is None:
             with contextlib.suppress(Exception):
-                storage.abort()
+                self._worker.call(storage.abort)
+        self._worker.cancel()
 
 
 def _definition(like: Connection) -> tuple[str, str]:

@@ -5,6 +5,10 @@ from __future__ import annotations
 import queue
 import threading
 from collections.abc import Callable
+from concurrent.futures import Future
+from typing import TypeVar
+
+T = TypeVar("T")
 
 
 class WriteWorker(threading.Thread):
@@ -27,6 +31,19 @@ class WriteWorker(threading.Thread):
     def submit(self, job: Callable[[], None]) -> None:
         self.check()
         self._jobs.put(job)
+
+    def call(self, function: Callable[[], T]) -> T:
+        """Run ``function`` on the worker after everything queued before it, and return its result."""
+        future: Future[T] = Future()
+
+        def job() -> None:
+            try:
+                future.set_result(function())
+            except BaseException as err:
+                future.set_exception(err)
+
+        self.submit(job)
+        return future.result()
 
     def check(self) -> None:
         if self.error is not None:
