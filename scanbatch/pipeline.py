@@ -189,19 +189,17 @@ class _FilterJob:
             self.summary.messages_in += chunk.message_count
             self.summary.messages_written += chunk.message_count
         try:
-            messages = chunk.messages_of(scan_ids) if copied else chunk.messages()
+            for message in chunk.messages_of(scan_ids) if copied else chunk.messages():
+                if copied:
+                    self.scan(message)
+                else:
+                    self.message(message)
         except DamagedInputError as err:
             if copied:
-                fate = f"its {chunk.message_count} messages were copied as they are, its scans not filtered"
+                fate = f"its {chunk.message_count} messages were copied as they are, its scans not all filtered"
             else:
-                fate = f"its {chunk.message_count} messages could not be read"
+                fate = "the messages after the damage could not be read"
             self.damage.note(str(err), fate, lost=True)
-            return
-        for message in messages:
-            if copied:
-                self.scan(message)
-            else:
-                self.message(message)
 
     def emit(self, messages: list[RawMessage], payloads: np.ndarray) -> None:
         """Write filtered scans (on the filtered topic, or with --replace on their own connections)."""

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import contextlib
+import sqlite3
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -100,6 +102,9 @@ class Rosbag2Reader:
                     yield merged[key]
                 mapping[conn.id] = merged[key]
             per_bag.append(mapping)
+        if (table := SqliteTable.of(self._bags, per_bag, self.info)) is not None:
+            yield table
+            return
         for bag, mapping in zip(self._bags, per_bag, strict=True):
             try:
                 for conn, timestamp, data in bag.messages():
@@ -111,6 +116,61 @@ class Rosbag2Reader:
         for bag in self._bags:
             with contextlib.suppress(Exception):
                 bag.close()
+
+
+@dataclass
+class SqliteTable:
+    """Every message of a one-file, uncompressed sqlite3 bag, as one record.
+
+    A sqlite3 writer copies the whole messages table inside sqlite (no row passes through Python); the
+    pipeline reads only the scan topics out of it. Any other writer reads it message by message.
+    """
+
+    bag: Bag2Reader
+    db: Path
+    by_id: dict[int, Any]  # our connection id -> rosbags connection
+    storage_ids: dict[int, int]  # our connection id -> topics.id in the database
+    connections: dict[int, Connection]
+    family: str = ROSBAG2
+
+    @staticmethod
+    def of(bags: list[Bag2Reader], mappings: list[dict], info: SourceInfo) -> SqliteTable | None:
+        if len(bags) != 1 or info.storage != "sqlite3" or info.compression_mode:
+            return None
+        bag = bags[0]
+        storage = getattr(bag.storage, "storages", [bag.storage])
+        if len(storage) != 1 or not hasattr(storage[0], "connections"):
+            return None
+        ids = {(c.topic, c.msgtype): c.id for c in storage[0].connections}
+        mapping = mappings[0]
+        by_id = {mapping[c.id].id: c for c in bag.connections}
+        try:
+            storage_ids = {mapping[c.id].id: ids[(c.topic, c.msgtype)] for c in bag.connections}
+        except KeyError:
+            return None
+        return SqliteTable(bag, Path(str(storage[0].path)), by_id, storage_ids, {c.id: c for c in mapping.values()})
+
+    @property
+    def channel_ids(self) -> frozenset[int]:
+        return frozenset(i for i, c in self.by_id.items() if c.msgcount)
+
+    @property
+    def message_count(self) -> int:
+        return sum(c.msgcount for c in self.by_id.values())
+
+    def messages(self) -> Iterator[RawMessage]:
+        return self.messages_of(self.by_id)
+
+    def messages_of(self, connection_ids) -> Iterator[RawMessage]:
+        wanted = [self.by_id[i] for i in connection_ids if i in self.by_id]
+        if not wanted:
+            return
+        ours = {c.id: self.connections[i] for i, c in self.by_id.items()}
+        try:
+            for conn, timestamp, data in self.bag.messages(wanted):
+                yield RawMessage(ours[conn.id], timestamp, timestamp, data)
+        except _READ_ERRORS as err:
+            raise DamagedInputError(f"{self.db}: {_explain(err)}") from None
 
 
 def _first_file(directory: Path, bags: list[Bag2Reader]) -> Path:
@@ -153,6 +213,9 @@ class Rosbag2Writer:
     def __init__(self, directory: Path, source: SourceInfo, storage: str) -> None:
         self._worker = WriteWorker("bag2-writer")
         self._pending: list[tuple[Any, int, bytes]] = []
+        self._storage = storage
+        self._mirrors: dict[int, Any] = {}  # input connection id -> output connection of the same topic
+        self._compressed = bool(source.compression_mode)
 
         def open_bag() -> Bag2Writer:
             plugin = StoragePlugin.SQLITE3 if storage == "sqlite3" else StoragePlugin.MCAP
@@ -196,14 +259,28 @@ class Rosbag2Writer:
     def _send(self) -> None:
         if self._pending:
             block, self._pending = self._pending, []
-            bag = self._bag
-            self._worker.submit(lambda: [bag.write(handle, t, data) for handle, t, data in block])
+            store = _insert_rows if self._storage == "sqlite3" and not self._compressed else _write_rows
+            self._worker.submit(lambda: store(self._bag, block))
 
     def copy_extra(self, extra: Extra) -> None:
         """ROS 2 bags keep no attachments or metadata records."""
 
     def copy_chunk(self, chunk) -> bool:
-        return False
+        """Copy a whole sqlite3 bag's messages table inside sqlite; False if the table cannot be (then the
+        caller copies message by message, which also reads around damage)."""
+        if (
+            not isinstance(chunk, SqliteTable)
+            or self._storage != "sqlite3"
+            or self._compressed
+            or not chunk.channel_ids <= self._mirrors.keys()
+        ):
+            return False
+        targets = {chunk.storage_ids[i]: self._mirrors[i] for i in chunk.channel_ids}
+        self._send()
+        try:
+            return self._worker.call(lambda: _copy_table(self._bag, chunk.db, targets))
+        except (sqlite3.Error, AttributeError):
+            return False
 
     def close(self) -> None:
         self._send()
@@ -216,6 +293,56 @@ class Rosbag2Writer:
             with contextlib.suppress(Exception):
                 self._worker.call(storage.abort)
         self._worker.cancel()
+
+
+def _write_rows(bag: Bag2Writer, rows: list[tuple[Any, int, bytes]]) -> None:
+    for connection, timestamp, data in rows:
+        bag.write(connection, timestamp, data)
+
+
+def _insert_rows(bag: Bag2Writer, rows: list[tuple[Any, int, bytes]]) -> None:
+    """Worker thread: what Writer.write does for an uncompressed sqlite3 bag, as one executemany (rosbags
+    spends more per row in Python than sqlite does storing it)."""
+    bag.storage.cursor.executemany(
+        "INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)", [(c.id, t, d) for c, t, d in rows]
+    )
+    for connection, timestamp, _ in rows:
+        bag.counts[connection.id] += 1
+    times = [t for _, t, _ in rows]
+    bag.min_timestamp = min(bag.min_timestamp, *times)
+    bag.max_timestamp = max(bag.max_timestamp, *times)
+
+
+def _copy_table(bag: Bag2Writer, db: Path, targets: dict[int, Any]) -> bool:
+    """Worker thread: INSERT ... SELECT every message of ``db`` into the bag being written, renumbering
+    topics; then account for them as rosbags' Writer.write would (counts and time span for metadata.yaml).
+
+    Uses rosbags' Sqlite3Writer connection and Writer bookkeeping (``storage.conn``, ``counts``,
+    ``min_timestamp``, ``max_timestamp``); an AttributeError there makes the caller fall back.
+    """
+    conn: sqlite3.Connection = bag.storage.conn
+    conn.commit()  # ATTACH is refused inside a transaction
+    conn.execute("ATTACH DATABASE ? AS source", (f"file:{db}?mode=ro&immutable=1",))
+    try:
+        spans = conn.execute(
+            "SELECT topic_id, COUNT(*), MIN(timestamp), MAX(timestamp) FROM source.messages GROUP BY topic_id"
+        ).fetchall()
+        renumber = " ".join(f"WHEN {int(a)} THEN {int(b.id)}" for a, b in targets.items())
+        conn.execute(
+            f"INSERT INTO messages (topic_id, timestamp, data) SELECT CASE topic_id {renumber} END, timestamp, data "
+            f"FROM source.messages WHERE topic_id IN ({', '.join(str(int(a)) for a in targets)}) ORDER BY id"
+        )
+        conn.commit()
+    finally:
+        with contextlib.suppress(sqlite3.Error):
+            conn.commit()
+            conn.execute("DETACH DATABASE source")
+    for topic_id, count, first, last in spans:
+        if topic_id in targets:
+            bag.counts[targets[topic_id].id] += count
+            bag.min_timestamp = min(bag.min_timestamp, first)
+            bag.max_timestamp = max(bag.max_timestamp, last)
+    return True
 
 
 def _definition(like: Connection) -> tuple[str, str]:
