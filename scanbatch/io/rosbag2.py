@@ -306,7 +306,7 @@ def _insert_rows(bag: Bag2Writer, rows: list[tuple[Any, int, bytes]]) -> None:
     bag.storage.cursor.executemany(
         "INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)", [(c.id, t, d) for c, t, d in rows]
     )
-    for connection, timestamp, _ in rows:
+    for connection, _, _ in rows:
         bag.counts[connection.id] += 1
     times = [t for _, t, _ in rows]
     bag.min_timestamp = min(bag.min_timestamp, *times)
