@@ -16,7 +16,7 @@ import click
 
 from scanbatch import __version__
 from scanbatch.chain.config import FLAVOURS, ChainConfig, load_chain
-from scanbatch.errors import EXIT_DAMAGED, EXIT_INTERRUPTED, ScanbatchError
+from scanbatch.errors import EXIT_DAMAGED, EXIT_INTERRUPTED, EXIT_USAGE, ScanbatchError
 from scanbatch.io import FAMILIES, Reader, Writer, open_reader, open_writer, output_family
 from scanbatch.io.atomic import atomic_output, check_output
 from scanbatch.pipeline import FilterOptions, RunSummary, run_filter
@@ -44,6 +44,8 @@ def handles_errors(command: Callable) -> Callable:
             _fail(str(err), err.exit_code)
         except (KeyboardInterrupt, Interrupted):
             _fail("interrupted; no output was written", EXIT_INTERRUPTED)
+        except PermissionError as err:
+            _fail(f"{err.filename or 'a file'}: permission denied", EXIT_USAGE)
         except OSError as err:
             where = f"{err.filename}: " if err.filename else ""
             _fail(f"{where}{err.strerror or err}", EXIT_DAMAGED)
@@ -319,4 +321,13 @@ def check_command(chain_path: str, compat: str | None) -> None:
 
 
 def main() -> None:
-    cli(prog_name="scanbatch")
+    """The console script: SIGTERM is handled like Ctrl-C from the start (outputs are removed, exit 130)."""
+
+    def interrupted(signum: int, frame: Any) -> None:
+        raise Interrupted()
+
+    signal.signal(signal.SIGTERM, interrupted)
+    try:
+        cli(prog_name="scanbatch")
+    except (KeyboardInterrupt, Interrupted):  # outside a command (while parsing arguments)
+        _fail("interrupted", EXIT_INTERRUPTED)

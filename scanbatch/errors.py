@@ -18,3 +18,9 @@ class DamagedInputError(ScanbatchError):
     """The input recording cannot be read (or only partly): exit code 1."""
 
     exit_code = EXIT_DAMAGED
+
+
+class OutputError(ScanbatchError):
+    """Writing the output failed (disk full, file too large, output folder gone): exit code 1."""
+
+    exit_code = EXIT_DAMAGED

@@ -10,8 +10,8 @@ import subprocess
 from pathlib import Path
 
 import pytest
-
 from recordings import read_back, scans_from_batch, write_recording
+
 from scanbatch.simulate import simulate_scans
 
 FOXGLOVE = Path(__file__).parent / "foxglove"
@@ -38,8 +38,13 @@ def foxglove_reader() -> Path:
         target.mkdir(parents=True, exist_ok=True)
         for name in ("package.json", "read_mcap.mjs"):
             shutil.copy(FOXGLOVE / name, target / name)
-        done = subprocess.run(["npm", "install", "--no-audit", "--no-fund", "--silent"], cwd=target,
-                              capture_output=True, text=True, timeout=300)
+        done = subprocess.run(
+            ["npm", "install", "--no-audit", "--no-fund", "--silent"],
+            cwd=target,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
         if done.returncode != 0:
             pytest.skip(f"npm could not install @mcap/core (no registry?): {done.stderr.strip()[:200]}")
     shutil.copy(FOXGLOVE / "read_mcap.mjs", target / "read_mcap.mjs")
@@ -65,10 +70,13 @@ def _scans(n=40):
     return scans_from_batch(simulate_scans(n, beams=150, seed=2))
 
 
-@pytest.mark.parametrize("family,detail,name", [("mcap", "cdr", "a.mcap"), ("mcap", "ros1", "b.mcap"),
-                                                ("rosbag1", "lz4", "c.bag"), ("rosbag2", "sqlite3", "d")])
-def test_foxglove_opens_mcap_outputs_by_index_and_as_a_checked_stream(family, detail, name, tmp_path, chain,
-                                                                       run_cli, foxglove_reader):
+@pytest.mark.parametrize(
+    "family,detail,name",
+    [("mcap", "cdr", "a.mcap"), ("mcap", "ros1", "b.mcap"), ("rosbag1", "lz4", "c.bag"), ("rosbag2", "sqlite3", "d")],
+)
+def test_foxglove_opens_mcap_outputs_by_index_and_as_a_checked_stream(
+    family, detail, name, tmp_path, chain, run_cli, foxglove_reader
+):
     source = write_recording(tmp_path / name, family, detail, _scans(), chunk_size=30_000)
     output = tmp_path / "out.mcap"
     assert run_cli("filter", source, output, "--chain", chain, "-q").exit_code == 0
@@ -86,8 +94,12 @@ def test_foxglove_opens_a_piped_output(tmp_path, chain, foxglove_reader):
     import sys
 
     source = write_recording(tmp_path / "a.mcap", "mcap", "cdr", _scans())
-    done = subprocess.run([sys.executable, "-m", "scanbatch", "filter", "-", "-", "--chain", str(chain)],
-                          input=source.read_bytes(), capture_output=True, timeout=120)
+    done = subprocess.run(
+        [sys.executable, "-m", "scanbatch", "filter", "-", "-", "--chain", str(chain)],
+        input=source.read_bytes(),
+        capture_output=True,
+        timeout=120,
+    )
     assert done.returncode == 0, done.stderr
     output = tmp_path / "piped.mcap"
     output.write_bytes(done.stdout)
@@ -134,8 +146,9 @@ def _rosbags_view(path: Path) -> dict:
     return {t: {"count": e["count"], "sha": e["sha"].hexdigest()} for t, e in out.items()}
 
 
-@pytest.mark.parametrize("family,detail", [("rosbag1", "none"), ("rosbag1", "bz2"), ("rosbag1", "lz4"),
-                                           ("mcap", "ros1")])
+@pytest.mark.parametrize(
+    "family,detail", [("rosbag1", "none"), ("rosbag1", "bz2"), ("rosbag1", "lz4"), ("mcap", "ros1")]
+)
 def test_ros1_rosbag_reads_bag_outputs(family, detail, tmp_path, chain, run_cli, ros1_rosbag):
     """Including lz4: rosbags' own lz4 chunks are unreadable by ROS1 (roslz4 wants other frame settings)."""
     source = write_recording(tmp_path / ("in.bag" if family == "rosbag1" else "in.mcap"), family, detail, _scans())
@@ -143,6 +156,14 @@ def test_ros1_rosbag_reads_bag_outputs(family, detail, tmp_path, chain, run_cli,
     assert run_cli("filter", source, output, "--chain", chain, "-q").exit_code == 0
     assert _rosbag_view(ros1_rosbag, output) == _rosbags_view(output)
     if detail == "lz4":
-        info = subprocess.run([ros1_rosbag, "-c", "import rosbag, sys; print(rosbag.Bag(sys.argv[1])"
-                               ".get_compression_info().compression)", str(output)], capture_output=True, text=True)
+        info = subprocess.run(
+            [
+                ros1_rosbag,
+                "-c",
+                "import rosbag, sys; print(rosbag.Bag(sys.argv[1]).get_compression_info().compression)",
+                str(output),
+            ],
+            capture_output=True,
+            text=True,
+        )
         assert info.stdout.strip() == "lz4"

@@ -8,6 +8,8 @@ from collections.abc import Callable
 from concurrent.futures import Future
 from typing import TypeVar
 
+from scanbatch.errors import OutputError, ScanbatchError
+
 T = TypeVar("T")
 
 
@@ -46,8 +48,14 @@ class WriteWorker(threading.Thread):
         return future.result()
 
     def check(self) -> None:
-        if self.error is not None:
-            raise self.error
+        """Raise the worker's failure here: scanbatch's own errors as they are, others as an OutputError."""
+        error = self.error
+        if error is None:
+            return
+        if isinstance(error, ScanbatchError | KeyboardInterrupt):
+            raise error
+        reason = error.strerror if isinstance(error, OSError) and error.strerror else str(error) or type(error).__name__
+        raise OutputError(f"writing the output failed: {reason}") from error
 
     def finish(self) -> None:
         """Run what is queued, stop, and raise the first failure if any."""
