@@ -96,6 +96,47 @@ def _parse_renames(values: tuple[str, ...]) -> dict[str, str]:
     return renames
 
 
+def _parse_tf_options(
+    tf_topics: tuple[str, ...],
+    tf_static_topics: tuple[str, ...],
+    static_transforms: tuple[tuple, ...],
+    tf_wait: float,
+    cloud_topics: tuple[str, ...],
+    cloud_frame: str | None,
+) -> dict[str, Any]:
+    """tf: the transform and point-cloud options of ``filter`` as FilterOptions fields."""
+    import math
+
+    from scanbatch.tf.buffer import static_transform
+
+    records = []
+    for parent, child, *numbers in static_transforms:
+        if not parent or not child or parent.lstrip("/") == child.lstrip("/"):
+            raise ScanbatchError(f"--static-transform {parent!r} {child!r}: give two different frame names")
+        if not all(math.isfinite(v) for v in numbers):
+            raise ScanbatchError(f"--static-transform {parent} {child}: x y z yaw pitch roll must be finite numbers")
+        records.append(static_transform(parent, child, *numbers))
+    clouds: dict[str | None, str] = {}
+    for value in cloud_topics:
+        source, sep, target = value.rpartition("=")
+        if (sep and not source) or not target:
+            raise ScanbatchError(f"--cloud-topic {value!r}: write TOPIC or SCAN_TOPIC=TOPIC, e.g. /scan=/cloud")
+        clouds[source or None] = target
+    if clouds and not cloud_frame:
+        raise ScanbatchError("--cloud-topic needs --cloud-frame FRAME, the frame the clouds are given in")
+    if cloud_frame and not clouds:
+        raise ScanbatchError("--cloud-frame needs --cloud-topic TOPIC, where the clouds go")
+    return {
+        "tf_topics": tf_topics or ("/tf",),
+        "tf_static_topics": tf_static_topics or ("/tf_static",),
+        "tf_required": tf_topics + tf_static_topics,
+        "static_transforms": tuple(records),
+        "tf_wait_ns": round(tf_wait * 1e9),
+        "cloud_topics": clouds,
+        "cloud_frame": cloud_frame or None,
+    }
+
+
 @cli.command("filter")
 @click.argument("input_path", metavar="INPUT")
 @click.argument("output_path", metavar="OUTPUT")
@@ -131,6 +172,43 @@ def _parse_renames(values: tuple[str, ...]) -> dict[str, str]:
 )
 @click.option("--disable", "disabled", multiple=True, metavar="NAME", help="Skip the filter of this name. Repeatable.")
 @click.option("--batch-size", type=click.IntRange(1), default=256, show_default=True, help="Scans per batch.")
+@click.option(
+    "--tf-topic",
+    "tf_topics",
+    multiple=True,
+    metavar="TOPIC",
+    help="Topic of the dynamic transforms (tf2_msgs/TFMessage; default /tf). Repeatable.",
+)
+@click.option(
+    "--tf-static-topic",
+    "tf_static_topics",
+    multiple=True,
+    metavar="TOPIC",
+    help="Topic of the static transforms (default /tf_static). Repeatable.",
+)
+@click.option(
+    "--static-transform",
+    "static_transforms",
+    multiple=True,
+    type=click.Tuple([str, str, float, float, float, float, float, float]),
+    metavar="PARENT CHILD X Y Z YAW PITCH ROLL",
+    help="A transform the recording lacks (metres, radians, as static_transform_publisher). Repeatable.",
+)
+@click.option(
+    "--tf-wait",
+    type=click.FloatRange(0),
+    default=1.0,
+    show_default=True,
+    help="Seconds of log time a scan waits for its transforms (laser_filters' waitForTransform timeout).",
+)
+@click.option(
+    "--cloud-topic",
+    "cloud_topics",
+    multiple=True,
+    metavar="[SCAN_TOPIC=]TOPIC",
+    help="Also write the filtered scans as sensor_msgs/PointCloud2 on TOPIC (needs --cloud-frame).",
+)
+@click.option("--cloud-frame", metavar="FRAME", help="The frame of the --cloud-topic clouds.")
 @click.option("--force", is_flag=True, help="Replace OUTPUT if it exists.")
 @click.option(
     "--json", "as_json", is_flag=True, help="Print the summary as JSON (on stdout, or stderr when OUTPUT is -)."
@@ -149,6 +227,12 @@ def filter_command(
     compat: str | None,
     disabled: tuple[str, ...],
     batch_size: int,
+    tf_topics: tuple[str, ...],
+    tf_static_topics: tuple[str, ...],
+    static_transforms: tuple[tuple, ...],
+    tf_wait: float,
+    cloud_topics: tuple[str, ...],
+    cloud_frame: str | None,
     force: bool,
     as_json: bool,
     quiet: bool,
@@ -171,6 +255,7 @@ def filter_command(
         disabled=disabled,
         compat=compat,
         batch_size=batch_size,
+        **_parse_tf_options(tf_topics, tf_static_topics, static_transforms, tf_wait, cloud_topics, cloud_frame),
     )
     if replace and renames:
         raise ScanbatchError("--replace and --output-topic exclude each other")

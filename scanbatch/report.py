@@ -32,4 +32,21 @@ def summary_text(summary: RunSummary) -> str:
             state = "" if f.enabled else " (disabled)"
             failed = f", failed {f.scans_failed} scans" if f.scans_failed else ""
             lines.append(f"    {f.name} [{f.type.split('/')[-1]}]{state}: changed {f.beams_changed} beams{failed}")
+        if topic.cloud_topic:
+            missing = f", {topic.clouds_failed} scans without (no transform)" if topic.clouds_failed else ""
+            lines.append(f"    clouds -> {topic.cloud_topic}: {topic.clouds_out}{missing}")
+    lines += _transform_lines(summary.transforms)
     return "\n".join(lines)
+
+
+def _transform_lines(transforms: dict[str, Any]) -> list[str]:
+    """tf: TF messages read, transforms refused, and why lookups failed."""
+    if not transforms:
+        return []
+    read = ", ".join(f"{n} on {topic}" for topic, n in transforms["messages"].items()) or "none"
+    lines = [f"  transforms: TF messages {read}"]
+    if transforms["undecodable"]:
+        lines.append(f"    {transforms['undecodable']} TF messages could not be decoded (skipped)")
+    lines += [f"    refused {n}: {why}" for why, n in transforms["rejected"].items()]
+    lines += [f"    {n} scans failed: {why}" for why, n in transforms["lookup_failures"].items()]
+    return lines

@@ -161,7 +161,11 @@ def _other_messages(encoding: str, t0: int) -> list[tuple[str, str, int, Any]]:
 
 
 def tf_messages(transforms: list[dict], encoding: str, first_log_time: int) -> list[tuple[str, str, int, Any]]:
-    """Parity-vector transforms as /tf_static (all static ones in one message) and /tf messages."""
+    """Parity-vector transforms as /tf_static (all static ones in one message) and /tf messages.
+
+    All are logged at ``first_log_time``, ahead of the scans: the C++ harness put every transform into the
+    filter's buffer before the first update(), and parity scans' log times are not their stamps.
+    """
     store = ROS1_STORE if encoding == "ros1" else ROS2_STORE
     T = store.types
     extra = {"seq": 0} if store is ROS1_STORE else {}
@@ -189,8 +193,8 @@ def tf_messages(transforms: list[dict], encoding: str, first_log_time: int) -> l
         )
     for tf in transforms:
         if not tf["static"]:
-            t = tf["stamp_sec"] * 10**9 + tf["stamp_nsec"]
-            out.append(("/tf", "tf2_msgs/msg/TFMessage", t, T["tf2_msgs/msg/TFMessage"](transforms=[stamped(tf)])))
+            msg = T["tf2_msgs/msg/TFMessage"](transforms=[stamped(tf)])
+            out.append(("/tf", "tf2_msgs/msg/TFMessage", first_log_time, msg))
     return out
 
 
@@ -222,8 +226,8 @@ def write_recording(
         store = ROS1_STORE if encoding == "ros1" else ROS2_STORE
         messages += [(other_topic, SCAN, s.sec * 10**9 + s.nsec, _scan_message(s, store)) for s in other]
     first = min(times) if times else 10**9
-    if transforms:
-        messages += tf_messages(transforms, encoding, first)
+    if transforms:  # first, so that the stable sort keeps them ahead of a scan at the same log time
+        messages = tf_messages(transforms, encoding, first) + messages
     if others:
         messages += _other_messages(encoding, first)
     messages.sort(key=lambda m: m[2])

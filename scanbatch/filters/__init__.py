@@ -1,3 +1,3 @@
 """The laser_filters filters; importing this package registers every one of them."""
 
-from scanbatch.filters import intensity, range  # noqa: F401
+from scanbatch.filters import box, footprint, intensity, polygon, range  # noqa: F401

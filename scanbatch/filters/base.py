@@ -12,7 +12,11 @@ from scanbatch.scan import ScanBatch
 
 @dataclass
 class FilterContext:
-    """What a filter may need beyond the scans: the recording's transforms (frame-aware filters)."""
+    """What a filter may need beyond the scans: the recording's transforms (frame-aware filters).
+
+    ``tf`` is a scanbatch.tf.buffer.TransformBuffer, or None when no transforms are at hand (then a
+    frame-aware filter can only look up a frame into itself).
+    """
 
     tf: Any = None
 
@@ -39,6 +43,13 @@ class ScanFilter:
 
     def update(self, batch: ScanBatch, context: FilterContext) -> ScanBatch:
         raise NotImplementedError
+
+    def tf_frames(self) -> tuple[str, ...]:
+        """The frames this filter looks the scans' transforms up into; () for filters that need no tf.
+
+        The pipeline holds a batch back until the recording's transforms can answer for these frames.
+        """
+        return ()
 
 
 def at_most(threshold: float) -> np.float32:

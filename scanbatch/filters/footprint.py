@@ -1,0 +1,55 @@
+"""LaserScanFootprintFilter: remove the beams that hit the robot, a square around base_link."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from scanbatch.chain.config import ROS1
+from scanbatch.chain.params import param
+from scanbatch.chain.registry import register
+from scanbatch.filters.base import FilterContext, ScanFilter, at_least, at_most
+from scanbatch.filters.frame_aware import apply_hits, buffer_of, note_failures
+from scanbatch.scan import ScanBatch
+from scanbatch.tf.project import project
+
+BASE_FRAME = "base_link"  # hard-coded in the C++
+
+
+@dataclass(frozen=True, kw_only=True)
+class FootprintParams:
+    inscribed_radius: float = param(doc="half-width of the square around base_link whose beams are removed")
+
+
+@register
+class LaserScanFootprintFilter(ScanFilter):
+    """Set the range to NaN where the beam's point in base_link has |x| <= r and |y| <= r (a square).
+
+    Only beams laser_geometry projects count (range_min <= r < range_max, finite). The scan fails
+    (no output) when the transform laser -> base_link is missing at its start or end, and -- as in both
+    C++ versions, whose index-channel check finds no point -- when no beam of it can be projected.
+    """
+
+    type_names = ("laser_filters/LaserScanFootprintFilter",)
+    Params = FootprintParams
+    differences = (
+        "The frame is base_link, hard-coded as in the C++. Noetic projects through the legacy sensor_msgs/"
+        "PointCloud path (interpolation ratio i / (n - 1)), ROS 2 through PointCloud2 (i * (1 / (n - 1))); the "
+        "chain's flavour picks. A 1-beam scan is projected with the start transform (the C++ gets a NaN ratio, "
+        "a NaN point, and removes the beam). A scan with no projectable beam fails, as in the C++."
+    )
+
+    def tf_frames(self) -> tuple[str, ...]:
+        return (BASE_FRAME,)
+
+    def update(self, batch: ScanBatch, context: FilterContext) -> ScanBatch:
+        r = self.params.inscribed_radius
+        buffer = buffer_of(context)
+        points = project(batch, BASE_FRAME, buffer, self.flavour, legacy=self.flavour == ROS1)
+        note_failures(buffer, "LaserScanFootprintFilter", points)
+        # inFootprint: not (x < -r or x > r or y < -r or y > r), float point vs double radius
+        outside = (
+            (points.x < at_least(-r)) | (points.x > at_most(r)) | (points.y < at_least(-r)) | (points.y > at_most(r))
+        )
+        hit = points.valid & ~outside
+        ok = points.ok & points.valid.any(axis=1)
+        return apply_hits(batch, hit, ok)

@@ -1,0 +1,171 @@
+"""Scans -> points in a target frame, as laser_geometry's transformLaserScanToPointCloud computes them.
+
+laser_geometry (1.6.7, ROS1; the ROS 2 port is the same algorithm) projects only the beams with
+``range_min <= r < range_max`` (NaN, +-inf, ``r >= range_max`` and ``r < range_min`` are dropped),
+as float32 ``x = r * cos(angle_min + i * angle_increment)`` (double maths), ``y`` likewise, ``z = 0``.
+It then looks the transform up at the scan's start (``stamp``) and end (``stamp + (n - 1) *
+time_increment``) and moves beam i by the transform interpolated between them at ``i / (n - 1)``
+(translation linearly, rotation by slerp) -- the "high fidelity" projection. The box and polygon
+filters first wait for the transform at ``stamp + n * time_increment`` (one increment later).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from scanbatch.chain.config import ROS1
+from scanbatch.scan import ScanBatch
+from scanbatch.tf.buffer import NS, TransformBuffer
+
+
+@dataclass
+class Projection:
+    """Every beam of a batch in the target frame."""
+
+    x: np.ndarray  # (n, beams) float32; meaningless where not ``valid``
+    y: np.ndarray
+    z: np.ndarray
+    valid: np.ndarray  # (n, beams) bool: the beams laser_geometry projects
+    ok: np.ndarray  # (n,) bool: False where a transform lookup failed (the scan cannot be projected)
+    errors: dict[str, int]  # why lookups failed: reason -> scans
+
+
+def stamps_ns(batch: ScanBatch) -> np.ndarray:
+    return batch.stamp_sec.astype(np.int64) * NS + batch.stamp_nsec.astype(np.int64)
+
+
+def offset_ns(count: np.ndarray | int, time_increment: np.ndarray, in_float: bool, rounded: bool) -> np.ndarray:
+    """``count * time_increment`` as a ROS duration in ns.
+
+    ROS1 multiplies in float (``size_t * float``) and ``Duration::fromSec`` rounds to the nearest ns;
+    ROS 2 converts with truncation (``rclcpp::Duration::from_seconds``, ``duration_cast``) and its
+    laser_geometry multiplies in double.
+    """
+    count = np.asarray(count)
+    if in_float:
+        seconds = (count.astype(np.float32) * time_increment.astype(np.float32)).astype(np.float64)
+    else:
+        seconds = count.astype(np.float64) * time_increment.astype(np.float64)
+    if not rounded:
+        return np.trunc(seconds * 1e9).astype(np.int64)
+    whole = np.floor(seconds)
+    return whole.astype(np.int64) * NS + np.floor((seconds - whole) * 1e9 + 0.5).astype(np.int64)
+
+
+def scan_end_ns(batch: ScanBatch, flavour: str) -> np.ndarray:
+    """laser_geometry's end time: ``stamp + (n - 1) * time_increment`` (the stamp for an empty scan)."""
+    count = max(batch.beams - 1, 0)
+    return stamps_ns(batch) + offset_ns(count, batch.time_increment, in_float=flavour == ROS1, rounded=flavour == ROS1)
+
+
+def wait_ns(batch: ScanBatch, flavour: str) -> np.ndarray:
+    """The box/polygon filters' waitForTransform time: ``stamp + n * time_increment`` (float product)."""
+    return stamps_ns(batch) + offset_ns(batch.beams, batch.time_increment, in_float=True, rounded=flavour == ROS1)
+
+
+def unit_vectors(batch: ScanBatch) -> tuple[np.ndarray, np.ndarray]:
+    """``cos``/``sin`` of ``angle_min + i * angle_increment`` in double, (n, beams) (broadcast views)."""
+    i = np.arange(batch.beams, dtype=np.float64)
+    keys = np.stack([batch.angle_min, batch.angle_increment], axis=1)
+    if len(batch) and (keys == keys[0]).all():
+        angles = np.float64(batch.angle_min[0]) + i * np.float64(batch.angle_increment[0])
+        shape = (len(batch), batch.beams)
+        return np.broadcast_to(np.cos(angles), shape), np.broadcast_to(np.sin(angles), shape)
+    angles = batch.angle_min.astype(np.float64)[:, None] + i * batch.angle_increment.astype(np.float64)[:, None]
+    return np.cos(angles), np.sin(angles)
+
+
+def laser_points(batch: ScanBatch) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each beam as float32 (x, y) in the laser frame, and laser_geometry's ``range_min <= r < range_max``."""
+    cos, sin = unit_vectors(batch)
+    r = batch.ranges.astype(np.float64)
+    with np.errstate(invalid="ignore", over="ignore"):
+        x = (r * cos).astype(np.float32)
+        y = (r * sin).astype(np.float32)
+    valid = (batch.ranges < batch.range_max[:, None]) & (batch.ranges >= batch.range_min[:, None])
+    return x, y, valid
+
+
+def project(
+    batch: ScanBatch, target: str, buffer: TransformBuffer, flavour: str, legacy: bool = False, wait: bool = False
+) -> Projection:
+    """Project every scan of ``batch`` into ``target`` with transforms from ``buffer``, vectorised.
+
+    ``wait`` also requires the transform at the box/polygon filters' waitForTransform time. ``legacy``
+    is the sensor_msgs/PointCloud path (footprint filter, Noetic): the interpolation ratio is
+    ``i / (n - 1)`` instead of ``i * (1 / (n - 1))``. A 1-beam scan takes ratio 0 (laser_geometry
+    computes 0 * inf = NaN there and projects the beam to NaN).
+    """
+    n, beams = batch.ranges.shape
+    x, y, valid = laser_points(batch)
+    start, end = stamps_ns(batch), scan_end_ns(batch, flavour)
+    times = [start, end] + ([wait_ns(batch, flavour)] if wait else [])
+    t0, t1 = np.zeros((n, 3)), np.zeros((n, 3))
+    q0, q1 = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)), np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
+    ok = np.ones(n, bool)
+    errors: dict[str, int] = {}
+    for frame, rows in _by_frame(batch.frame_id):
+        found = buffer.lookup(target, frame, np.concatenate([t[rows] for t in times]))
+        m = len(found.ok) // len(times)
+        quat = found.rotation.as_quat()
+        t0[rows], t1[rows] = found.translation[:m], found.translation[m : 2 * m]
+        q0[rows], q1[rows] = quat[:m], quat[m : 2 * m]
+        scan_ok = found.ok.reshape(len(times), m).all(axis=0)
+        ok[rows] = scan_ok
+        if found.error is not None:
+            errors[found.error] = errors.get(found.error, 0) + int(np.count_nonzero(~scan_ok))
+    moving = ok & ((t0 != t1).any(axis=1) | (q0 != q1).any(axis=1)) & (beams > 1)
+    px, py, pz = _move(x, y, t0, q0, t1, q1, moving, legacy)
+    return Projection(px, py, pz, valid, ok, errors)
+
+
+@np.errstate(invalid="ignore", over="ignore")  # beams that are not projected may be inf or NaN
+def _move(
+    x: np.ndarray,
+    y: np.ndarray,
+    t0: np.ndarray,
+    q0: np.ndarray,
+    t1: np.ndarray,
+    q1: np.ndarray,
+    moving: np.ndarray,
+    legacy: bool,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points (x, y, 0) moved by each scan's transform, interpolated per beam where start and end differ."""
+    beams = x.shape[1]
+    xs, ys = x.astype(np.float64), y.astype(np.float64)
+    # One matrix per scan where the start and end transforms agree (static chains, time_increment 0).
+    m0 = Rotation.from_quat(q0).as_matrix()
+    px = m0[:, 0, 0, None] * xs + m0[:, 0, 1, None] * ys + t0[:, 0, None]
+    py = m0[:, 1, 0, None] * xs + m0[:, 1, 1, None] * ys + t0[:, 1, None]
+    pz = m0[:, 2, 0, None] * xs + m0[:, 2, 1, None] * ys + t0[:, 2, None]
+    if moving.any():
+        rows = np.flatnonzero(moving)
+        idx = np.arange(beams, dtype=np.float64)
+        ratio = idx / (beams - 1.0) if legacy else idx * (1.0 / (beams - 1.0))
+        s = 1.0 - ratio  # tf's Vector3::setInterpolate3
+        trans = s[None, :, None] * t0[rows, None, :] + ratio[None, :, None] * t1[rows, None, :]
+        r0 = Rotation.from_quat(q0[rows])
+        step = (r0.inv() * Rotation.from_quat(q1[rows])).as_rotvec()  # slerp(q0, q1, r) = q0 * exp(r * step)
+        per_beam = Rotation.from_quat(np.repeat(q0[rows], beams, axis=0)) * Rotation.from_rotvec(
+            (step[:, None, :] * ratio[None, :, None]).reshape(-1, 3)
+        )
+        points = np.stack([xs[rows], ys[rows], np.zeros((len(rows), beams))], axis=-1).reshape(-1, 3)
+        moved = per_beam.apply(points).reshape(len(rows), beams, 3) + trans
+        px[rows], py[rows], pz[rows] = moved[..., 0], moved[..., 1], moved[..., 2]
+    return px.astype(np.float32), py.astype(np.float32), pz.astype(np.float32)
+
+
+def _by_frame(frame_ids: np.ndarray) -> list[tuple[str, np.ndarray | slice]]:
+    """(frame, rows) groups; one slice when the whole batch shares a frame (the usual case)."""
+    if len(frame_ids) == 0:
+        return []
+    first = frame_ids[0]
+    if all(f == first for f in frame_ids):
+        return [(str(first), slice(None))]
+    groups: dict[str, list[int]] = {}
+    for i, frame in enumerate(frame_ids):
+        groups.setdefault(str(frame), []).append(i)
+    return [(frame, np.array(rows)) for frame, rows in groups.items()]
