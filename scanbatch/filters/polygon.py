@@ -76,22 +76,24 @@ def in_polygon(px: np.ndarray, py: np.ndarray, vx: np.ndarray, vy: np.ndarray) -
     """laser_filters' crossing test (W. R. Franklin's) of float32 points against float32 vertices.
 
     Vertex differences are float32 (the C++ subtracts two floats), the rest double, as in the C++.
+    The crossing abscissa is computed only for the points whose y lies across the edge.
     """
-    inside = np.zeros(px.shape, bool)
+    inside = np.zeros(px.size, bool)
     if len(vx) == 0:
-        return inside
-    px64, py64 = px.astype(np.float64), py.astype(np.float64)
+        return inside.reshape(px.shape)
+    flat_x, flat_y = px.reshape(-1), py.reshape(-1)
+    above = [flat_y < v for v in vy]  # vertex y > point y (float32 both, as the double comparison)
     for i in range(len(vx)):
         j = i - 1 if i else len(vx) - 1
-        crosses = (vy[i] > py) != (vy[j] > py)
-        if not crosses.any():
+        across = np.flatnonzero(above[i] != above[j])
+        if not len(across):
             continue
         dx = np.float64(vx[j] - vx[i])
         dy = np.float64(vy[j] - vy[i])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            edge_x = dx * (py64 - np.float64(vy[i])) / dy + np.float64(vx[i])
-        inside ^= crosses & (px64 < edge_x)
-    return inside
+        edge_x = dx * (flat_y[across].astype(np.float64) - np.float64(vy[i])) / dy + np.float64(vx[i])
+        hit = across[flat_x[across].astype(np.float64) < edge_x]
+        inside[hit] = ~inside[hit]
+    return inside.reshape(px.shape)
 
 
 @dataclass(frozen=True, kw_only=True)

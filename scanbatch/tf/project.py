@@ -133,29 +133,91 @@ def _move(
     moving: np.ndarray,
     legacy: bool,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Points (x, y, 0) moved by each scan's transform, interpolated per beam where start and end differ."""
-    beams = x.shape[1]
+    """Points (x, y, 0) moved by each scan's transform, interpolated per beam where start and end differ.
+
+    As tf computes ``basis * p + origin`` in double and laser_geometry stores float32.
+    """
     xs, ys = x.astype(np.float64), y.astype(np.float64)
-    # One matrix per scan where the start and end transforms agree (static chains, time_increment 0).
     m0 = Rotation.from_quat(q0).as_matrix()
-    px = m0[:, 0, 0, None] * xs + m0[:, 0, 1, None] * ys + t0[:, 0, None]
-    py = m0[:, 1, 0, None] * xs + m0[:, 1, 1, None] * ys + t0[:, 1, None]
-    pz = m0[:, 2, 0, None] * xs + m0[:, 2, 1, None] * ys + t0[:, 2, None]
+    still = ~moving
+    shared = bool(still.any()) and bool((q0[still] == q0[still][0]).all() and (t0[still] == t0[still][0]).all())
+    # One matrix per scan where start == end (a single one when the batch shares it: static chains).
+    if shared:
+        m, t = m0[still][0], t0[still][0]
+        px, py, pz = (_affine(xs, ys, m[k, 0], m[k, 1], t[k]) for k in range(3))
+    elif still.all():
+        px, py, pz = (_affine(xs, ys, m0[:, k, 0, None], m0[:, k, 1, None], t0[:, k, None]) for k in range(3))
+    else:
+        px, py, pz = (np.empty(x.shape, np.float32) for _ in range(3))
+        if still.any():
+            rows = np.flatnonzero(still)
+            for k, out in enumerate((px, py, pz)):
+                out[rows] = _affine(xs[rows], ys[rows], m0[rows, k, 0, None], m0[rows, k, 1, None], t0[rows, k, None])
     if moving.any():
         rows = np.flatnonzero(moving)
-        idx = np.arange(beams, dtype=np.float64)
-        ratio = idx / (beams - 1.0) if legacy else idx * (1.0 / (beams - 1.0))
-        s = 1.0 - ratio  # tf's Vector3::setInterpolate3
-        trans = s[None, :, None] * t0[rows, None, :] + ratio[None, :, None] * t1[rows, None, :]
-        r0 = Rotation.from_quat(q0[rows])
-        step = (r0.inv() * Rotation.from_quat(q1[rows])).as_rotvec()  # slerp(q0, q1, r) = q0 * exp(r * step)
-        per_beam = Rotation.from_quat(np.repeat(q0[rows], beams, axis=0)) * Rotation.from_rotvec(
-            (step[:, None, :] * ratio[None, :, None]).reshape(-1, 3)
-        )
-        points = np.stack([xs[rows], ys[rows], np.zeros((len(rows), beams))], axis=-1).reshape(-1, 3)
-        moved = per_beam.apply(points).reshape(len(rows), beams, 3) + trans
-        px[rows], py[rows], pz[rows] = moved[..., 0], moved[..., 1], moved[..., 2]
-    return px.astype(np.float32), py.astype(np.float32), pz.astype(np.float32)
+        moved = _interpolated(xs[rows], ys[rows], m0[rows], t0[rows], q0[rows], t1[rows], q1[rows], legacy)
+        for out, value in zip((px, py, pz), moved):
+            out[rows] = value
+    return px, py, pz
+
+
+def _affine(xs: np.ndarray, ys: np.ndarray, a, b, c) -> np.ndarray:
+    """float32(a * x + b * y + c) in double (one row of ``basis * (x, y, 0) + origin``)."""
+    if np.isscalar(a) and a == 0.0 and b == 0.0:  # e.g. z under a yaw-only rotation
+        return np.full(xs.shape, np.float32(c))
+    out = xs * a
+    out += ys * b
+    out += c
+    return out.astype(np.float32)
+
+
+def _interpolated(
+    xs: np.ndarray,
+    ys: np.ndarray,
+    m0: np.ndarray,
+    t0: np.ndarray,
+    q0: np.ndarray,
+    t1: np.ndarray,
+    q1: np.ndarray,
+    legacy: bool,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Beam i moved by the transform interpolated at ratio r_i = i / (n - 1) between start and end.
+
+    Translation ``(1 - r) * t0 + r * t1`` (tf's setInterpolate3); rotation ``slerp(q0, q1, r) = R0 *
+    exp(r * w)`` with ``w`` the rotation vector of ``R0^-1 R1`` (scipy). The per-beam exponential is
+    expanded with Rodrigues' formula ``exp(a K) = I + sin(a) K + (1 - cos(a)) K^2`` over the fixed unit
+    axis K, so that no per-beam rotation object is built.
+    """
+    beams = xs.shape[1]
+    idx = np.arange(beams, dtype=np.float64)
+    ratio = idx / (beams - 1.0) if legacy else idx * (1.0 / (beams - 1.0))
+    w = (Rotation.from_quat(q0).inv() * Rotation.from_quat(q1)).as_rotvec()  # (m, 3)
+    theta = np.linalg.norm(w, axis=1)
+    axis = np.divide(w, theta[:, None], out=np.zeros_like(w), where=theta[:, None] > 0)
+    k = np.zeros((len(w), 3, 3))  # the cross-product matrix of the axis
+    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -axis[:, 2], axis[:, 1], -axis[:, 0]
+    k[:, 1, 0], k[:, 2, 0], k[:, 2, 1] = axis[:, 2], -axis[:, 1], axis[:, 0]
+    rk, rkk = m0 @ k, m0 @ k @ k  # R0 K and R0 K^2: R(a) p = R0 p + sin(a) R0 K p + (1 - cos(a)) R0 K^2 p
+    angle = theta[:, None] * ratio[None, :]
+    s = np.sin(angle)
+    u = np.cos(angle, out=angle)
+    np.subtract(1.0, u, out=u)
+    out = []
+    for j in range(3):
+        along = s * rk[:, j, 0, None]
+        along += u * rkk[:, j, 0, None]
+        along += m0[:, j, 0, None]
+        along *= xs
+        other = s * rk[:, j, 1, None]
+        other += u * rkk[:, j, 1, None]
+        other += m0[:, j, 1, None]
+        other *= ys
+        along += other
+        np.multiply((1.0 - ratio)[None, :], t0[:, j, None], out=other)  # tf's setInterpolate3, then basis * p + it
+        other += ratio[None, :] * t1[:, j, None]
+        along += other
+        out.append(along.astype(np.float32))
+    return out[0], out[1], out[2]
 
 
 def _by_frame(frame_ids: np.ndarray) -> list[tuple[str, np.ndarray | slice]]:
