@@ -58,7 +58,7 @@ def test_outside_the_samples_fails_for_those_times_only():
     buf.set_transform(rec("odom", "base_link", 12 * S, (1.0, 0, 0)), static=False)
     found = buf.lookup("odom", "base_link", np.array([9 * S, 10 * S, 11 * S, 12 * S + 1]))
     assert found.ok.tolist() == [False, True, True, False]
-    assert "odom -> base_link" in found.error and "10 to 12 s" in found.error
+    assert found.error == "no transform odom -> base_link at the scan's time (before its oldest sample)"
     assert found.translation[0].tolist() == [0.0, 0.0, 0.0]  # failed entries hold the identity
 
 

@@ -63,10 +63,6 @@ def _strip(frame: str) -> str:
     return frame.lstrip("/")
 
 
-def _seconds(ns: int) -> str:
-    return f"{ns / NS:.9f}".rstrip("0").rstrip(".")
-
-
 class TransformBuffer:
     """Every transform seen so far, by child frame. Fill with ``add``; query with ``lookup``/``waiting``."""
 
@@ -237,11 +233,8 @@ class TransformBuffer:
         known = (below >= 0) & (times <= stamps[-1])
         if not known.all():
             child = next(c for c, e in self._edges.items() if e is edge)
-            bad = int(times[~known][0])
-            errors.append(
-                f"no transform {edge.parent} -> {child} at {_seconds(bad)} s "
-                f"(the recording has it from {_seconds(int(stamps[0]))} to {_seconds(int(stamps[-1]))} s)"
-            )
+            where = "after its newest" if times[~known][0] > stamps[-1] else "before its oldest"
+            errors.append(f"no transform {edge.parent} -> {child} at the scan's time ({where} sample)")
             ok &= known
         i = np.clip(below, 0, k - 1)
         j = np.minimum(i + 1, k - 1)
