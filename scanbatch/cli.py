@@ -107,10 +107,10 @@ def _parse_tf_options(
     """tf: the transform and point-cloud options of ``filter`` as FilterOptions fields."""
     import math
 
-    from scanbatch.tf.buffer import static_transform
-
     records = []
     for parent, child, *numbers in static_transforms:
+        from scanbatch.tf.buffer import static_transform  # loads scipy: only when transforms are given
+
         if not parent or not child or parent.lstrip("/") == child.lstrip("/"):
             raise ScanbatchError(f"--static-transform {parent!r} {child!r}: give two different frame names")
         if not all(math.isfinite(v) for v in numbers):

@@ -260,11 +260,11 @@ def _new_run(connection: Connection, options: FilterOptions) -> _TopicRun:
 
 def _tf_feed(options: FilterOptions) -> Any:
     """tf: the TF stream, when a chain looks transforms up or clouds are wanted; None (no cost) otherwise."""
-    from scanbatch.tf.feed import TfFeed
-
     chains = [FilterChain(c, options.disabled, options.compat) for c in options.chains.values()]
     if options.cloud_frame is None and not any(f.tf_frames() for c in chains for f, _ in c.stages):
         return None
+    from scanbatch.tf.feed import TfFeed  # loads scipy
+
     return TfFeed(options.tf_topics, options.tf_static_topics, options.static_transforms, options.tf_required)
 
 

@@ -360,3 +360,95 @@ def test_a_chain_without_frame_aware_filters_pays_nothing(tmp_path):
         chains={None: parse_chain(RANGE_CHAIN, "range.yaml")}, cloud_frame="odom", cloud_topics={None: "/c"}
     )
     assert _tf_feed(options) is not None
+
+
+def test_cloud_definitions_match_the_rosbags_type_stores():
+    from rosbags.typesys import Stores, get_typestore
+
+    from scanbatch.tf.cloud import _definition
+
+    latest, noetic = get_typestore(Stores.LATEST), get_typestore(Stores.ROS1_NOETIC)
+    assert _definition(False) == (latest.generate_msgdef(CLOUD, ros_version=2)[0], latest.hash_rihs01(CLOUD))
+    assert _definition(True) == noetic.generate_msgdef(CLOUD, ros_version=1)
+    assert _definition(True)[1] == "1158d486dd51d683ce2f1be655c3c181"
+
+
+@pytest.mark.parametrize("encoding", ["ros1", "cdr"])
+def test_cloud_payloads_without_intensities_decode_with_rosbags(encoding):
+    from tf_scans import make_batch, random_scan
+
+    from scanbatch.tf.buffer import TransformBuffer
+    from scanbatch.tf.cloud import encode_clouds
+    from scanbatch.tf.project import project
+
+    rows = [random_scan(np.random.default_rng(k), 30, nsec=k, frame="laser") for k in range(3)]
+    batch = make_batch(rows)
+    batch.seq[:] = [5, 6, 7]
+    points = project(batch, "laser", TransformBuffer(), "ros1")
+    points.ok[1] = False
+    payloads = encode_clouds(batch, points, "a_frame_name_of_odd_length", encoding)
+    assert payloads[1] is None
+    for i in (0, 2):
+        data = payloads[i]
+        msg = (
+            ROS1_STORE.deserialize_ros1(data, CLOUD) if encoding == "ros1" else ROS2_STORE.deserialize_cdr(data, CLOUD)
+        )
+        assert [f.name for f in msg.fields] == ["x", "y", "z", "index"] and msg.point_step == 16
+        assert [(f.offset, f.datatype, f.count) for f in msg.fields] == [(0, 7, 1), (4, 7, 1), (8, 7, 1), (12, 5, 1)]
+        assert msg.width == points.valid[i].sum() and msg.row_step == 16 * msg.width and msg.height == 1
+        assert msg.header.frame_id == "a_frame_name_of_odd_length" and msg.header.stamp.nanosec == i
+        if encoding == "ros1":
+            assert msg.header.seq == 5 + i
+        table = cloud_table(msg)
+        np.testing.assert_array_equal(table[:, 3], np.flatnonzero(points.valid[i]))
+        np.testing.assert_array_equal(table[:, 0], points.x[i][points.valid[i]])
+
+
+def test_clouds_of_several_scan_topics(tmp_path, run_cli):
+    from recordings import scans_from_batch, write_recording
+
+    from scanbatch.simulate import simulate_scans
+
+    scans = scans_from_batch(simulate_scans(5, beams=30, fov=3.0, seed=2))
+    source = write_recording(tmp_path / "in.mcap", "mcap", "cdr", scans, more_scans={"/scan2": scans})
+    chain = tmp_path / "chain.yaml"
+    chain.write_text(RANGE_CHAIN)
+    result = run_cli(
+        "filter", source, tmp_path / "a.mcap", "--chain", chain, "--cloud-topic", "/c", "--cloud-frame", "laser"
+    )
+    assert result.exit_code == 2 and "several scan topics" in result.stderr
+    result = run_cli(
+        "filter",
+        source,
+        tmp_path / "b.mcap",
+        "--chain",
+        chain,
+        "--cloud-frame",
+        "laser",
+        "--cloud-topic",
+        "/scan=/c1",
+        "--cloud-topic",
+        "/scan2=/c2",
+    )
+    assert result.exit_code == 0, result.output
+    assert (
+        len(read_clouds(tmp_path / "b.mcap", "mcap", "/c1"))
+        == len(read_clouds(tmp_path / "b.mcap", "mcap", "/c2"))
+        == 5
+    )
+
+
+def test_a_chain_without_transforms_does_not_load_scipy(tmp_path):
+    from recordings import write_recording
+
+    source = write_recording(tmp_path / "in.mcap", "mcap", "cdr", [Scan(ranges=[1.0, 2.0])])
+    chain = tmp_path / "chain.yaml"
+    chain.write_text(RANGE_CHAIN)
+    code = (
+        "import sys\nfrom scanbatch.cli import cli\n"
+        f"try:\n    cli(['filter', {str(source)!r}, {str(tmp_path / 'o.mcap')!r}, '--chain', {str(chain)!r}, '-q'])\n"
+        "except SystemExit as e:\n    assert not e.code, e.code\n"
+        "assert 'scipy' not in sys.modules, 'scipy was imported'\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr

@@ -9,7 +9,6 @@ from scanbatch.chain.registry import register
 from scanbatch.filters.base import FilterContext, ScanFilter, at_least, at_most
 from scanbatch.filters.frame_aware import apply_hits, buffer_of, note_failures
 from scanbatch.scan import ScanBatch
-from scanbatch.tf.project import project
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -50,6 +49,8 @@ class LaserScanBoxFilter(ScanFilter):
         return (self.params.box_frame,)
 
     def update(self, batch: ScanBatch, context: FilterContext) -> ScanBatch:
+        from scanbatch.tf.project import project  # scipy loads when a frame-aware filter runs
+
         p = self.params
         buffer = buffer_of(context)
         points = project(batch, p.box_frame, buffer, self.flavour, wait=True)

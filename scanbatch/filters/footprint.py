@@ -10,7 +10,6 @@ from scanbatch.chain.registry import register
 from scanbatch.filters.base import FilterContext, ScanFilter, at_least, at_most
 from scanbatch.filters.frame_aware import apply_hits, buffer_of, note_failures
 from scanbatch.scan import ScanBatch
-from scanbatch.tf.project import project
 
 BASE_FRAME = "base_link"  # hard-coded in the C++
 
@@ -42,6 +41,8 @@ class LaserScanFootprintFilter(ScanFilter):
         return (BASE_FRAME,)
 
     def update(self, batch: ScanBatch, context: FilterContext) -> ScanBatch:
+        from scanbatch.tf.project import project  # scipy loads when a frame-aware filter runs
+
         r = self.params.inscribed_radius
         buffer = buffer_of(context)
         points = project(batch, BASE_FRAME, buffer, self.flavour, legacy=self.flavour == ROS1)

@@ -1,17 +1,27 @@
-"""What the frame-aware filters (box, polygon, footprint) share: the buffer, failing scans, removing beams."""
+"""What the frame-aware filters (box, polygon, footprint) share: the buffer, failing scans, removing beams.
+
+The frame-aware filters import scanbatch.tf's buffer and projection (and so scipy) only when they run,
+so that loading the filter registry, and every chain without them, costs nothing more.
+"""
 
 from __future__ import annotations
+
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from scanbatch.filters.base import FilterContext
 from scanbatch.scan import ScanBatch
-from scanbatch.tf.buffer import TransformBuffer
-from scanbatch.tf.project import Projection
+
+if TYPE_CHECKING:
+    from scanbatch.tf.buffer import TransformBuffer
+    from scanbatch.tf.project import Projection
 
 
 def buffer_of(context: FilterContext) -> TransformBuffer:
     """The context's transforms; without any, an empty buffer (a frame then only transforms into itself)."""
+    from scanbatch.tf.buffer import TransformBuffer
+
     return context.tf if context.tf is not None else TransformBuffer()
 
 
@@ -24,7 +34,7 @@ def apply_hits(batch: ScanBatch, hit: np.ndarray, ok: np.ndarray) -> ScanBatch:
 
 def note_failures(buffer: TransformBuffer, who: str, projection: Projection | dict[str, int]) -> None:
     """Count the scans a lookup failed, by reason, for the run summary."""
-    errors = projection.errors if isinstance(projection, Projection) else projection
+    errors = projection if isinstance(projection, dict) else projection.errors
     for reason, count in errors.items():
         if count:
             buffer.failures[f"{who}: {reason}"] += count

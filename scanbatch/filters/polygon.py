@@ -14,7 +14,6 @@ from scanbatch.chain.registry import register
 from scanbatch.filters.base import FilterContext, ScanFilter
 from scanbatch.filters.frame_aware import apply_hits, buffer_of, note_failures
 from scanbatch.scan import ScanBatch
-from scanbatch.tf.project import laser_points, project, stamps_ns
 
 _NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
 
@@ -144,6 +143,8 @@ class LaserScanPolygonFilter(ScanFilter):
         return (self.params.polygon_frame,)
 
     def update(self, batch: ScanBatch, context: FilterContext) -> ScanBatch:
+        from scanbatch.tf.project import project  # scipy loads when a frame-aware filter runs
+
         buffer = buffer_of(context)
         points = project(batch, self.params.polygon_frame, buffer, self.flavour, wait=True)
         note_failures(buffer, "LaserScanPolygonFilter", points)
@@ -181,6 +182,8 @@ class StaticLaserScanPolygonFilter(ScanFilter):
         return (self.params.polygon_frame,)
 
     def update(self, batch: ScanBatch, context: FilterContext) -> ScanBatch:
+        from scanbatch.tf.project import laser_points
+
         ok = np.ones(len(batch), bool)
         hit = np.zeros(batch.ranges.shape, bool)
         x, y, _ = laser_points(batch)
@@ -203,6 +206,8 @@ class StaticLaserScanPolygonFilter(ScanFilter):
 
     def _transform_polygon(self, frame: str, batch: ScanBatch, rows: np.ndarray, buffer) -> tuple | None:
         """(index in rows of the first scan whose lookup succeeds, polygon in ``frame``), or None."""
+        from scanbatch.tf.project import stamps_ns
+
         found = buffer.lookup(frame, self.params.polygon_frame, stamps_ns(batch)[rows])
         good = np.flatnonzero(found.ok)
         failed = len(rows) if not len(good) else int(good[0])

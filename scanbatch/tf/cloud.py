@@ -38,13 +38,29 @@ def cloud_connection(like: Connection, topic: str) -> Connection:
     )
 
 
+# ROS 2's sensor_msgs/PointCloud2 and what it uses: registering these four is much quicker than loading a
+# whole rosbags type store, and gives the same definition text and RIHS01 hash (tests check it).
+_ROS2_TYPES = {
+    "builtin_interfaces/msg/Time": "int32 sec\nuint32 nanosec",
+    "std_msgs/msg/Header": "builtin_interfaces/Time stamp\nstring frame_id",
+    "sensor_msgs/msg/PointField": "uint8 INT8=1\nuint8 UINT8=2\nuint8 INT16=3\nuint8 UINT16=4\nuint8 INT32=5\n"
+    "uint8 UINT32=6\nuint8 FLOAT32=7\nuint8 FLOAT64=8\nstring name\nuint32 offset\nuint8 datatype\nuint32 count",
+    POINTCLOUD2: "std_msgs/Header header\nuint32 height\nuint32 width\nsensor_msgs/PointField[] fields\n"
+    "bool is_bigendian\nuint32 point_step\nuint32 row_step\nuint8[] data\nbool is_dense",
+}
+
+
 @lru_cache(maxsize=2)
 def _definition(ros1: bool) -> tuple[str, str]:
-    from rosbags.typesys import Stores, get_typestore
+    """PointCloud2's message definition and its md5sum (ROS1) or RIHS01 type hash (ROS 2), from rosbags."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+    from rosbags.typesys.store import Typestore
 
     if ros1:
         return get_typestore(Stores.ROS1_NOETIC).generate_msgdef(POINTCLOUD2, ros_version=1)
-    store = get_typestore(Stores.LATEST)
+    store = Typestore()
+    for name, text in _ROS2_TYPES.items():
+        store.register(get_types_from_msg(text, name))
     return store.generate_msgdef(POINTCLOUD2, ros_version=2)[0], store.hash_rihs01(POINTCLOUD2)
 
 
@@ -67,65 +83,70 @@ def encode_clouds(batch: ScanBatch, points: Projection, frame: str, encoding: st
         intensity = np.full((n, beams), np.nan, np.float32)
         intensity[:, : min(k, beams)] = batch.intensities[:, :beams]
         table["intensity"] = intensity
-    fields = [(name, dtype.fields[name][1], _INT32 if name == "index" else _FLOAT32) for name in dtype.names]
+    keep = points.valid & points.ok[:, None]
+    data = table[keep].tobytes()  # every cloud's points, one after the other
+    ends = np.cumsum(keep.sum(axis=1)) * dtype.itemsize
+    head = _Header(frame, dtype, encoding)
     out: list[bytes | None] = []
-    for i in range(n):
+    start = 0
+    for i, end in enumerate(ends.tolist()):
         if not points.ok[i]:
             out.append(None)
             continue
-        data = table[i][points.valid[i]].tobytes()
-        stamp = (int(batch.stamp_sec[i]), int(batch.stamp_nsec[i]))
-        head = (int(batch.seq[i]), stamp, frame, len(data) // dtype.itemsize, fields, dtype.itemsize)
-        out.append(_ros1(*head, data) if encoding == "ros1" else _cdr(*head, data))
+        out.append(head.pack(int(batch.seq[i]), int(batch.stamp_sec[i]), int(batch.stamp_nsec[i]), data[start:end]))
+        start = end
     return out
 
 
-def _ros1(seq: int, stamp: tuple[int, int], frame: str, width: int, fields, step: int, data: bytes) -> bytes:
-    name = frame.encode()
-    parts = [struct.pack("<IIII", seq, stamp[0], stamp[1], len(name)), name, struct.pack("<III", 1, width, len(fields))]
-    for field, offset, datatype in fields:
-        encoded = field.encode()
-        parts += [struct.pack("<I", len(encoded)), encoded, struct.pack("<IBI", offset, datatype, 1)]
-    parts += [struct.pack("<BIII", 0, step, step * width, len(data)), data, b"\x00"]
-    return b"".join(parts)
+class _Header:
+    """Everything of a PointCloud2 payload around its data, with the frame and fields written once."""
 
+    def __init__(self, frame: str, dtype: np.dtype, encoding: str) -> None:
+        self.ros1 = encoding == "ros1"
+        self.step = dtype.itemsize
+        name = frame.encode()
+        fields = [(f, dtype.fields[f][1], _INT32 if f == "index" else _FLOAT32) for f in dtype.names]
+        if self.ros1:
+            self.frame = struct.pack("<I", len(name)) + name
+            self.fields = struct.pack("<I", len(fields)) + b"".join(
+                struct.pack("<I", len(f)) + f.encode() + struct.pack("<IBI", offset, datatype, 1)
+                for f, offset, datatype in fields
+            )
+            return
+        # CDR: 4-byte alignment counted from the end of the encapsulation; the frame string starts at 8
+        frame_block = struct.pack("<I", len(name) + 1) + name + b"\x00"
+        self.frame = frame_block + b"\x00" * (-(8 + len(frame_block)) % 4)
+        block = bytearray(struct.pack("<I", len(fields)))
+        for f, offset, datatype in fields:
+            block += struct.pack("<I", len(f) + 1) + f.encode() + b"\x00"
+            block += b"\x00" * (-len(block) % 4)
+            block += struct.pack("<IB", offset, datatype) + b"\x00\x00\x00" + struct.pack("<I", 1)
+        self.fields = bytes(block)  # starts 4-aligned, and holds nothing wider than 4 bytes
 
-class _Cdr:
-    """Little-endian CDR with alignment counted from after the encapsulation header."""
-
-    def __init__(self) -> None:
-        self.body = bytearray()
-
-    def align(self, size: int) -> None:
-        self.body += b"\x00" * (-len(self.body) % size)
-
-    def put(self, fmt: str, *values: int) -> None:
-        self.align(struct.calcsize(fmt[1]))
-        self.body += struct.pack(fmt, *values)
-
-    def string(self, text: str) -> None:
-        encoded = text.encode()
-        self.put("<I", len(encoded) + 1)
-        self.body += encoded + b"\x00"
-
-
-def _cdr(seq: int, stamp: tuple[int, int], frame: str, width: int, fields, step: int, data: bytes) -> bytes:
-    out = _Cdr()
-    out.put("<i", stamp[0])
-    out.put("<I", stamp[1])
-    out.string(frame)
-    out.put("<I", 1)
-    out.put("<I", width)
-    out.put("<I", len(fields))
-    for field, offset, datatype in fields:
-        out.string(field)
-        out.put("<I", offset)
-        out.put("<B", datatype)
-        out.put("<I", 1)
-    out.put("<B", 0)
-    out.put("<I", step)
-    out.put("<I", step * width)
-    out.put("<I", len(data))
-    out.body += data
-    out.put("<B", 0)
-    return b"\x00\x01\x00\x00" + bytes(out.body)
+    def pack(self, seq: int, sec: int, nsec: int, data: bytes) -> bytes:
+        width = len(data) // self.step
+        if self.ros1:
+            return b"".join(
+                (
+                    struct.pack("<III", seq, sec, nsec),
+                    self.frame,
+                    struct.pack("<II", 1, width),
+                    self.fields,
+                    struct.pack("<BIII", 0, self.step, self.step * width, len(data)),
+                    data,
+                    b"\x00",
+                )
+            )
+        return b"".join(
+            (
+                b"\x00\x01\x00\x00",
+                struct.pack("<iI", sec, nsec),
+                self.frame,
+                struct.pack("<II", 1, width),
+                self.fields,
+                b"\x00\x00\x00\x00",  # is_bigendian, then padding to point_step
+                struct.pack("<III", self.step, self.step * width, len(data)),
+                data,
+                b"\x00",
+            )
+        )
