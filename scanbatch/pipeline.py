@@ -10,9 +10,10 @@ from typing import Any
 from scanbatch.chain.chain import FilterChain, FilterStats
 from scanbatch.chain.config import ChainConfig
 from scanbatch.codec import CodecError, Layout, decode_scans, encode_scans, layout_of
-from scanbatch.errors import ScanbatchError
+from scanbatch.errors import DamagedInputError, ScanbatchError
 from scanbatch.filters.base import FilterContext
 from scanbatch.io import Connection, Extra, RawMessage, Reader, Writer
+from scanbatch.io.recording import Chunk, DamageLog
 from scanbatch.scan import ScanBatch
 from scanbatch.tf.gate import DEFAULT_WAIT_NS, TfGate
 
@@ -65,6 +66,8 @@ class RunSummary:
     messages_written: int = 0
     seconds: float = 0.0
     topics: list[TopicSummary] = field(default_factory=list)
+    damage: list[str] = field(default_factory=list)  # what was damaged in the input, and what became of it
+    data_lost: bool = False  # some of the input could not be read
     transforms: dict[str, Any] = field(default_factory=dict)  # tf: TF messages read, refused, failed lookups
 
 
@@ -77,7 +80,7 @@ class _TopicRun:
         self.summary = TopicSummary(topic, output_topic, chain_name, filters=chain.stats)
         self.output_handle: Any = None  # the filtered topic's connection (not with --replace)
         self.pending: list[tuple[RawMessage, Layout]] = []
-        # tf: set (by _new_run) when the chain or the cloud output looks transforms up
+        # tf: set (by _attach_tf) when the chain or the cloud output looks transforms up
         self.gate: TfGate | None = None  # holds scans back until the recording's transforms can answer
         self.context = FilterContext()
         self.cloud: tuple[str, Any] | None = None  # (cloud frame, cloud connection) with --cloud-topic
@@ -122,14 +125,16 @@ class _TopicRun:
         messages = [m for m, _ in take]
         layouts = [layout for _, layout in take]
         batch = decode_scans([m.data for m in messages], layouts)
-        out = self.chain.update(batch, self.context)
-        self.summary.scans_dropped += len(batch) - len(out)
-        self.summary.scans_out += len(out)
-        clouds = self._clouds(out, messages[0].connection.encoding) if self.cloud else [None] * len(out)
-        for index, payload, cloud in zip(out.index.tolist(), encode_scans(out, layouts[0].variant), clouds):
-            emit(messages[index], payload)
-            if cloud is not None:  # tf: the scan's cloud, same log time, as scan_to_cloud_filter_chain
-                emit(messages[index], cloud, self.cloud[1])
+        runs = self.chain.runs(batch, self.context)  # several when a filter changed beam counts unevenly
+        passed = sum(len(out) for out in runs)
+        self.summary.scans_dropped += len(batch) - passed
+        self.summary.scans_out += passed
+        for out in runs:
+            clouds = self._clouds(out, messages[0].connection.encoding) if self.cloud else [None] * len(out)
+            for index, payload, cloud in zip(out.index.tolist(), encode_scans(out, layouts[0].variant), clouds):
+                emit(messages[index], payload)
+                if cloud is not None:  # tf: the scan's cloud, same log time, as scan_to_cloud_filter_chain
+                    emit(messages[index], cloud, self.cloud[1])
 
     def _clouds(self, out: ScanBatch, encoding: str) -> list[bytes | None]:
         """tf: the filtered scans as PointCloud2 in the cloud frame (None where the transform is missing)."""
@@ -156,86 +161,149 @@ def run_filter(
     progress: Callable[[int], None] | None = None,
 ) -> RunSummary:
     """Copy every record of ``reader`` to ``writer`` and add the filtered scans; return what was done."""
+    job = _FilterJob(writer, options, RunSummary(reader.info.path, output, reader.info.family, output_format))
+    job.damage = reader.damage
     started = time.perf_counter()
-    summary = RunSummary(reader.info.path, output, reader.info.family, output_format)
-    handles: dict[int, Any] = {}  # input connection id -> output handle
-    runs: dict[str, _TopicRun] = {}  # scan topic -> its run
-    scan_connections: dict[int, _TopicRun] = {}
-    seen_topics: dict[str, Connection] = {}
-    feed = _tf_feed(options)  # tf: None unless a chain or --cloud-topic needs transforms
-    gated: list[_TopicRun] = []  # tf: the runs that hold scans back for their transforms
-
-    def emit(message: RawMessage, payload: bytes, handle: Any = None) -> None:
-        if handle is None:
-            run = scan_connections[message.connection.id]
-            handle = handles[message.connection.id] if options.replace else run.output_handle
-        writer.write(handle, message.log_time, message.publish_time, payload, message.sequence)
-        summary.messages_written += 1
-
     for record in reader.records():
         if isinstance(record, RawMessage):
-            summary.messages_in += 1
-            if feed is not None:  # tf: every TF message into the buffer, then release what it answers
-                feed.add(record)
-                for waiting in gated:
-                    waiting.release(record.log_time, emit)
-                feed.prune(r.gate for r in gated)
-            run = scan_connections.get(record.connection.id)
-            if run is not None:
-                run.summary.scans_in += 1
-                try:
-                    layout = layout_of(record.data, record.connection.encoding)
-                except CodecError:
-                    run.summary.scans_undecodable += 1
-                    layout = None
-                if layout is not None:
-                    run.add(record, layout, emit)
-                    if options.replace:
-                        continue
-            writer.write(
-                handles[record.connection.id], record.log_time, record.publish_time, record.data, record.sequence
-            )
-            summary.messages_written += 1
-            if progress and summary.messages_in % 1000 == 0:
-                progress(summary.messages_in)
+            job.message(record)
         elif isinstance(record, Connection):
-            if record.topic in {r.summary.output_topic for r in runs.values() if r.output_handle is not None}:
-                raise _taken(record.topic)
-            if record.topic in {r.summary.cloud_topic for r in runs.values()}:  # tf
-                raise _taken(record.topic)
-            seen_topics.setdefault(record.topic, record)
-            handles[record.id] = writer.add_connection(record, record.topic)
-            if feed is not None:
-                feed.watch(record)  # tf
-            if _selected(record, options):
-                run = runs.get(record.topic)
-                if run is None:
-                    run = runs[record.topic] = _new_run(record, options)
-                    if not options.replace:
-                        if run.summary.output_topic in seen_topics:
-                            raise _taken(run.summary.output_topic)
-                        run.output_handle = writer.add_connection(record, run.summary.output_topic)
-                    if feed is not None:  # tf
-                        _attach_tf(run, record, options, feed, writer, seen_topics, runs)
-                        if run.gate is not None:
-                            gated.append(run)
-                scan_connections[record.id] = run
+            job.connection(record)
         elif isinstance(record, Extra):
             writer.copy_extra(record)
-    for run in runs.values():
-        if run.gate is not None:
-            run.release(0, emit, final=True)  # tf: the end of input answers every held scan
         else:
-            run.flush(emit)
-    _check_selection(options, seen_topics)
-    if feed is not None:
-        feed.check()
-        summary.transforms = feed.summary()
-    summary.topics = [run.summary for run in runs.values()]
+            job.chunk(record)
+        if progress and job.summary.messages_in >= job.reported + 1000:
+            job.reported = job.summary.messages_in
+            progress(job.reported)
+    summary = job.finish()
     summary.seconds = time.perf_counter() - started
     if progress:
         progress(summary.messages_in)
     return summary
+
+
+class _FilterJob:
+    """The state of one run: output handles per input connection and one _TopicRun per scan topic."""
+
+    def __init__(self, writer: Writer, options: FilterOptions, summary: RunSummary) -> None:
+        self.writer = writer
+        self.options = options
+        self.summary = summary
+        self.handles: dict[int, Any] = {}  # input connection id -> output handle
+        self.runs: dict[str, _TopicRun] = {}  # scan topic -> its run
+        self.scan_runs: dict[int, _TopicRun] = {}  # input connection id -> its topic's run
+        self.seen_topics: dict[str, Connection] = {}
+        self.reported = 0
+        self.damage = DamageLog(summary.input, strict=False)
+        self.feed = _tf_feed(options)  # tf: None unless a chain or --cloud-topic needs transforms
+        self.gated: list[_TopicRun] = []  # tf: the runs that hold scans back for their transforms
+
+    def connection(self, connection: Connection) -> None:
+        if connection.topic in {r.summary.output_topic for r in self.runs.values() if r.output_handle is not None}:
+            raise _taken(connection.topic)
+        if connection.topic in {r.summary.cloud_topic for r in self.runs.values()}:  # tf
+            raise _taken(connection.topic)
+        self.seen_topics.setdefault(connection.topic, connection)
+        self.handles[connection.id] = self.writer.add_connection(connection, connection.topic)
+        if self.feed is not None:
+            self.feed.watch(connection)  # tf
+        if _selected(connection, self.options):
+            run = self.runs.get(connection.topic)
+            if run is None:
+                run = self.runs[connection.topic] = _new_run(connection, self.options)
+                if not self.options.replace:
+                    if run.summary.output_topic in self.seen_topics:
+                        raise _taken(run.summary.output_topic)
+                    run.output_handle = self.writer.add_connection(connection, run.summary.output_topic)
+                if self.feed is not None:  # tf
+                    _attach_tf(run, connection, self.options, self.feed, self.writer, self.seen_topics, self.runs)
+                    if run.gate is not None:
+                        self.gated.append(run)
+            self.scan_runs[connection.id] = run
+
+    def transforms(self, message: RawMessage) -> None:
+        """tf: release the held scans whose wait ended before this message, then take its transforms (if TF)."""
+        for run in self.gated:
+            run.release(message.log_time, self.emit)
+        if self.feed.add(message):
+            for run in self.gated:
+                run.release(message.log_time, self.emit)
+            self.feed.prune(r.gate for r in self.gated)
+
+    def message(self, message: RawMessage) -> None:
+        self.summary.messages_in += 1
+        if self.feed is not None:
+            self.transforms(message)  # tf
+        if self.scan(message) and self.options.replace:
+            return  # its filtered version takes its place
+        self.writer.write(
+            self.handles[message.connection.id], message.log_time, message.publish_time, message.data, message.sequence
+        )
+        self.summary.messages_written += 1
+
+    def scan(self, message: RawMessage) -> bool:
+        """Queue a message of a selected scan topic for filtering; False if it is not one (or undecodable)."""
+        run = self.scan_runs.get(message.connection.id)
+        if run is None:
+            return False
+        run.summary.scans_in += 1
+        try:
+            layout = layout_of(message.data, message.connection.encoding)
+        except CodecError:
+            run.summary.scans_undecodable += 1  # copied as it is, never filtered
+            return False
+        run.add(message, layout, self.emit)
+        return True
+
+    def chunk(self, chunk: Chunk) -> None:
+        """Copy a chunk whole where the writer can, taking out only its scans; else message by message."""
+        scan_ids = chunk.channel_ids & self.scan_runs.keys()
+        tf_ids = chunk.channel_ids & self.feed.connection_ids if self.feed is not None else frozenset()  # tf
+        copied = not (self.options.replace and scan_ids) and self.writer.copy_chunk(chunk)
+        if copied:
+            self.summary.messages_in += chunk.message_count
+            self.summary.messages_written += chunk.message_count
+        try:
+            messages = chunk.messages_of(scan_ids | tf_ids) if copied else chunk.messages()
+        except DamagedInputError as err:
+            if copied:
+                fate = f"its {chunk.message_count} messages were copied as they are, its scans not filtered"
+            else:
+                fate = f"its {chunk.message_count} messages could not be read"
+            self.damage.note(str(err), fate, lost=True)
+            return
+        for message in messages:
+            if copied:
+                if self.feed is not None:
+                    self.transforms(message)  # tf
+                self.scan(message)
+            else:
+                self.message(message)
+
+    def emit(self, message: RawMessage, payload: bytes, handle: Any = None) -> None:
+        """Write one filtered scan (on the filtered topic, or with --replace on its own connection), or a
+        payload of its log time on ``handle`` (tf: its cloud)."""
+        if handle is None:
+            run = self.scan_runs[message.connection.id]
+            handle = self.handles[message.connection.id] if self.options.replace else run.output_handle
+        self.writer.write(handle, message.log_time, message.publish_time, payload, message.sequence)
+        self.summary.messages_written += 1
+
+    def finish(self) -> RunSummary:
+        for run in self.runs.values():
+            if run.gate is not None:
+                run.release(0, self.emit, final=True)  # tf: the end of input answers every held scan
+            else:
+                run.flush(self.emit)
+        _check_selection(self.options, self.seen_topics)
+        if self.feed is not None:
+            self.feed.check()
+            self.summary.transforms = self.feed.summary()
+        self.summary.topics = [run.summary for run in self.runs.values()]
+        self.summary.damage = list(self.damage.notes)
+        self.summary.data_lost = self.damage.lost
+        return self.summary
 
 
 def _selected(connection: Connection, options: FilterOptions) -> bool:

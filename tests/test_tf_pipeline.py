@@ -77,10 +77,12 @@ def moving_recording(
     tf_topic: str = "/tf",
     static: bool = True,
     tf_delay: float = 0.0,
+    chunk_size: int = 16 * 1024,
 ) -> tuple[Path, list[Scan], dict]:
     """A laser on a base driving through odom: /tf odom->base_link at ``tf_rate``, /tf_static base_link->laser.
 
-    Scans are logged at their stamp + 5 ms, transforms at their stamp + ``tf_delay``.
+    Scans are logged at their stamp + 5 ms, transforms at their stamp + ``tf_delay``. MCAP chunks are
+    small, so that scanbatch copies many of them whole and takes their scans and transforms out.
     """
     encoding = "ros1" if family == "rosbag1" else "cdr"
     store = ROS1_STORE if encoding == "ros1" else ROS2_STORE
@@ -120,7 +122,7 @@ def moving_recording(
         messages.append(("/scan", SCAN, t_ns + 5_000_000, _scan_message(scan, store)))
     messages.sort(key=lambda m: m[2])
     if family == "mcap":
-        _write_mcap(path, messages, encoding)
+        _write_mcap(path, messages, encoding, chunk_size)
     elif family == "rosbag1":
         _write_bag1(path, messages, "none")
     else:

@@ -48,9 +48,11 @@ def detect_input(path: str) -> tuple[str, Path]:
     if not target.exists():
         raise ScanbatchError(f"{path}: no such file or directory")
     if target.is_dir():
-        if (target / "metadata.yaml").is_file():
+        from scanbatch.io.rosbag2 import storage_files
+
+        if (target / "metadata.yaml").is_file() or storage_files(target):
             return ROSBAG2, target
-        raise ScanbatchError(f"{path}: a directory without metadata.yaml is not a ROS 2 bag")
+        raise ScanbatchError(f"{path}: a directory without metadata.yaml or .db3/.mcap files is not a ROS 2 bag")
     head = _head(target)
     if (target.parent / "metadata.yaml").is_file() and (head.startswith(_SQLITE_MAGIC) or _is_mcap(head)):
         return ROSBAG2, target.parent
@@ -62,7 +64,7 @@ def detect_input(path: str) -> tuple[str, Path]:
         version = head.split(b"\n", 1)[0].decode("ascii", "replace")
         raise ScanbatchError(f"{path}: {version!r} is not supported; only ROS1 bag format 2.0 is")
     if head.startswith(_SQLITE_MAGIC):
-        raise ScanbatchError(f"{path}: a .db3 file needs the metadata.yaml of its ROS 2 bag directory beside it")
+        return ROSBAG2, target.parent  # a .db3 without metadata.yaml: its storage file is read on its own
     if not head:
         raise ScanbatchError(f"{path}: empty file, not a recording")
     raise ScanbatchError(f"{path}: not an MCAP file, ROS1 bag or ROS 2 bag")
@@ -82,21 +84,24 @@ def _is_mcap(head: bytes) -> bool:
     return head.startswith(MAGIC)
 
 
-def open_reader(path: str) -> Reader:
-    """Open the recording at ``path`` (``-`` reads an MCAP stream from stdin)."""
+def open_reader(path: str, strict: bool = False) -> Reader:
+    """Open the recording at ``path`` (``-`` reads an MCAP stream from stdin); ``strict``: damage is an error."""
     family, target = detect_input(path)
-    if family == MCAP:
-        from scanbatch.io.mcap import McapReader
+    try:
+        if family == MCAP:
+            from scanbatch.io.mcap import McapReader
 
-        stream = sys.stdin.buffer if path == STDIO else target.open("rb")
-        return McapReader(stream, path)
-    if family == ROSBAG1:
-        from scanbatch.io.rosbag1 import Rosbag1Reader
+            stream = sys.stdin.buffer if path == STDIO else target.open("rb")
+            return McapReader(stream, path, strict)
+        if family == ROSBAG1:
+            from scanbatch.io.rosbag1 import Rosbag1Reader
 
-        return Rosbag1Reader(target)
-    from scanbatch.io.rosbag2 import Rosbag2Reader
+            return Rosbag1Reader(target, strict)
+        from scanbatch.io.rosbag2 import Rosbag2Reader
 
-    return Rosbag2Reader(target)
+        return Rosbag2Reader(target, strict)
+    except PermissionError as err:
+        raise ScanbatchError(f"{err.filename or path}: permission denied") from None
 
 
 def output_family(path: str, override: str | None) -> str:
@@ -118,7 +123,7 @@ def output_family(path: str, override: str | None) -> str:
 def open_writer(target: Path | None, family: str, source: SourceInfo, storage: str | None = None) -> Writer:
     """A writer of ``family`` at ``target`` (None: an MCAP stream on stdout)."""
     if family == MCAP:
-        from scanbatch.io.mcap import McapFileWriter
+        from scanbatch.io.mcap_writer import McapFileWriter
 
         if target is None:
             return McapFileWriter(sys.stdout.buffer, source, owns_stream=False)

@@ -60,7 +60,27 @@ class Extra(NamedTuple):
     native: Any
 
 
-Record = Connection | RawMessage | Extra
+class Chunk(Protocol):
+    """A block of stored messages a writer of the same family can copy whole (an MCAP chunk)."""
+
+    family: str
+
+    @property
+    def channel_ids(self) -> frozenset[int]: ...
+
+    @property
+    def message_count(self) -> int: ...
+
+    def messages(self) -> list[RawMessage]:
+        """Every message in the chunk."""
+        ...
+
+    def messages_of(self, connection_ids: frozenset[int] | set[int]) -> list[RawMessage]:
+        """The messages of these connections only (cheap: read through the chunk's index)."""
+        ...
+
+
+Record = Connection | RawMessage | Extra | Chunk
 
 
 @dataclass
@@ -75,10 +95,34 @@ class SourceInfo:
     storage: str = ""  # ROS 2 bags: sqlite3 or mcap
     custom_data: dict[str, str] = field(default_factory=dict)
     message_count: int | None = None  # when the index tells it without a full pass
+    channel_ids: frozenset[int] = frozenset()  # MCAP: every channel id the summary lists (new ids avoid them)
+
+
+class DamageLog:
+    """What a reader found damaged and how it went on; with ``strict`` the first finding is an error instead.
+
+    ``lost`` says whether data could not be read (exit code 1) or the damage was worked around with
+    nothing lost (a warning, exit code 0).
+    """
+
+    def __init__(self, path: str, strict: bool) -> None:
+        self.path = path
+        self.strict = strict
+        self.notes: list[str] = []
+        self.lost = False
+
+    def note(self, problem: str, remedy: str, lost: bool) -> None:
+        if self.strict:
+            from scanbatch.errors import DamagedInputError
+
+            raise DamagedInputError(f"{self.path}: {problem} (refused: --strict)")
+        self.notes.append(f"{problem}; {remedy}")
+        self.lost = self.lost or lost
 
 
 class Reader(Protocol):
     info: SourceInfo
+    damage: DamageLog
 
     def records(self) -> Iterator[Record]:
         """Connections (each before its first message), messages, and extras, in file order."""
@@ -95,6 +139,10 @@ class Writer(Protocol):
     def write(self, handle: Any, log_time: int, publish_time: int, data: bytes, sequence: int = 0) -> None: ...
 
     def copy_extra(self, extra: Extra) -> None: ...
+
+    def copy_chunk(self, chunk: Chunk) -> bool:
+        """Copy a chunk whole if this writer can (same family, same connection ids); else False."""
+        ...
 
     def close(self) -> None:
         """Finish the recording (indexes, summary)."""

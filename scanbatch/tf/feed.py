@@ -51,6 +51,11 @@ class TfFeed:
         self._static[connection.id] = static
         self._seen.add(connection.topic)
 
+    @property
+    def connection_ids(self) -> frozenset[int]:
+        """The input connections that carry transforms."""
+        return frozenset(self._static)
+
     def add(self, message: RawMessage) -> bool:
         """Put a TF message's transforms into the buffer; False if the message is not on a TF topic."""
         static = self._static.get(message.connection.id)
