@@ -7,9 +7,11 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from scanbatch.chain.chain import FilterChain, FilterStats
 from scanbatch.chain.config import ChainConfig
-from scanbatch.codec import CodecError, Layout, decode_scans, encode_scans, layout_of
+from scanbatch.codec import CodecError, Layout, decode_scans, encode_groups, layout_of
 from scanbatch.errors import DamagedInputError, ScanbatchError
 from scanbatch.filters.base import FilterContext
 from scanbatch.io import Connection, Extra, RawMessage, Reader, Writer
@@ -71,6 +73,11 @@ class RunSummary:
     transforms: dict[str, Any] = field(default_factory=dict)  # tf: TF messages read, refused, failed lookups
 
 
+# Writes filtered scans: the input messages they replace and one payload row per message (tf: or, with a
+# connection handle, one payload per message on it: clouds).
+Emit = Callable[..., None]
+
+
 class _TopicRun:
     """One scan topic: its chain, its output connection(s), and the run of scans waiting for a batch."""
 
@@ -85,7 +92,7 @@ class _TopicRun:
         self.context = FilterContext()
         self.cloud: tuple[str, Any] | None = None  # (cloud frame, cloud connection) with --cloud-topic
 
-    def add(self, message: RawMessage, layout: Layout, emit: Callable[..., None]) -> None:
+    def add(self, message: RawMessage, layout: Layout, emit: Emit) -> None:
         """Queue a scan; a scan of another beam count (or byte order) first flushes the run before it."""
         if self.gate is not None:  # tf: held until its transforms are in (see release)
             self.pending.append((message, layout))
@@ -98,14 +105,14 @@ class _TopicRun:
         if len(self.pending) >= self.batch_size:
             self.flush(emit)
 
-    def release(self, now_ns: int, emit: Callable[..., None], final: bool = False) -> None:
+    def release(self, now_ns: int, emit: Emit, final: bool = False) -> None:
         """tf: filter the oldest held scans the transforms can answer for (or that waited long enough)."""
         assert self.gate is not None
         ready = len(self.pending) if final else self.gate.advance(now_ns)
         if final or self.gate.urgent or ready >= self.batch_size:
             self.flush(emit, ready)
 
-    def flush(self, emit: Callable[..., None], count: int | None = None) -> None:
+    def flush(self, emit: Emit, count: int | None = None) -> None:
         """Filter the pending run (its first ``count`` scans) and emit one payload per scan that passed."""
         take = self.pending if count is None else self.pending[:count]
         self.pending = [] if count is None else self.pending[count:]
@@ -121,7 +128,7 @@ class _TopicRun:
                 self._filter(take[start:end], emit)
                 start = end
 
-    def _filter(self, take: list[tuple[RawMessage, Layout]], emit: Callable[..., None]) -> None:
+    def _filter(self, take: list[tuple[RawMessage, Layout]], emit: Emit) -> None:
         messages = [m for m, _ in take]
         layouts = [layout for _, layout in take]
         batch = decode_scans([m.data for m in messages], layouts)
@@ -130,11 +137,12 @@ class _TopicRun:
         self.summary.scans_dropped += len(batch) - passed
         self.summary.scans_out += passed
         for out in runs:
-            clouds = self._clouds(out, messages[0].connection.encoding) if self.cloud else [None] * len(out)
-            for index, payload, cloud in zip(out.index.tolist(), encode_scans(out, layouts[0].variant), clouds):
-                emit(messages[index], payload)
-                if cloud is not None:  # tf: the scan's cloud, same log time, as scan_to_cloud_filter_chain
-                    emit(messages[index], cloud, self.cloud[1])
+            clouds = self._clouds(out, messages[0].connection.encoding) if self.cloud else None
+            for rows, payloads in encode_groups(out, layouts[0].variant):
+                emit([messages[i] for i in out.index[rows].tolist()], payloads)
+            if clouds:  # tf: each scan's cloud, same log time, as scan_to_cloud_filter_chain
+                kept = [(messages[i], c) for i, c in zip(out.index.tolist(), clouds) if c is not None]
+                emit([m for m, _ in kept], [c for _, c in kept], self.cloud[1])
 
     def _clouds(self, out: ScanBatch, encoding: str) -> list[bytes | None]:
         """tf: the filtered scans as PointCloud2 in the cloud frame (None where the transform is missing)."""
@@ -281,14 +289,22 @@ class _FilterJob:
             else:
                 self.message(message)
 
-    def emit(self, message: RawMessage, payload: bytes, handle: Any = None) -> None:
-        """Write one filtered scan (on the filtered topic, or with --replace on its own connection), or a
-        payload of its log time on ``handle`` (tf: its cloud)."""
-        if handle is None:
-            run = self.scan_runs[message.connection.id]
-            handle = self.handles[message.connection.id] if self.options.replace else run.output_handle
-        self.writer.write(handle, message.log_time, message.publish_time, payload, message.sequence)
-        self.summary.messages_written += 1
+    def emit(self, messages: list[RawMessage], payloads: np.ndarray | list[bytes], handle: Any = None) -> None:
+        """Write filtered scans (on the filtered topic, or with --replace on their own connections); with
+        ``handle``, payloads of their log times one by one on that connection (tf: their clouds)."""
+        if handle is not None:
+            for message, payload in zip(messages, payloads, strict=True):
+                self.writer.write(handle, message.log_time, message.publish_time, payload, message.sequence)
+            self.summary.messages_written += len(messages)
+            return
+        first = messages[0].connection.id
+        if self.options.replace and any(m.connection.id != first for m in messages):
+            for message, payload in zip(messages, payloads, strict=True):
+                self.emit([message], payload[None])
+            return
+        handle = self.handles[first] if self.options.replace else self.scan_runs[first].output_handle
+        self.writer.write_block(handle, messages, payloads)
+        self.summary.messages_written += len(messages)
 
     def finish(self) -> RunSummary:
         for run in self.runs.values():
