@@ -45,7 +45,7 @@ class LaserScanFootprintFilter(ScanFilter):
 
         r = self.params.inscribed_radius
         buffer = buffer_of(context)
-        points = project(batch, BASE_FRAME, buffer, self.flavour, legacy=self.flavour == ROS1)
+        points = project(batch, BASE_FRAME, buffer, self.flavour, legacy=self.flavour == ROS1, need_z=False)
         note_failures(buffer, "LaserScanFootprintFilter", points)
         # inFootprint: not (x < -r or x > r or y < -r or y > r), float point vs double radius
         outside = (

@@ -146,7 +146,7 @@ class LaserScanPolygonFilter(ScanFilter):
         from scanbatch.tf.project import project  # scipy loads when a frame-aware filter runs
 
         buffer = buffer_of(context)
-        points = project(batch, self.params.polygon_frame, buffer, self.flavour, wait=True)
+        points = project(batch, self.params.polygon_frame, buffer, self.flavour, wait=True, need_z=False)
         note_failures(buffer, "LaserScanPolygonFilter", points)
         inside = in_polygon(points.x, points.y, self.vx, self.vy)
         hit = points.valid & (~inside if self.params.invert else inside)
@@ -185,11 +185,15 @@ class StaticLaserScanPolygonFilter(ScanFilter):
         from scanbatch.tf.project import laser_points
 
         ok = np.ones(len(batch), bool)
-        hit = np.zeros(batch.ranges.shape, bool)
-        x, y, _ = laser_points(batch)
+        x, y, _ = laser_points(batch, with_valid=False)
         frames = batch.frame_id
-        for frame in dict.fromkeys(str(f) for f in frames):
-            rows = np.flatnonzero(frames == frame)
+        groups = (
+            [(str(frames[0]), np.arange(len(batch)))]
+            if len(batch) and (frames == frames[0]).all()
+            else [(frame, np.flatnonzero(frames == frame)) for frame in dict.fromkeys(str(f) for f in frames)]
+        )
+        hit = None if len(groups) == 1 else np.zeros(batch.ranges.shape, bool)
+        for frame, rows in groups:
             if frame not in self.in_frame:
                 found = self._transform_polygon(frame, batch, rows, buffer_of(context))
                 if found is None:
@@ -197,11 +201,14 @@ class StaticLaserScanPolygonFilter(ScanFilter):
                     continue
                 first, polygon = found
                 ok[rows[:first]] = False
-                rows = rows[first:]
                 self.in_frame[frame] = polygon
             vx, vy = self.in_frame[frame]
-            inside = in_polygon(x[rows], y[rows], vx, vy)
-            hit[rows] = ~inside if self.params.invert else inside
+            if hit is None:  # one frame (the usual case): no copies of the rows
+                hit = in_polygon(x, y, vx, vy) != self.params.invert
+            else:
+                hit[rows] = in_polygon(x[rows], y[rows], vx, vy) != self.params.invert
+        if hit is None:
+            hit = np.zeros(batch.ranges.shape, bool)
         return apply_hits(batch, hit, ok)
 
     def _transform_polygon(self, frame: str, batch: ScanBatch, rows: np.ndarray, buffer) -> tuple | None:

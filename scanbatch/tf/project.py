@@ -28,7 +28,7 @@ class Projection:
     x: np.ndarray  # (n, beams) float32; meaningless where not ``valid``
     y: np.ndarray
     z: np.ndarray
-    valid: np.ndarray  # (n, beams) bool: the beams laser_geometry projects
+    valid: np.ndarray  # (n, beams) bool: the beams laser_geometry projects (z is None when not asked for)
     ok: np.ndarray  # (n,) bool: False where a transform lookup failed (the scan cannot be projected)
     errors: dict[str, int]  # why lookups failed: reason -> scans
 
@@ -78,26 +78,34 @@ def unit_vectors(batch: ScanBatch) -> tuple[np.ndarray, np.ndarray]:
     return np.cos(angles), np.sin(angles)
 
 
-def laser_points(batch: ScanBatch) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def laser_points(batch: ScanBatch, with_valid: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Each beam as float32 (x, y) in the laser frame, and laser_geometry's ``range_min <= r < range_max``."""
     cos, sin = unit_vectors(batch)
-    r = batch.ranges.astype(np.float64)
+    product = np.empty(batch.ranges.shape)
     with np.errstate(invalid="ignore", over="ignore"):
-        x = (r * cos).astype(np.float32)
-        y = (r * sin).astype(np.float32)
+        x = np.multiply(batch.ranges, cos, out=product, dtype=np.float64).astype(np.float32)  # double, then float
+        y = np.multiply(batch.ranges, sin, out=product, dtype=np.float64).astype(np.float32)
+    if not with_valid:
+        return x, y, None
     valid = (batch.ranges < batch.range_max[:, None]) & (batch.ranges >= batch.range_min[:, None])
     return x, y, valid
 
 
 def project(
-    batch: ScanBatch, target: str, buffer: TransformBuffer, flavour: str, legacy: bool = False, wait: bool = False
+    batch: ScanBatch,
+    target: str,
+    buffer: TransformBuffer,
+    flavour: str,
+    legacy: bool = False,
+    wait: bool = False,
+    need_z: bool = True,
 ) -> Projection:
     """Project every scan of ``batch`` into ``target`` with transforms from ``buffer``, vectorised.
 
     ``wait`` also requires the transform at the box/polygon filters' waitForTransform time. ``legacy``
     is the sensor_msgs/PointCloud path (footprint filter, Noetic): the interpolation ratio is
     ``i / (n - 1)`` instead of ``i * (1 / (n - 1))``. A 1-beam scan takes ratio 0 (laser_geometry
-    computes 0 * inf = NaN there and projects the beam to NaN).
+    computes 0 * inf = NaN there and projects the beam to NaN). Without ``need_z`` (2-D tests), z is None.
     """
     n, beams = batch.ranges.shape
     x, y, valid = laser_points(batch)
@@ -118,7 +126,7 @@ def project(
         if found.error is not None:
             errors[found.error] = errors.get(found.error, 0) + int(np.count_nonzero(~scan_ok))
     moving = ok & ((t0 != t1).any(axis=1) | (q0 != q1).any(axis=1)) & (beams > 1)
-    px, py, pz = _move(x, y, t0, q0, t1, q1, moving, legacy)
+    px, py, pz = _move(x, y, t0, q0, t1, q1, moving, legacy, need_z)
     return Projection(px, py, pz, valid, ok, errors)
 
 
@@ -132,41 +140,47 @@ def _move(
     q1: np.ndarray,
     moving: np.ndarray,
     legacy: bool,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    need_z: bool = True,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Points (x, y, 0) moved by each scan's transform, interpolated per beam where start and end differ.
 
     As tf computes ``basis * p + origin`` in double and laser_geometry stores float32.
     """
-    xs, ys = x.astype(np.float64), y.astype(np.float64)
     m0 = Rotation.from_quat(q0).as_matrix()
     still = ~moving
+    axes = range(3 if need_z else 2)
+    scratch = np.empty(x.shape)
     shared = bool(still.any()) and bool((q0[still] == q0[still][0]).all() and (t0[still] == t0[still][0]).all())
     # One matrix per scan where start == end (a single one when the batch shares it: static chains).
     if shared:
         m, t = m0[still][0], t0[still][0]
-        px, py, pz = (_affine(xs, ys, m[k, 0], m[k, 1], t[k]) for k in range(3))
+        out = [_affine(x, y, m[k, 0], m[k, 1], t[k], scratch) for k in axes]
     elif still.all():
-        px, py, pz = (_affine(xs, ys, m0[:, k, 0, None], m0[:, k, 1, None], t0[:, k, None]) for k in range(3))
+        out = [_affine(x, y, m0[:, k, 0, None], m0[:, k, 1, None], t0[:, k, None], scratch) for k in axes]
     else:
-        px, py, pz = (np.empty(x.shape, np.float32) for _ in range(3))
+        out = [np.empty(x.shape, np.float32) for _ in axes]
         if still.any():
             rows = np.flatnonzero(still)
-            for k, out in enumerate((px, py, pz)):
-                out[rows] = _affine(xs[rows], ys[rows], m0[rows, k, 0, None], m0[rows, k, 1, None], t0[rows, k, None])
+            part = np.empty((len(rows), x.shape[1]))
+            for k in axes:
+                a, b, c = m0[rows, k, 0, None], m0[rows, k, 1, None], t0[rows, k, None]
+                out[k][rows] = _affine(x[rows], y[rows], a, b, c, part)
     if moving.any():
         rows = np.flatnonzero(moving)
-        moved = _interpolated(xs[rows], ys[rows], m0[rows], t0[rows], q0[rows], t1[rows], q1[rows], legacy)
-        for out, value in zip((px, py, pz), moved):
-            out[rows] = value
-    return px, py, pz
+        xs, ys = x[rows].astype(np.float64), y[rows].astype(np.float64)
+        moved = _interpolated(xs, ys, m0[rows], t0[rows], q0[rows], t1[rows], q1[rows], legacy)
+        for k in axes:
+            out[k][rows] = moved[k]
+    return out[0], out[1], out[2] if need_z else None
 
 
-def _affine(xs: np.ndarray, ys: np.ndarray, a, b, c) -> np.ndarray:
+def _affine(x: np.ndarray, y: np.ndarray, a, b, c, scratch: np.ndarray) -> np.ndarray:
     """float32(a * x + b * y + c) in double (one row of ``basis * (x, y, 0) + origin``)."""
-    if np.isscalar(a) and a == 0.0 and b == 0.0:  # e.g. z under a yaw-only rotation
-        return np.full(xs.shape, np.float32(c))
-    out = xs * a
-    out += ys * b
+    if np.ndim(a) == 0 and a == 0.0 and b == 0.0:  # e.g. z under a yaw-only rotation
+        return np.full(x.shape, np.float32(c))
+    out = np.multiply(x, a, dtype=np.float64)
+    np.multiply(y, b, out=scratch, dtype=np.float64)
+    out += scratch
     out += c
     return out.astype(np.float32)
 
