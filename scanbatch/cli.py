@@ -203,6 +203,7 @@ def _parse_tf_options(
 @click.option(
     "--tf-wait",
     type=click.FloatRange(0),
+    metavar="SECONDS",
     default=1.0,
     show_default=True,
     help="Seconds of log time a scan waits for its transforms (laser_filters' waitForTransform timeout).",

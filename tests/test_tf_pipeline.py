@@ -84,7 +84,7 @@ def moving_recording(
     Scans are logged at their stamp + 5 ms, transforms at their stamp + ``tf_delay``. MCAP chunks are
     small, so that scanbatch copies many of them whole and takes their scans and transforms out.
     """
-    encoding = "ros1" if family == "rosbag1" else "cdr"
+    encoding = "ros1" if family in ("rosbag1", "mcap-ros1") else "cdr"
     store = ROS1_STORE if encoding == "ros1" else ROS2_STORE
     rng = np.random.default_rng(3)
     messages = []
@@ -121,7 +121,7 @@ def moving_recording(
         scans.append(scan)
         messages.append(("/scan", SCAN, t_ns + 5_000_000, _scan_message(scan, store)))
     messages.sort(key=lambda m: m[2])
-    if family == "mcap":
+    if family.startswith("mcap"):
         _write_mcap(path, messages, encoding, chunk_size)
     elif family == "rosbag1":
         _write_bag1(path, messages, "none")
@@ -167,7 +167,7 @@ def expected_cloud(scan, samples) -> np.ndarray:
 
 
 def read_clouds(path: Path, family: str, topic: str = "/cloud"):
-    encoding = "ros1" if family == "rosbag1" else "cdr"
+    encoding = "ros1" if family in ("rosbag1", "mcap-ros1") else "cdr"
     out = []
     for m in sorted((m for m in read_back(path) if m.topic == topic), key=lambda m: m.log_time):
         msg = (
@@ -194,12 +194,12 @@ def cloud_table(msg) -> np.ndarray:
     return np.stack([data[n].astype(np.float64) for n in names], axis=1)
 
 
-@pytest.mark.parametrize("family", ["mcap", "rosbag1", "rosbag2"])
+@pytest.mark.parametrize("family", ["mcap", "mcap-ros1", "rosbag1", "rosbag2"])
 def test_clouds_of_a_moving_laser_match_numpy(family, tmp_path, run_cli):
-    source, scans, samples = moving_recording(tmp_path / output_name(family, "in"), family)
+    source, scans, samples = moving_recording(tmp_path / output_name(family.split("-")[0], "in"), family)
     chain = tmp_path / "chain.yaml"
     chain.write_text(RANGE_CHAIN)
-    output = tmp_path / output_name(family, "out")
+    output = tmp_path / output_name(family.split("-")[0], "out")
     result = run_cli(
         "filter", source, output, "--chain", chain, "--cloud-topic", "/cloud", "--cloud-frame", "odom", "--json"
     )
@@ -454,3 +454,16 @@ def test_a_chain_without_transforms_does_not_load_scipy(tmp_path):
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
+
+
+def test_replace_with_a_frame_aware_chain(tmp_path, run_cli):
+    source, scans, _ = moving_recording(tmp_path / "in.bag", "rosbag1")
+    chain = tmp_path / "chain.yaml"
+    chain.write_text(BOX_CHAIN)
+    output = tmp_path / "out.bag"
+    result = run_cli("filter", source, output, "--chain", chain, "--replace", "--quiet")
+    assert result.exit_code == 0, result.output
+    stored = sorted((m for m in read_back(output) if m.topic == "/scan"), key=lambda m: m.log_time)
+    assert [m.log_time for m in stored] == [s.sec * S + s.nsec + 5_000_000 for s in scans]
+    filtered = [decode_scan(m.data, "ros1") for m in stored]
+    assert sum(int(np.isnan(f.ranges).sum()) for f in filtered) > sum(int(np.isnan(s.ranges).sum()) for s in scans)
