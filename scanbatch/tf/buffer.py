@@ -5,7 +5,8 @@ times; a dynamic one is known between its oldest and newest sample and interpola
 (translation linearly, rotation by slerp); a lookup at a sample's exact stamp returns that sample;
 a lookup walks the tree from both frames to their common ancestor. A lookup outside a dynamic
 edge's samples, between frames that are not connected, or of a frame nobody published fails for
-that time only. Leading slashes of frame ids are dropped, as tf does.
+that time only. Leading slashes of frame ids are dropped, as ROS1's tf does. Time 0 is a time like
+any other here (tf2 reads it as "the latest"; scanbatch never asks for that).
 
 Rotation maths is scipy.spatial.transform's (quaternions in x, y, z, w order, normalised).
 """
