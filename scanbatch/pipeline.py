@@ -273,21 +273,19 @@ class _FilterJob:
             self.summary.messages_in += chunk.message_count
             self.summary.messages_written += chunk.message_count
         try:
-            messages = chunk.messages_of(scan_ids | tf_ids) if copied else chunk.messages()
+            for message in chunk.messages_of(scan_ids | tf_ids) if copied else chunk.messages():
+                if copied:
+                    if self.feed is not None:
+                        self.transforms(message)  # tf
+                    self.scan(message)
+                else:
+                    self.message(message)
         except DamagedInputError as err:
             if copied:
-                fate = f"its {chunk.message_count} messages were copied as they are, its scans not filtered"
+                fate = f"its {chunk.message_count} messages were copied as they are, its scans not all filtered"
             else:
-                fate = f"its {chunk.message_count} messages could not be read"
+                fate = "the messages after the damage could not be read"
             self.damage.note(str(err), fate, lost=True)
-            return
-        for message in messages:
-            if copied:
-                if self.feed is not None:
-                    self.transforms(message)  # tf
-                self.scan(message)
-            else:
-                self.message(message)
 
     def emit(self, messages: list[RawMessage], payloads: np.ndarray | list[bytes], handle: Any = None) -> None:
         """Write filtered scans (on the filtered topic, or with --replace on their own connections); with

@@ -126,7 +126,7 @@ def moving_recording(
     elif family == "rosbag1":
         _write_bag1(path, messages, "none")
     else:
-        _write_bag2(path, messages, "mcap")
+        _write_bag2(path, messages, "sqlite3" if family.endswith("sqlite3") else "mcap")
     return path, scans, samples
 
 
@@ -194,7 +194,7 @@ def cloud_table(msg) -> np.ndarray:
     return np.stack([data[n].astype(np.float64) for n in names], axis=1)
 
 
-@pytest.mark.parametrize("family", ["mcap", "mcap-ros1", "rosbag1", "rosbag2"])
+@pytest.mark.parametrize("family", ["mcap", "mcap-ros1", "rosbag1", "rosbag2", "rosbag2-sqlite3"])
 def test_clouds_of_a_moving_laser_match_numpy(family, tmp_path, run_cli):
     source, scans, samples = moving_recording(tmp_path / output_name(family.split("-")[0], "in"), family)
     chain = tmp_path / "chain.yaml"
@@ -226,15 +226,17 @@ def test_clouds_of_a_moving_laser_match_numpy(family, tmp_path, run_cli):
         np.testing.assert_array_equal(got[:, 3], want[:, 3].astype(np.float32))
 
 
-@pytest.mark.parametrize("family", ["mcap", "rosbag1"])
+@pytest.mark.parametrize("family", ["mcap", "rosbag1", "rosbag2-sqlite3"])
 def test_box_on_a_moving_laser_and_batch_independence(family, tmp_path, run_cli):
-    source, scans, _ = moving_recording(tmp_path / output_name(family, "in"), family)
+    source, scans, _ = moving_recording(tmp_path / output_name(family.split("-")[0], "in"), family)
     chain = tmp_path / "chain.yaml"
     chain.write_text(BOX_CHAIN)
     outputs = []
     for size in (1, 7, 256):
-        output = tmp_path / output_name(family, f"out{size}")
+        output = tmp_path / output_name(family.split("-")[0], f"out{size}")
         args = ["--cloud-topic", "/cloud", "--cloud-frame", "odom", "--batch-size", str(size), "--quiet"]
+        if family.endswith("sqlite3"):  # sqlite3 to sqlite3: the table is copied inside sqlite, scans and tf read
+            args += ["--storage", "sqlite3"]
         result = run_cli("filter", source, output, "--chain", chain, *args)
         assert result.exit_code == 0, result.output
         outputs.append(sorted((m.topic, m.log_time, m.data) for m in read_back(output)))
