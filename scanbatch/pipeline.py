@@ -16,6 +16,8 @@ from scanbatch.errors import DamagedInputError, ScanbatchError
 from scanbatch.filters.base import FilterContext
 from scanbatch.io import Connection, Extra, RawMessage, Reader, Writer
 from scanbatch.io.recording import Chunk, DamageLog
+from scanbatch.scan import ScanBatch
+from scanbatch.tf.gate import DEFAULT_WAIT_NS, TfGate
 
 DEFAULT_BATCH_SIZE = 256
 
@@ -31,6 +33,14 @@ class FilterOptions:
     disabled: tuple[str, ...] = ()
     compat: str | None = None
     batch_size: int = DEFAULT_BATCH_SIZE
+    # tf: frame-aware filters and clouds (see scanbatch/tf/); a chain that needs no transforms ignores these
+    tf_topics: tuple[str, ...] = ("/tf",)
+    tf_static_topics: tuple[str, ...] = ("/tf_static",)
+    tf_required: tuple[str, ...] = ()  # TF topics the user named, which must exist
+    static_transforms: tuple = ()  # scanbatch.tf.messages.TransformRecord from --static-transform
+    tf_wait_ns: int = DEFAULT_WAIT_NS  # log time a scan waits for its transforms
+    cloud_topics: dict[str | None, str] = field(default_factory=dict)  # scan topic (None: any) -> cloud topic
+    cloud_frame: str | None = None
 
 
 @dataclass
@@ -43,6 +53,9 @@ class TopicSummary:
     scans_dropped: int = 0  # a filter failed them: no output message, as laser_filters publishes none
     scans_undecodable: int = 0  # not a well-formed LaserScan: copied, not filtered
     filters: list[FilterStats] = field(default_factory=list)
+    cloud_topic: str | None = None  # tf: --cloud-topic
+    clouds_out: int = 0
+    clouds_failed: int = 0  # filtered scans without a cloud: no transform into the cloud frame
 
 
 @dataclass
@@ -57,10 +70,12 @@ class RunSummary:
     topics: list[TopicSummary] = field(default_factory=list)
     damage: list[str] = field(default_factory=list)  # what was damaged in the input, and what became of it
     data_lost: bool = False  # some of the input could not be read
+    transforms: dict[str, Any] = field(default_factory=dict)  # tf: TF messages read, refused, failed lookups
 
 
-# Writes filtered scans: the input messages they replace and one payload row per message.
-Emit = Callable[[list[RawMessage], np.ndarray], None]
+# Writes filtered scans: the input messages they replace and one payload row per message (tf: or, with a
+# connection handle, one payload per message on it: clouds).
+Emit = Callable[..., None]
 
 
 class _TopicRun:
@@ -72,30 +87,77 @@ class _TopicRun:
         self.summary = TopicSummary(topic, output_topic, chain_name, filters=chain.stats)
         self.output_handle: Any = None  # the filtered topic's connection (not with --replace)
         self.pending: list[tuple[RawMessage, Layout]] = []
+        # tf: set (by _attach_tf) when the chain or the cloud output looks transforms up
+        self.gate: TfGate | None = None  # holds scans back until the recording's transforms can answer
+        self.context = FilterContext()
+        self.cloud: tuple[str, Any] | None = None  # (cloud frame, cloud connection) with --cloud-topic
 
     def add(self, message: RawMessage, layout: Layout, emit: Emit) -> None:
         """Queue a scan; a scan of another beam count (or byte order) first flushes the run before it."""
+        if self.gate is not None:  # tf: held until its transforms are in (see release)
+            self.pending.append((message, layout))
+            self.gate.admit(message.data, layout, message.log_time)
+            self.release(message.log_time, emit)
+            return
         if self.pending and _batch_key(self.pending[-1][1]) != _batch_key(layout):
             self.flush(emit)
         self.pending.append((message, layout))
         if len(self.pending) >= self.batch_size:
             self.flush(emit)
 
-    def flush(self, emit: Emit) -> None:
-        """Filter the pending run and emit one payload per scan that passed the chain."""
-        if not self.pending:
-            return
-        messages = [m for m, _ in self.pending]
-        layouts = [layout for _, layout in self.pending]
-        self.pending = []
+    def release(self, now_ns: int, emit: Emit, final: bool = False) -> None:
+        """tf: filter the oldest held scans the transforms can answer for (or that waited long enough)."""
+        assert self.gate is not None
+        ready = len(self.pending) if final else self.gate.advance(now_ns)
+        if final or self.gate.urgent or ready >= self.batch_size:
+            self.flush(emit, ready)
+
+    def flush(self, emit: Emit, count: int | None = None) -> None:
+        """Filter the pending run (its first ``count`` scans) and emit one payload per scan that passed."""
+        take = self.pending if count is None else self.pending[:count]
+        self.pending = [] if count is None else self.pending[count:]
+        if self.gate is not None:
+            self.gate.taken(len(take))
+        start = 0
+        for end in range(1, len(take) + 1):  # held (tf) scans may mix beam counts: one batch per run of equals
+            if (
+                end == len(take)
+                or end - start == self.batch_size
+                or _batch_key(take[end][1]) != _batch_key(take[start][1])
+            ):
+                self._filter(take[start:end], emit)
+                start = end
+
+    def _filter(self, take: list[tuple[RawMessage, Layout]], emit: Emit) -> None:
+        messages = [m for m, _ in take]
+        layouts = [layout for _, layout in take]
         batch = decode_scans([m.data for m in messages], layouts)
-        runs = self.chain.runs(batch, FilterContext())  # several when a filter changed beam counts unevenly
+        runs = self.chain.runs(batch, self.context)  # several when a filter changed beam counts unevenly
         passed = sum(len(out) for out in runs)
         self.summary.scans_dropped += len(batch) - passed
         self.summary.scans_out += passed
         for out in runs:
+            clouds = self._clouds(out, messages[0].connection.encoding) if self.cloud else None
             for rows, payloads in encode_groups(out, layouts[0].variant):
                 emit([messages[i] for i in out.index[rows].tolist()], payloads)
+            if clouds:  # tf: each scan's cloud, same log time, as scan_to_cloud_filter_chain
+                kept = [(messages[i], c) for i, c in zip(out.index.tolist(), clouds) if c is not None]
+                emit([m for m, _ in kept], [c for _, c in kept], self.cloud[1])
+
+    def _clouds(self, out: ScanBatch, encoding: str) -> list[bytes | None]:
+        """tf: the filtered scans as PointCloud2 in the cloud frame (None where the transform is missing)."""
+        from scanbatch.filters.frame_aware import buffer_of, note_failures
+        from scanbatch.tf.cloud import encode_clouds
+        from scanbatch.tf.project import project
+
+        frame = self.cloud[0]
+        buffer = buffer_of(self.context)
+        points = project(out, frame, buffer, self.chain.flavour)
+        note_failures(buffer, f"cloud {self.summary.cloud_topic}", points)
+        clouds = encode_clouds(out, points, frame, encoding)
+        self.summary.clouds_out += sum(c is not None for c in clouds)
+        self.summary.clouds_failed += sum(c is None for c in clouds)
+        return clouds
 
 
 def run_filter(
@@ -142,12 +204,18 @@ class _FilterJob:
         self.seen_topics: dict[str, Connection] = {}
         self.reported = 0
         self.damage = DamageLog(summary.input, strict=False)
+        self.feed = _tf_feed(options)  # tf: None unless a chain or --cloud-topic needs transforms
+        self.gated: list[_TopicRun] = []  # tf: the runs that hold scans back for their transforms
 
     def connection(self, connection: Connection) -> None:
         if connection.topic in {r.summary.output_topic for r in self.runs.values() if r.output_handle is not None}:
             raise _taken(connection.topic)
+        if connection.topic in {r.summary.cloud_topic for r in self.runs.values()}:  # tf
+            raise _taken(connection.topic)
         self.seen_topics.setdefault(connection.topic, connection)
         self.handles[connection.id] = self.writer.add_connection(connection, connection.topic)
+        if self.feed is not None:
+            self.feed.watch(connection)  # tf
         if _selected(connection, self.options):
             run = self.runs.get(connection.topic)
             if run is None:
@@ -156,10 +224,25 @@ class _FilterJob:
                     if run.summary.output_topic in self.seen_topics:
                         raise _taken(run.summary.output_topic)
                     run.output_handle = self.writer.add_connection(connection, run.summary.output_topic)
+                if self.feed is not None:  # tf
+                    _attach_tf(run, connection, self.options, self.feed, self.writer, self.seen_topics, self.runs)
+                    if run.gate is not None:
+                        self.gated.append(run)
             self.scan_runs[connection.id] = run
+
+    def transforms(self, message: RawMessage) -> None:
+        """tf: release the held scans whose wait ended before this message, then take its transforms (if TF)."""
+        for run in self.gated:
+            run.release(message.log_time, self.emit)
+        if self.feed.add(message):
+            for run in self.gated:
+                run.release(message.log_time, self.emit)
+            self.feed.prune(r.gate for r in self.gated)
 
     def message(self, message: RawMessage) -> None:
         self.summary.messages_in += 1
+        if self.feed is not None:
+            self.transforms(message)  # tf
         if self.scan(message) and self.options.replace:
             return  # its filtered version takes its place
         self.writer.write(
@@ -184,13 +267,16 @@ class _FilterJob:
     def chunk(self, chunk: Chunk) -> None:
         """Copy a chunk whole where the writer can, taking out only its scans; else message by message."""
         scan_ids = chunk.channel_ids & self.scan_runs.keys()
+        tf_ids = chunk.channel_ids & self.feed.connection_ids if self.feed is not None else frozenset()  # tf
         copied = not (self.options.replace and scan_ids) and self.writer.copy_chunk(chunk)
         if copied:
             self.summary.messages_in += chunk.message_count
             self.summary.messages_written += chunk.message_count
         try:
-            for message in chunk.messages_of(scan_ids) if copied else chunk.messages():
+            for message in chunk.messages_of(scan_ids | tf_ids) if copied else chunk.messages():
                 if copied:
+                    if self.feed is not None:
+                        self.transforms(message)  # tf
                     self.scan(message)
                 else:
                     self.message(message)
@@ -201,8 +287,14 @@ class _FilterJob:
                 fate = "the messages after the damage could not be read"
             self.damage.note(str(err), fate, lost=True)
 
-    def emit(self, messages: list[RawMessage], payloads: np.ndarray) -> None:
-        """Write filtered scans (on the filtered topic, or with --replace on their own connections)."""
+    def emit(self, messages: list[RawMessage], payloads: np.ndarray | list[bytes], handle: Any = None) -> None:
+        """Write filtered scans (on the filtered topic, or with --replace on their own connections); with
+        ``handle``, payloads of their log times one by one on that connection (tf: their clouds)."""
+        if handle is not None:
+            for message, payload in zip(messages, payloads, strict=True):
+                self.writer.write(handle, message.log_time, message.publish_time, payload, message.sequence)
+            self.summary.messages_written += len(messages)
+            return
         first = messages[0].connection.id
         if self.options.replace and any(m.connection.id != first for m in messages):
             for message, payload in zip(messages, payloads, strict=True):
@@ -214,8 +306,14 @@ class _FilterJob:
 
     def finish(self) -> RunSummary:
         for run in self.runs.values():
-            run.flush(self.emit)
+            if run.gate is not None:
+                run.release(0, self.emit, final=True)  # tf: the end of input answers every held scan
+            else:
+                run.flush(self.emit)
         _check_selection(self.options, self.seen_topics)
+        if self.feed is not None:
+            self.feed.check()
+            self.summary.transforms = self.feed.summary()
         self.summary.topics = [run.summary for run in self.runs.values()]
         self.summary.damage = list(self.damage.notes)
         self.summary.data_lost = self.damage.lost
@@ -240,6 +338,46 @@ def _new_run(connection: Connection, options: FilterOptions) -> _TopicRun:
     output_topic = topic if options.replace else options.output_topics.get(topic, f"{topic}_filtered")
     chain = FilterChain(config, options.disabled, options.compat)
     return _TopicRun(topic, output_topic, chain, config.source, options.batch_size)
+
+
+def _tf_feed(options: FilterOptions) -> Any:
+    """tf: the TF stream, when a chain looks transforms up or clouds are wanted; None (no cost) otherwise."""
+    chains = [FilterChain(c, options.disabled, options.compat) for c in options.chains.values()]
+    if options.cloud_frame is None and not any(f.tf_frames() for c in chains for f, _ in c.stages):
+        return None
+    from scanbatch.tf.feed import TfFeed  # loads scipy
+
+    return TfFeed(options.tf_topics, options.tf_static_topics, options.static_transforms, options.tf_required)
+
+
+def _attach_tf(
+    run: _TopicRun,
+    connection: Connection,
+    options: FilterOptions,
+    feed: Any,
+    writer: Writer,
+    seen: dict[str, Connection],
+    runs: dict[str, _TopicRun],
+) -> None:
+    """tf: give a new run the transform buffer, a gate when it needs transforms, and its cloud output."""
+    from scanbatch.tf.cloud import cloud_connection
+
+    run.context = FilterContext(tf=feed.buffer)
+    targets = [t for f, _ in run.chain.stages for t in f.tf_frames()]
+    cloud_topic = options.cloud_topics.get(connection.topic, options.cloud_topics.get(None))
+    if cloud_topic is not None and options.cloud_frame is not None:
+        if None in options.cloud_topics and connection.topic not in options.cloud_topics and len(runs) > 1:
+            raise ScanbatchError(
+                f"--cloud-topic {cloud_topic} would take the clouds of several scan topics; "
+                "give --cloud-topic SCAN_TOPIC=CLOUD_TOPIC for each"
+            )
+        if cloud_topic in seen or cloud_topic in {r.summary.output_topic for r in runs.values()}:
+            raise _taken(cloud_topic)
+        run.summary.cloud_topic = cloud_topic
+        run.cloud = (options.cloud_frame, writer.add_connection(cloud_connection(connection, cloud_topic), cloud_topic))
+        targets.append(options.cloud_frame)
+    if targets:
+        run.gate = TfGate(feed.buffer, tuple(dict.fromkeys(targets)), options.tf_wait_ns)
 
 
 def _batch_key(layout: Layout) -> tuple[str, int, int]:
