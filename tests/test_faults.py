@@ -19,7 +19,9 @@ from scanbatch.simulate import simulate_scans
 
 CHAIN = """scan_filter_chain:
 - {name: r, type: laser_filters/LaserScanRangeFilter, params: {upper_threshold: 4.0}}
-- {name: s, type: laser_filters/LaserScanSpeckleFilter, params: {filter_type: 1, max_range: 5.0, max_range_difference: 0.1, filter_window: 3}}
+- name: s
+  type: laser_filters/LaserScanSpeckleFilter
+  params: {filter_type: 1, max_range: 5.0, max_range_difference: 0.1, filter_window: 3}
 """
 
 
