@@ -10,7 +10,7 @@ import pytest
 
 from scanbatch.chain.chain import FilterChain
 from scanbatch.chain.config import load_chain, parse_chain
-from scanbatch.chain.registry import build_filter, registered
+from scanbatch.chain.registry import build_filter
 from scanbatch.errors import ScanbatchError
 
 CHAINS = Path(__file__).parent / "chains"
@@ -164,6 +164,7 @@ EXAMPLES = _laser_filters_examples()
 def test_laser_filters_own_examples_load(where, text):
     """Each example of laser_filters (both branches) parses; those whose filters exist also configure."""
     config = parse_chain(text, where)
-    types = {f.type for f in config.filters}
-    if types <= set(registered()):
-        FilterChain(config)
+    if where.endswith("point_cloud_footprint_filter_example.yaml"):  # a PointCloud filter chain, not a scan one
+        assert [f.type for f in config.filters] == ["laser_filters/PointCloudFootprintFilter"]
+        return
+    FilterChain(config)

@@ -69,3 +69,9 @@ def test_parity_vectors_present():
     """CI always has ../shared/parity; a user's clone may not (then this skips, saying why)."""
     needs_shared("parity/index.json")
     assert len(CASES) >= 60
+
+
+def test_every_parity_case_is_run():
+    """No case is left out for want of a filter: each runs above or is a documented departure."""
+    needs_shared("parity/index.json")
+    assert {c["name"] for c in CASES} == {c["name"] for c in RUNNABLE} | DEPARTURES
