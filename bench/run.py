@@ -107,6 +107,7 @@ def bench_format(fmt: str, source: Path, work: Path, chain: Path, repeat: int, s
             str(chain),
             "--quiet",
             "--force",
+            *(["--storage", "sqlite3"] if fmt == "rosbag2" else []),  # as the copy floor writes it
         ],
         "copy_floor": [sys.executable, str(HERE / "baselines.py"), "copy", fmt, str(source), str(out)],
         "naive": [sys.executable, str(HERE / "baselines.py"), "naive", fmt, str(source), str(out), str(chain)],
@@ -226,7 +227,12 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--formats", default="mcap,rosbag1,rosbag2")
     parser.add_argument("--chain", type=Path, default=CHAIN)
-    parser.add_argument("--out", type=Path, default=HERE / "out")
+    parser.add_argument("--out", type=Path, default=HERE / "out", help="recordings and results.json")
+    parser.add_argument(
+        "--scratch",
+        type=Path,
+        help="where outputs are written (default --out; e.g. /dev/shm to take a noisy disk out of the ratios)",
+    )
     parser.add_argument("--skip-formats", action="store_true", help="only the per-filter costs")
     args = parser.parse_args()
     formats = args.formats.split(",")
@@ -253,7 +259,8 @@ def main() -> None:
         sources = {fmt: Path(path) for fmt, path in sources.items()}
         print(f"recordings ready in {time.perf_counter() - started:.0f} s", file=sys.stderr)
         for fmt in formats:
-            results.append(bench_format(fmt, sources[fmt], args.out, args.chain, args.repeat, args.scans))
+            scratch = args.scratch or args.out
+            results.append(bench_format(fmt, sources[fmt], scratch, args.chain, args.repeat, args.scans))
             print(json.dumps(results[-1]), file=sys.stderr)
     costs = filter_costs()
     machine = {
