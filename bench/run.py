@@ -273,6 +273,7 @@ def main() -> None:
     report = {
         "machine": machine,
         "scans_per_lidar": args.scans,
+        "scratch": str(args.scratch or args.out),
         "repeat": args.repeat,
         "chain": args.chain.read_text(),
         "formats": results,
