@@ -57,22 +57,6 @@ def handles_errors(command: Callable) -> Callable:
     return wrapper
 
 
-@contextlib.contextmanager
-def _sigterm_as_exception() -> Iterator[None]:
-    def raise_interrupted(signum: int, frame: Any) -> None:
-        raise Interrupted()
-
-    try:
-        previous = signal.signal(signal.SIGTERM, raise_interrupted)
-    except ValueError:  # not the main thread
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
-
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="scanbatch")
 def cli() -> None:
@@ -275,13 +259,12 @@ def filter_command(
     family = output_family(output_path, fmt)
     if output_path != STDIO:
         check_output(Path(output_path), Path(input_path), force)
-    with _sigterm_as_exception():
-        reader = open_reader(input_path, strict)
-        try:
-            with _progress(reader.info.message_count, quiet) as progress:
-                summary = _filter_into(reader, output_path, family, storage, options, progress)
-        finally:
-            reader.close()
+    reader = open_reader(input_path, strict)
+    try:
+        with _progress(reader.info.message_count, quiet) as progress:
+            summary = _filter_into(reader, output_path, family, storage, options, progress)
+    finally:
+        reader.close()
     if as_json:
         click.echo(json.dumps(summary_dict(summary), indent=2), err=output_path == STDIO)
     elif not quiet:
