@@ -318,5 +318,52 @@ def check_command(chain_path: str, compat: str | None) -> None:
         click.echo(f"  {stats.name}: {stats.type}{'' if stats.enabled else ' (disabled)'}")
 
 
+# -- plot (issue 5): one scan before/after the chain, and the run over time ---------------------------
+
+
+@cli.command("plot")
+@click.argument("input_path", metavar="INPUT")
+@click.option("--topic", default="/scan", show_default=True, help="The LaserScan topic to plot.")
+@click.option("--chain", "chain_path", metavar="FILE", help="Run this chain (default: compare with TOPIC_filtered).")
+@click.option("--filtered-topic", metavar="TOPIC", help="Without --chain: the filtered scans' topic.")
+@click.option("--at", type=float, metavar="SECONDS", help="The scan nearest this many seconds after the first.")
+@click.option("--index", type=click.IntRange(0), metavar="N", help="The N-th scan of the topic (0-based; default 0).")
+@click.option("--timeline", is_flag=True, help="Also draw every scan of the run over time (FILE_timeline.png).")
+@click.option("--compat", type=click.Choice(FLAVOURS), help="Behave as this laser_filters release.")
+@click.option("--disable", "disabled", multiple=True, metavar="NAME", help="Skip the filter of this name. Repeatable.")
+@click.option("-o", "--output", "output_path", required=True, metavar="FILE", help="The figure: .png or .svg.")
+@handles_errors
+def plot_command(
+    input_path: str,
+    topic: str,
+    chain_path: str | None,
+    filtered_topic: str | None,
+    at: float | None,
+    index: int | None,
+    timeline: bool,
+    compat: str | None,
+    disabled: tuple[str, ...],
+    output_path: str,
+) -> None:
+    """Draw one scan of INPUT in its laser's x/y plane: raw points, filtered points, and which filter removed what.
+
+    With --chain the chain runs on that scan filter by filter; without, TOPIC is compared with the
+    recording's TOPIC_filtered (a `scanbatch filter` output). Needs matplotlib (scanbatch[plot]).
+    """
+    from scanbatch.chain.chain import check_disabled
+    from scanbatch.plot.command import PlotRequest, result_lines, run_plot
+
+    if at is not None and index is not None:
+        raise ScanbatchError("--at and --index exclude each other")
+    if chain_path is None and (disabled or compat):
+        raise ScanbatchError("--disable and --compat need --chain")
+    chain = load_chain(chain_path, compat) if chain_path else None
+    if chain is not None:
+        check_disabled([chain], disabled)
+    request = PlotRequest(input_path, output_path, topic, chain, disabled, compat, filtered_topic, at, index, timeline)
+    result = run_plot(request)
+    click.echo("\n".join(result_lines(result)))
+
+
 def main() -> None:
     cli(prog_name="scanbatch")

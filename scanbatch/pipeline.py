@@ -9,6 +9,7 @@ from typing import Any
 
 from scanbatch.chain.chain import FilterChain, FilterStats
 from scanbatch.chain.config import ChainConfig
+from scanbatch.chain.record import ChainRecorder
 from scanbatch.codec import CodecError, Layout, decode_scans, encode_scans, layout_of
 from scanbatch.errors import DamagedInputError, ScanbatchError
 from scanbatch.filters.base import FilterContext
@@ -29,6 +30,7 @@ class FilterOptions:
     disabled: tuple[str, ...] = ()
     compat: str | None = None
     batch_size: int = DEFAULT_BATCH_SIZE
+    recorders: dict[str, ChainRecorder] | None = None  # plot/report: given, filled with one per scan topic
 
 
 @dataclass
@@ -231,6 +233,8 @@ def _new_run(connection: Connection, options: FilterOptions) -> _TopicRun:
         raise ScanbatchError(f"no chain for topic {topic}: give --chain FILE or --chain {topic}=FILE")
     output_topic = topic if options.replace else options.output_topics.get(topic, f"{topic}_filtered")
     chain = FilterChain(config, options.disabled, options.compat)
+    if options.recorders is not None:  # plot/report: per-scan counts of each filter
+        options.recorders[topic] = chain.record()
     return _TopicRun(topic, output_topic, chain, config.source, options.batch_size)
 
 

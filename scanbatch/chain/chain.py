@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from scanbatch.chain.config import ChainConfig
+from scanbatch.chain.record import ChainRecorder
 from scanbatch.chain.registry import build_filter
 from scanbatch.errors import ScanbatchError
 from scanbatch.filters.base import FilterContext, ScanFilter
@@ -38,6 +39,12 @@ class FilterChain:
             filt = build_filter(spec, self.flavour)  # disabled filters are still validated
             if stats.enabled:
                 self.stages.append((filt, stats))
+        self.recorder: ChainRecorder | None = None  # per-scan counts (plots, reports); off by default
+
+    def record(self) -> ChainRecorder:
+        """Start counting what each filter does to each scan (see ChainRecorder)."""
+        self.recorder = ChainRecorder([stats.name for _, stats in self.stages])
+        return self.recorder
 
     @property
     def stateful(self) -> bool:
@@ -52,7 +59,9 @@ class FilterChain:
         filter further down still sees every scan in time order. Empty runs are dropped.
         """
         pending = [batch]
-        for filt, stats in self.stages:
+        if self.recorder is not None:
+            self.recorder.begin(batch)
+        for stage, (filt, stats) in enumerate(self.stages):
             passed = []
             for part in pending:
                 if not len(part):
@@ -66,12 +75,19 @@ class FilterChain:
                 for piece in pieces:
                     before = part if len(pieces) == 1 else part.select(slice(start, start + len(piece)))
                     start += len(piece)
-                    stats.beams_changed += _beams_changed(before, piece)
+                    if self.recorder is None:
+                        stats.beams_changed += _beams_changed(before, piece)
+                    else:
+                        per_scan = changed_per_scan(before, piece)
+                        stats.beams_changed += int(per_scan.sum())
+                        self.recorder.stage(stage, piece, per_scan)
                     if not piece.ok.all():
                         stats.scans_failed += int(np.count_nonzero(~piece.ok))
                         piece = piece.select(piece.ok)
                     passed.append(piece)
             pending = passed
+        if self.recorder is not None:
+            self.recorder.end()
         return [part for part in pending if len(part)]
 
     def update(self, batch: ScanBatch, context: FilterContext) -> ScanBatch:
@@ -99,12 +115,28 @@ def check_disabled(configs: Collection[ChainConfig], disabled: Collection[str]) 
 def _beams_changed(before: ScanBatch, after: ScanBatch) -> int:
     """Beams of the surviving scans whose bits changed (range or intensity), or that were removed."""
     ok = after.ok
-    if before.ranges.shape != after.ranges.shape:
+    changed = _changed(before, after)
+    if changed is None:
         return int(np.count_nonzero(ok)) * abs(before.beams - after.beams)
+    return int(np.count_nonzero(changed[ok]))
+
+
+def changed_per_scan(before: ScanBatch, after: ScanBatch) -> np.ndarray:
+    """``_beams_changed`` scan by scan (int64; 0 for the scans ``after`` failed)."""
+    changed = _changed(before, after)
+    if changed is None:
+        return np.where(after.ok, abs(before.beams - after.beams), 0).astype(np.int64)
+    return np.where(after.ok, np.count_nonzero(changed, axis=1), 0).astype(np.int64)
+
+
+def _changed(before: ScanBatch, after: ScanBatch) -> np.ndarray | None:
+    """(scans, beams): the beams whose range or intensity bits changed; None when the beam count changed."""
+    if before.ranges.shape != after.ranges.shape:
+        return None
     changed = _differs(before.ranges, after.ranges)
     if before.intensities.shape == after.intensities.shape and before.intensities.shape[1] == before.beams:
         changed |= _differs(before.intensities, after.intensities)
-    return int(np.count_nonzero(changed[ok]))
+    return changed
 
 
 def _differs(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -1,0 +1,307 @@
+"""``scanbatch plot``: pick one scan, trace it through the chain (or against its filtered twin), draw, save."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from scanbatch.chain.chain import FilterChain
+from scanbatch.chain.config import ChainConfig
+from scanbatch.errors import ScanbatchError
+from scanbatch.filters.base import FilterContext
+from scanbatch.io import Connection, open_reader
+from scanbatch.plot.shapes import Shape, chain_shapes
+from scanbatch.plot.source import NS, Picked, ScanPicker, TopicMessages, as_arrays, decode_one, pair_counts
+from scanbatch.plot.timeline import Timeline
+from scanbatch.plot.trace import ScanTrace, trace_chain, trace_pair
+from scanbatch.scan import ScanBatch
+
+SUFFIXES = (".png", ".svg")
+TF_WAIT_NS = NS  # transforms read past the scan, as laser_filters' waitForTransform waits up to 1 s
+_NEAR = 512  # filtered scans kept while looking for the picked raw scan's twin
+
+
+@dataclass
+class PlotRequest:
+    input: str
+    output: str
+    topic: str = "/scan"
+    chain: ChainConfig | None = None
+    disabled: tuple[str, ...] = ()
+    compat: str | None = None
+    filtered_topic: str | None = None  # without a chain: the output to compare with (default TOPIC_filtered)
+    at: float | None = None
+    index: int | None = None
+    timeline: bool = False
+
+
+@dataclass
+class PlotResult:
+    picked: Picked
+    trace: ScanTrace
+    shapes: list[Shape]
+    timeline: Timeline | None = None
+    written: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+
+def result_lines(result: PlotResult) -> list[str]:
+    """What the plot shows, as text: the scan, per filter what it did to it, the files written."""
+    picked, trace = result.picked, result.trace
+    lines = [
+        f"scan {picked.number} at {picked.seconds:.3f} s: {picked.scan.beams} beams, "
+        f"{int(trace.raw_points.sum())} raw points, {int(trace.final_points.sum())} filtered"
+    ]
+    removed, moved = trace.removed, trace.moved
+    for stage, (name, kind) in enumerate(zip(trace.names, trace.types)):
+        failed = ", failed the scan" if trace.failed_by == stage else ""
+        lines.append(
+            f"  {name} [{kind}]: changed {trace.counts[stage] if stage < len(trace.counts) else 0} beams, "
+            f"removed {int((removed & (trace.removed_by == stage)).sum())} points, "
+            f"moved {int((moved & (trace.changed_by == stage)).sum())}{failed}"
+        )
+    lines += [f"  note: {note}" for note in result.notes + [s.note for s in result.shapes if s.note]]
+    lines += [f"wrote {path}" for path in result.written]
+    return lines
+
+
+def timeline_path(output: str) -> str:
+    path = Path(output)
+    return str(path.with_name(f"{path.stem}_timeline{path.suffix}"))
+
+
+def check_output(output: str, timeline: bool, input_path: str) -> None:
+    suffix = Path(output).suffix.lower()
+    if suffix not in SUFFIXES:
+        raise ScanbatchError(f"-o {output}: write a .png or .svg file")
+    if not Path(output).parent.is_dir():
+        raise ScanbatchError(f"-o {output}: no such directory {Path(output).parent}")
+    if timeline and input_path == "-":
+        raise ScanbatchError("--timeline reads INPUT a second time: give a file, not -")
+
+
+def run_plot(request: PlotRequest) -> PlotResult:
+    """Everything ``scanbatch plot`` does; returns what was drawn and the files written."""
+    from scanbatch.plot import require_matplotlib
+
+    require_matplotlib()
+    check_output(request.output, request.timeline, request.input)
+    if request.chain is not None:
+        result = _with_chain(request)
+        title = f"{request.topic} through {Path(request.chain.source).name}"
+    else:
+        result = _with_output(request)
+        title = f"{request.topic} against {request.filtered_topic or request.topic + '_filtered'}"
+    from scanbatch.plot.figures import save, scan_figure, timeline_figure
+
+    save(scan_figure(result.trace, _scan_title(request, result), result.shapes, result.notes), request.output)
+    result.written.append(request.output)
+    if request.timeline:
+        result.timeline = _chain_timeline(request) if request.chain is not None else _pair_timeline(request)
+        mark = result.picked.seconds if result.timeline.by_stamp else float(result.picked.number)
+        path = timeline_path(request.output)
+        save(timeline_figure(result.timeline, title, mark), path)
+        result.written.append(path)
+    return result
+
+
+def _scan_title(request: PlotRequest, result: PlotResult) -> str:
+    picked, trace = result.picked, result.trace
+    scan = picked.scan
+    source = Path(request.chain.source).name if request.chain else request.filtered_topic or request.topic + "_filtered"
+    kept = int(trace.final_points.sum())
+    return (
+        f"{request.topic}, scan {picked.number} at {picked.seconds:.3f} s "
+        f"(stamp {int(scan.stamp_sec[0])}.{int(scan.stamp_nsec[0]):09d}), {scan.beams} beams\n"
+        f"{source}: {kept} of {int(trace.raw_points.sum())} points kept"
+    )
+
+
+# -- with a chain: run it on the picked scan -------------------------------------------------------
+
+
+def _with_chain(request: PlotRequest) -> PlotResult:
+    chain = FilterChain(request.chain, request.disabled, request.compat)
+    feed = _tf_feed(chain)
+    context = FilterContext(tf=feed.buffer if feed is not None else None)
+    history = _History(chain, context) if chain.stateful else None
+    reader = open_reader(request.input)
+    try:
+        messages = TopicMessages(reader, lambda c: c.topic == request.topic or (feed is not None and c.is_tf))
+        if feed is not None:
+            messages.on_connection = feed.watch
+        picker = ScanPicker(request.index, request.at)
+        until: int | None = None
+        for message in messages:
+            if until is not None and message.log_time > until:
+                break
+            if feed is not None and feed.add(message):
+                continue
+            if until is not None or message.connection.topic != request.topic:
+                continue
+            scan = decode_one(message)
+            if scan is None:
+                continue
+            before = picker.offer(message, scan)
+            if history is not None:
+                history.add(before)
+            if picker.picked is not None:
+                if feed is None:
+                    break
+                until = picker.picked.message.log_time + TF_WAIT_NS
+        if picker.picked is None:
+            messages.check_scan_topic(request.topic)
+        picked = picker.finish(request.topic)
+    finally:
+        reader.close()
+    notes = []
+    if history is not None:
+        history.flush()
+        notes.append(f"stateful chain: the {picked.number} scans before this one were filtered first")
+    trace = trace_chain(chain, picked.scan, context)
+    frame = str(picked.scan.frame_id[0])
+    shapes = chain_shapes(chain, frame, _stamp(picked.scan), context.tf)
+    return PlotResult(picked, trace, shapes, notes=notes)
+
+
+class _History:
+    """The scans before the picked one, through a stateful chain in batches (their outputs are dropped)."""
+
+    def __init__(self, chain: FilterChain, context: FilterContext, size: int = 256) -> None:
+        self.chain, self.context, self.size = chain, context, size
+        self.pending: list[ScanBatch] = []
+
+    def add(self, scans: Iterable[Picked]) -> None:
+        for picked in scans:
+            if self.pending and _shape(self.pending[-1]) != _shape(picked.scan):
+                self.flush()
+            self.pending.append(picked.scan)
+            if len(self.pending) >= self.size:
+                self.flush()
+
+    def flush(self) -> None:
+        if self.pending:
+            batch = ScanBatch.concatenate(self.pending)
+            batch.index[:] = range(len(batch))
+            self.chain.runs(batch, self.context)
+            self.pending = []
+
+
+def _tf_feed(chain: FilterChain) -> Any:
+    """The recording's transforms, when a filter of the chain looks frames up and scanbatch has tf support."""
+    if not any(getattr(filt, "tf_frames", tuple)() for filt, _ in chain.stages):
+        return None
+    try:
+        from scanbatch.tf.feed import TfFeed
+    except ImportError:
+        return None
+    return TfFeed()
+
+
+def _chain_timeline(request: PlotRequest) -> Timeline:
+    """The chain over the whole topic, as ``scanbatch filter`` runs it, with nothing written."""
+    from scanbatch.pipeline import FilterOptions, run_filter
+
+    recorders: dict = {}
+    options = FilterOptions(
+        chains={request.topic: request.chain},
+        topics=(request.topic,),
+        output_topics={request.topic: request.topic + "/scanbatch_plot"},  # never written: no clash with _filtered
+        disabled=request.disabled,
+        compat=request.compat,
+        recorders=recorders,
+    )
+    reader = open_reader(request.input)
+    try:
+        run_filter(reader, _NoOutput(), options, "(none)", "none")
+    finally:
+        reader.close()
+    return Timeline.from_recorder(request.topic, recorders[request.topic])
+
+
+class _NoOutput:
+    """A Writer that keeps nothing: the pipeline then reads only the scans out of whole chunks."""
+
+    def add_connection(self, like: Connection, topic: str) -> None:
+        return None
+
+    def write(self, handle: Any, log_time: int, publish_time: int, data: bytes, sequence: int = 0) -> None:
+        pass
+
+    def copy_extra(self, extra: Any) -> None:
+        pass
+
+    def copy_chunk(self, chunk: Any) -> bool:
+        return True
+
+    def close(self) -> None:
+        pass
+
+    def abort(self) -> None:
+        pass
+
+
+# -- without a chain: the recording's raw topic against its filtered topic ------------------------------
+
+
+def _with_output(request: PlotRequest) -> PlotResult:
+    filtered_topic = request.filtered_topic or f"{request.topic}_filtered"
+    reader = open_reader(request.input)
+    try:
+        messages = TopicMessages(reader, lambda c: c.topic in (request.topic, filtered_topic))
+        picker = ScanPicker(request.index, request.at)
+        near: dict[int, ScanBatch] = {}  # recent filtered scans by stamp
+        twin: ScanBatch | None = None
+        for message in messages:
+            scan = decode_one(message)
+            if scan is None:
+                continue
+            if message.connection.topic == filtered_topic:
+                if picker.picked is not None:
+                    if _stamp(scan) == _stamp(picker.picked.scan):
+                        twin = scan
+                        break
+                    continue
+                near[_stamp(scan)] = scan
+                if len(near) > _NEAR:
+                    del near[next(iter(near))]
+            elif picker.picked is None:
+                picker.offer(message, scan)
+                if picker.picked is not None and (twin := near.get(_stamp(picker.picked.scan))) is not None:
+                    break
+        if picker.picked is None or twin is None:
+            messages.check_scan_topic(request.topic)
+        if twin is None and filtered_topic not in messages.seen:
+            raise ScanbatchError(
+                f"topic {filtered_topic} is not in the recording: give --chain to run a chain, "
+                "or --filtered-topic for the filtered scans' topic"
+            )
+        picked = picker.finish(request.topic)
+    finally:
+        reader.close()
+    trace = trace_pair(picked.scan, twin, filtered_topic, "output")
+    notes = [] if twin is not None else [f"no scan on {filtered_topic} has this stamp: the chain dropped it"]
+    return PlotResult(picked, trace, [], notes=notes)
+
+
+def _pair_timeline(request: PlotRequest) -> Timeline:
+    filtered_topic = request.filtered_topic or f"{request.topic}_filtered"
+    reader = open_reader(request.input)
+    try:
+        messages = TopicMessages(reader, lambda c: c.topic in (request.topic, filtered_topic))
+        counts = pair_counts(iter(messages), request.topic, filtered_topic)
+    finally:
+        reader.close()
+    stamps, beams, changed, dropped = as_arrays(counts)
+    failed_by = dropped.astype("int16") - 1  # 0 (the chain) where dropped, NOT_FAILED elsewhere
+    return Timeline(request.topic, [filtered_topic], stamps, beams, changed, failed_by)
+
+
+def _shape(scan: ScanBatch) -> tuple[int, int]:
+    return scan.ranges.shape[1], scan.intensities.shape[1]
+
+
+def _stamp(scan: ScanBatch) -> int:
+    return int(scan.stamp_sec[0]) * NS + int(scan.stamp_nsec[0])

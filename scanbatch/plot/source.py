@@ -1,0 +1,193 @@
+"""Reading what a plot needs from a recording: the messages of a few topics, one scan, scan pairs.
+
+Only the wanted topics' messages are taken out (chunks through their index), and reading stops as
+soon as the plot has what it needs.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from scanbatch.chain.chain import changed_per_scan
+from scanbatch.codec import CodecError, decode_scans, layout_of
+from scanbatch.errors import DamagedInputError, ScanbatchError
+from scanbatch.io import Connection, Extra, RawMessage, Reader
+from scanbatch.scan import ScanBatch
+
+NS = 1_000_000_000
+PENDING_LIMIT = 8192  # raw scans waiting for their filtered twin; older ones count as dropped
+
+
+class TopicMessages:
+    """The messages of the connections ``wanted`` accepts, in file order; ``seen`` keeps every topic met."""
+
+    def __init__(self, reader: Reader, wanted: Callable[[Connection], bool]) -> None:
+        self.reader = reader
+        self.wanted = wanted
+        self.seen: dict[str, Connection] = {}
+        self.on_connection: Callable[[Connection], None] | None = None
+        self.damaged_chunks = 0
+
+    def __iter__(self) -> Iterator[RawMessage]:
+        ids: set[int] = set()
+        for record in self.reader.records():
+            if isinstance(record, RawMessage):
+                if record.connection.id in ids:
+                    yield record
+            elif isinstance(record, Connection):
+                self.seen.setdefault(record.topic, record)
+                if self.on_connection is not None:
+                    self.on_connection(record)
+                if self.wanted(record):
+                    ids.add(record.id)
+            elif not isinstance(record, Extra):
+                chosen = record.channel_ids & ids
+                if chosen:
+                    try:
+                        yield from record.messages_of(chosen)
+                    except DamagedInputError:
+                        self.damaged_chunks += 1
+
+    def check_scan_topic(self, topic: str) -> None:
+        """The topic must be in the recording and hold LaserScans (else a clear error, exit 2)."""
+        connection = self.seen.get(topic)
+        if connection is None or not connection.is_laserscan:
+            known = ", ".join(sorted(t for t, c in self.seen.items() if c.is_laserscan)) or "none"
+            what = "is not in the recording" if connection is None else f"holds {connection.msgtype}"
+            raise ScanbatchError(f"topic {topic} {what} (LaserScan topics: {known}); choose one with --topic")
+
+
+def decode_one(message: RawMessage) -> ScanBatch | None:
+    """A scan message as a 1-scan batch, or None when it is no well-formed LaserScan."""
+    try:
+        layout = layout_of(message.data, message.connection.encoding)
+    except CodecError:
+        return None
+    return decode_scans([message.data], [layout])
+
+
+def stamp_ns(scan: ScanBatch) -> int:
+    return int(scan.stamp_sec[0]) * NS + int(scan.stamp_nsec[0])
+
+
+@dataclass
+class Picked:
+    """The scan to plot: its message, decoded, its number on the topic and its time after the topic's first."""
+
+    message: RawMessage
+    scan: ScanBatch
+    number: int
+    seconds: float
+
+
+class ScanPicker:
+    """Finds the scan ``--index N`` (0-based) or the one whose stamp is nearest ``--at SECONDS`` after the first.
+
+    Feed it the topic's scans in order with ``offer``; it answers with the scans that come before the
+    pick (for a stateful chain to see) and knows when the pick is settled.
+    """
+
+    def __init__(self, index: int | None, at: float | None) -> None:
+        self.index = 0 if index is None and at is None else index
+        self.at = at
+        self.count = 0
+        self.first_ns: int | None = None
+        self.held: Picked | None = None  # the latest scan, not yet known to be before the pick
+        self.picked: Picked | None = None
+
+    def offer(self, message: RawMessage, scan: ScanBatch) -> list[Picked]:
+        """Take the next scan; return the scans now known to come before the pick."""
+        if self.first_ns is None:
+            self.first_ns = stamp_ns(scan)
+        candidate = Picked(message, scan, self.count, (stamp_ns(scan) - self.first_ns) / NS)
+        self.count += 1
+        if self.index is not None:
+            if candidate.number == self.index:
+                self.picked = candidate
+                return []
+            return [candidate]
+        before, self.held = self.held, candidate
+        if candidate.seconds >= self.at:
+            if before is not None and self.at - before.seconds <= candidate.seconds - self.at:
+                self.picked = before
+                return []
+            self.picked = candidate
+            return [before] if before is not None else []
+        return [before] if before is not None else []
+
+    def finish(self, topic: str) -> Picked:
+        """The pick at the end of the topic: ``--at`` past the end takes the last scan."""
+        if self.picked is None and self.at is not None and self.held is not None:
+            self.picked = self.held
+        if self.picked is None:
+            if self.count == 0:
+                raise ScanbatchError(f"topic {topic} has no decodable LaserScan")
+            raise ScanbatchError(f"--index {self.index}: topic {topic} has {self.count} scans (0..{self.count - 1})")
+        return self.picked
+
+
+@dataclass
+class PairCounts:
+    """Raw scans against their filtered twins over a recording: per raw scan, beams changed and dropped."""
+
+    stamps: list[int] = field(default_factory=list)
+    beams: list[int] = field(default_factory=list)
+    changed: list[int] = field(default_factory=list)
+    dropped: list[bool] = field(default_factory=list)
+    unmatched_filtered: int = 0
+
+
+def pair_counts(messages: Iterator[RawMessage], topic: str, filtered_topic: str) -> PairCounts:
+    """Match each raw scan with the filtered scan of the same header stamp; a raw scan without one was dropped."""
+    counts = PairCounts()
+    pending: dict[int, deque[tuple[int, ScanBatch]]] = {}
+    order: deque[tuple[int, int]] = deque()  # (stamp, row) of the waiting raw scans, oldest first
+    for message in messages:
+        scan = decode_one(message)
+        if scan is None:
+            continue
+        stamp = stamp_ns(scan)
+        if message.connection.topic == topic:
+            row = len(counts.stamps)
+            counts.stamps.append(stamp)
+            counts.beams.append(scan.beams)
+            counts.changed.append(0)
+            counts.dropped.append(True)
+            pending.setdefault(stamp, deque()).append((row, scan))
+            order.append((stamp, row))
+            while len(order) > PENDING_LIMIT:
+                _forget(pending, *order.popleft())
+        elif message.connection.topic == filtered_topic:
+            waiting = pending.get(stamp)
+            if not waiting:
+                counts.unmatched_filtered += 1
+                continue
+            row, raw = waiting.popleft()
+            if not waiting:
+                del pending[stamp]
+            counts.dropped[row] = False
+            counts.changed[row] = int(changed_per_scan(raw, scan)[0])
+        while order and order[0][0] not in pending:
+            order.popleft()
+    return counts
+
+
+def _forget(pending: dict[int, deque[tuple[int, ScanBatch]]], stamp: int, row: int) -> None:
+    waiting = pending.get(stamp)
+    if waiting:
+        pending[stamp] = deque(item for item in waiting if item[0] != row)
+        if not pending[stamp]:
+            del pending[stamp]
+
+
+def as_arrays(counts: PairCounts) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    return (
+        np.array(counts.stamps, np.int64),
+        np.array(counts.beams, np.int64),
+        np.array(counts.changed, np.int64).reshape(-1, 1),
+        np.array(counts.dropped, bool),
+    )
