@@ -143,6 +143,9 @@ def _parse_renames(values: tuple[str, ...]) -> dict[str, str]:
     "--json", "as_json", is_flag=True, help="Print the summary as JSON (on stdout, or stderr when OUTPUT is -)."
 )
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar and no summary.")
+@click.option(
+    "--report", "report_path", metavar="FILE", help="Also write the run as a page: .html or .md, with figures."
+)
 @handles_errors
 def filter_command(
     input_path: str,
@@ -160,6 +163,7 @@ def filter_command(
     strict: bool,
     as_json: bool,
     quiet: bool,
+    report_path: str | None,
 ) -> None:
     """Filter the scans of INPUT and write OUTPUT: every original message plus the filtered scans.
 
@@ -187,6 +191,11 @@ def filter_command(
     family = output_family(output_path, fmt)
     if output_path != STDIO:
         check_output(Path(output_path), Path(input_path), force)
+    if report_path:  # plot: per-scan counts for the report's figures
+        from scanbatch.report_page import check_report
+
+        check_report(report_path)
+        options.recorders = {}
     with _sigterm_as_exception():
         reader = open_reader(input_path, strict)
         try:
@@ -198,6 +207,10 @@ def filter_command(
         click.echo(json.dumps(summary_dict(summary), indent=2), err=output_path == STDIO)
     elif not quiet:
         click.echo(summary_text(summary), err=True)
+    if report_path:
+        from scanbatch.report_page import write_report
+
+        write_report(report_path, summary, options, options.recorders or {})
     for note in summary.damage:
         click.echo(f"scanbatch: warning: {summary.input}: {note}", err=True)
     if summary.data_lost:

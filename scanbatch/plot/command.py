@@ -252,25 +252,29 @@ def _with_output(request: PlotRequest) -> PlotResult:
     try:
         messages = TopicMessages(reader, lambda c: c.topic in (request.topic, filtered_topic))
         picker = ScanPicker(request.index, request.at)
-        near: dict[int, ScanBatch] = {}  # recent filtered scans by stamp
+        near: dict[tuple[str, int], ScanBatch] = {}  # recent filtered scans by log time and by stamp
         twin: ScanBatch | None = None
         for message in messages:
             scan = decode_one(message)
             if scan is None:
                 continue
             if message.connection.topic == filtered_topic:
+                keys = (("log", message.log_time), ("stamp", _stamp(scan)))
                 if picker.picked is not None:
-                    if _stamp(scan) == _stamp(picker.picked.scan):
+                    if keys[0] == _log_key(picker.picked) or keys[1] == _stamp_key(picker.picked):
                         twin = scan
                         break
                     continue
-                near[_stamp(scan)] = scan
-                if len(near) > _NEAR:
+                for key in keys:
+                    near[key] = scan
+                while len(near) > 2 * _NEAR:
                     del near[next(iter(near))]
             elif picker.picked is None:
                 picker.offer(message, scan)
-                if picker.picked is not None and (twin := near.get(_stamp(picker.picked.scan))) is not None:
-                    break
+                if picker.picked is not None:
+                    twin = near.get(_log_key(picker.picked), near.get(_stamp_key(picker.picked)))
+                    if twin is not None:
+                        break
         if picker.picked is None or twin is None:
             messages.check_scan_topic(request.topic)
         if twin is None and filtered_topic not in messages.seen:
@@ -281,9 +285,17 @@ def _with_output(request: PlotRequest) -> PlotResult:
         picked = picker.finish(request.topic)
     finally:
         reader.close()
-    trace = trace_pair(picked.scan, twin, filtered_topic, "output")
-    notes = [] if twin is not None else [f"no scan on {filtered_topic} has this stamp: the chain dropped it"]
+    trace = trace_pair(picked.scan, twin, chain_label(filtered_topic), "output")
+    notes = [] if twin is not None else [f"no scan on {filtered_topic} has its log time or stamp: the chain dropped it"]
     return PlotResult(picked, trace, [], notes=notes)
+
+
+def _log_key(picked: Picked) -> tuple[str, int]:
+    return "log", picked.message.log_time
+
+
+def _stamp_key(picked: Picked) -> tuple[str, int]:
+    return "stamp", _stamp(picked.scan)
 
 
 def _pair_timeline(request: PlotRequest) -> Timeline:
@@ -296,7 +308,12 @@ def _pair_timeline(request: PlotRequest) -> Timeline:
         reader.close()
     stamps, beams, changed, dropped = as_arrays(counts)
     failed_by = dropped.astype("int16") - 1  # 0 (the chain) where dropped, NOT_FAILED elsewhere
-    return Timeline(request.topic, [filtered_topic], stamps, beams, changed, failed_by)
+    return Timeline(request.topic, [chain_label(filtered_topic)], stamps, beams, changed, failed_by)
+
+
+def chain_label(filtered_topic: str) -> str:
+    """The legend name of a recorded chain's work: what tells the raw topic from ``filtered_topic``."""
+    return f"the chain ({filtered_topic})"
 
 
 def _shape(scan: ScanBatch) -> tuple[int, int]:

@@ -6,16 +6,15 @@ soon as the plot has what it needs.
 
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from scanbatch.chain.chain import changed_per_scan
 from scanbatch.codec import CodecError, decode_scans, layout_of
 from scanbatch.errors import DamagedInputError, ScanbatchError
 from scanbatch.io import Connection, Extra, RawMessage, Reader
+from scanbatch.plot.trace import trace_pair
 from scanbatch.scan import ScanBatch
 
 NS = 1_000_000_000
@@ -142,46 +141,67 @@ class PairCounts:
 
 
 def pair_counts(messages: Iterator[RawMessage], topic: str, filtered_topic: str) -> PairCounts:
-    """Match each raw scan with the filtered scan of the same header stamp; a raw scan without one was dropped."""
+    """Match each raw scan with its filtered twin; a raw scan without one was dropped by the chain.
+
+    The twin has the raw scan's log time (``scanbatch filter`` writes it so) or its header stamp (the
+    laser_filters node keeps the stamp, except LaserScanAngularBoundsFilter, which moves it).
+    """
     counts = PairCounts()
-    pending: dict[int, deque[tuple[int, ScanBatch]]] = {}
-    order: deque[tuple[int, int]] = deque()  # (stamp, row) of the waiting raw scans, oldest first
+    twins = _Twins()
     for message in messages:
         scan = decode_one(message)
         if scan is None:
             continue
-        stamp = stamp_ns(scan)
         if message.connection.topic == topic:
             row = len(counts.stamps)
-            counts.stamps.append(stamp)
+            counts.stamps.append(stamp_ns(scan))
             counts.beams.append(scan.beams)
             counts.changed.append(0)
             counts.dropped.append(True)
-            pending.setdefault(stamp, deque()).append((row, scan))
-            order.append((stamp, row))
-            while len(order) > PENDING_LIMIT:
-                _forget(pending, *order.popleft())
+            twins.add(row, message.log_time, scan)
         elif message.connection.topic == filtered_topic:
-            waiting = pending.get(stamp)
-            if not waiting:
+            found = twins.take(message.log_time, stamp_ns(scan))
+            if found is None:
                 counts.unmatched_filtered += 1
                 continue
-            row, raw = waiting.popleft()
-            if not waiting:
-                del pending[stamp]
+            row, raw = found
             counts.dropped[row] = False
-            counts.changed[row] = int(changed_per_scan(raw, scan)[0])
-        while order and order[0][0] not in pending:
-            order.popleft()
+            counts.changed[row] = trace_pair(raw, scan, filtered_topic).counts[0]
     return counts
 
 
-def _forget(pending: dict[int, deque[tuple[int, ScanBatch]]], stamp: int, row: int) -> None:
-    waiting = pending.get(stamp)
-    if waiting:
-        pending[stamp] = deque(item for item in waiting if item[0] != row)
-        if not pending[stamp]:
-            del pending[stamp]
+class _Twins:
+    """Raw scans waiting for their filtered twin, found by log time or header stamp (at most PENDING_LIMIT)."""
+
+    def __init__(self) -> None:
+        self.rows: dict[int, tuple[int, int, ScanBatch]] = {}  # row -> (log time, stamp, scan), oldest first
+        self.by_key: dict[tuple[str, int], list[int]] = {}
+
+    def add(self, row: int, log_time: int, scan: ScanBatch) -> None:
+        stamp = stamp_ns(scan)
+        self.rows[row] = (log_time, stamp, scan)
+        self.by_key.setdefault(("log", log_time), []).append(row)
+        self.by_key.setdefault(("stamp", stamp), []).append(row)
+        if len(self.rows) > PENDING_LIMIT:
+            self._remove(next(iter(self.rows)))
+
+    def take(self, log_time: int, stamp: int) -> tuple[int, ScanBatch] | None:
+        for key in (("log", log_time), ("stamp", stamp)):
+            rows = self.by_key.get(key)
+            if rows:
+                row = rows[0]
+                scan = self.rows[row][2]
+                self._remove(row)
+                return row, scan
+        return None
+
+    def _remove(self, row: int) -> None:
+        log_time, stamp, _ = self.rows.pop(row)
+        for key in (("log", log_time), ("stamp", stamp)):
+            rows = self.by_key[key]
+            rows.remove(row)
+            if not rows:
+                del self.by_key[key]
 
 
 def as_arrays(counts: PairCounts) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -108,15 +108,18 @@ def trace_chain(chain: FilterChain, scan: ScanBatch, context: FilterContext | No
 
 
 def trace_pair(raw: ScanBatch, filtered: ScanBatch | None, name: str, kind: str = "chain") -> ScanTrace:
-    """A raw scan and its filtered counterpart from a recording, as if one filter ``name`` made the difference."""
+    """A raw scan and its filtered counterpart from a recording, as if one filter ``name`` made the difference.
+
+    Beams are matched by angle when the counts differ; ``counts[0]`` is the raw beams cut or changed.
+    """
     trace = _empty(raw, [name], [kind])
     if filtered is None:
         trace.failed_by = 0
         trace.removed_by[trace.raw_points] = 0
         trace.counts.append(0)
         return trace
-    trace.counts.append(int(changed_per_scan(raw, filtered)[0]))
     origin = _step(trace, 0, raw, filtered, np.arange(raw.beams))
+    trace.counts.append(int(np.count_nonzero(trace.changed_by == 0)))  # beams cut, or changed where kept
     trace.final = filtered
     trace.final_beam[origin[origin >= 0]] = np.flatnonzero(origin >= 0)
     _settle(trace)

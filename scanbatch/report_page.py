@@ -1,0 +1,231 @@
+"""``scanbatch filter --report FILE.html|.md``: the run summary as one self-contained page.
+
+Per scan topic: the per-filter statistics table, the timeline (per filter the share of beams it
+changed in each scan, and the dropped scans) and the scan the chain changed most, traced filter by
+filter. Figures are embedded as base64 PNG, so the page is a single file to attach to a CI run.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+from dataclasses import dataclass
+from pathlib import Path
+
+from scanbatch.chain.chain import FilterChain
+from scanbatch.chain.record import ChainRecorder
+from scanbatch.errors import ScanbatchError
+from scanbatch.pipeline import FilterOptions, RunSummary, TopicSummary
+
+FORMATS = {".html": "html", ".htm": "html", ".md": "md"}
+
+
+def check_report(path: str) -> None:
+    """Refuse a report path of an unknown kind or in a missing folder, and a missing matplotlib, before the run."""
+    from scanbatch.plot import require_matplotlib
+
+    if Path(path).suffix.lower() not in FORMATS:
+        raise ScanbatchError(f"--report {path}: write a .html or .md file")
+    if not Path(path).parent.is_dir():
+        raise ScanbatchError(f"--report {path}: no such directory {Path(path).parent}")
+    require_matplotlib()
+
+
+@dataclass
+class Figure:
+    title: str
+    png: bytes
+    caption: str
+
+
+@dataclass
+class Row:
+    name: str
+    type: str
+    enabled: bool
+    scans: int
+    beams_changed: int
+    per_scan: float
+    max_in_scan: int
+    scans_failed: int
+
+
+@dataclass
+class TopicSection:
+    summary: TopicSummary
+    rows: list[Row]
+    figures: list[Figure]
+
+
+def build_sections(
+    summary: RunSummary, options: FilterOptions, recorders: dict[str, ChainRecorder]
+) -> list[TopicSection]:
+    """The table rows and figures of every filtered topic."""
+    return [_section(topic, options, recorders.get(topic.topic)) for topic in summary.topics]
+
+
+def write_report(path: str, summary: RunSummary, options: FilterOptions, recorders: dict[str, ChainRecorder]) -> None:
+    sections = build_sections(summary, options, recorders)
+    kind = FORMATS[Path(path).suffix.lower()]
+    text = render_html(summary, sections) if kind == "html" else render_markdown(summary, sections)
+    Path(path).write_text(text, encoding="utf-8")
+
+
+def _section(topic: TopicSummary, options: FilterOptions, recorder: ChainRecorder | None) -> TopicSection:
+    changed = recorder.changed if recorder is not None and len(recorder) else None
+    rows = []
+    stage = -1
+    for f in topic.filters:
+        stage += f.enabled  # the recorder's column: the filter's place among the enabled ones
+        peak = int(changed[:, stage].max()) if changed is not None and f.enabled else 0
+        per_scan = f.beams_changed / f.scans if f.scans else 0.0
+        rows.append(Row(f.name, f.type, f.enabled, f.scans, f.beams_changed, per_scan, peak, f.scans_failed))
+    figures = _figures(topic, options, recorder) if recorder is not None and len(recorder) else []
+    return TopicSection(topic, rows, figures)
+
+
+def _figures(topic: TopicSummary, options: FilterOptions, recorder: ChainRecorder) -> list[Figure]:
+    from scanbatch.filters.base import FilterContext
+    from scanbatch.plot.figures import png_bytes, scan_figure, timeline_figure
+    from scanbatch.plot.shapes import chain_shapes
+    from scanbatch.plot.timeline import Timeline
+    from scanbatch.plot.trace import trace_chain
+
+    timeline = Timeline.from_recorder(topic.topic, recorder)
+    worst = recorder.worst_position
+    mark = float(timeline.x[worst]) if worst >= 0 else None
+    figures = [
+        Figure(
+            "Timeline",
+            png_bytes(timeline_figure(timeline, f"{topic.topic} through {Path(topic.chain).name}", mark)),
+            "Per filter, the share of each scan's beams it changed or removed; below, the scans a filter "
+            "failed (no output message). The dotted line marks the scan drawn below.",
+        )
+    ]
+    if recorder.worst is None or worst < 0:
+        return figures
+    config = options.chains.get(topic.topic) or options.chains[None]
+    chain = FilterChain(config, options.disabled, options.compat)
+    notes = []
+    if chain.stateful:
+        notes.append("stateful chain: this scan is replayed on its own, without the scans before it")
+    trace = trace_chain(chain, recorder.worst, FilterContext())
+    scan = recorder.worst
+    frame = str(scan.frame_id[0])
+    stamp = int(scan.stamp_sec[0]) * 1_000_000_000 + int(scan.stamp_nsec[0])
+    title = (
+        f"{topic.topic}, scan {worst} at {timeline.x[worst]:.3f} s "
+        f"(stamp {int(scan.stamp_sec[0])}.{int(scan.stamp_nsec[0]):09d}): the scan the chain changed most\n"
+        f"{Path(topic.chain).name}: {int(trace.final_points.sum())} of {int(trace.raw_points.sum())} points kept"
+    )
+    fig = scan_figure(trace, title, chain_shapes(chain, frame, stamp), notes)
+    figures.append(
+        Figure(
+            "The scan the chain changed most",
+            png_bytes(fig),
+            "Raw points in grey, the output's in black; each removed point is marked in the colour of the "
+            "filter that removed it, each changed one circled in the colour of the first filter that changed it.",
+        )
+    )
+    return figures
+
+
+# -- rendering ----------------------------------------------------------------------------------------
+
+_HEADERS = ("filter", "type", "scans", "beams changed", "per scan", "max in a scan", "scans failed")
+_CSS = """
+body { font-family: system-ui, sans-serif; max-width: 1200px; margin: 2em auto; padding: 0 1em; color: #222; }
+table { border-collapse: collapse; margin: 1em 0; }
+th, td { border: 1px solid #ccc; padding: 0.3em 0.7em; }
+td.n { text-align: right; font-variant-numeric: tabular-nums; }
+th { background: #f3f3f3; }
+tr.disabled td { color: #999; }
+figure { margin: 1.5em 0; } img { max-width: 100%; } figcaption { color: #555; font-size: 0.9em; }
+.damage { color: #7a1f1f; }
+"""
+
+
+def _cells(row: Row) -> list[str]:
+    kind = row.type.split("/")[-1] + ("" if row.enabled else " (disabled)")
+    return [
+        row.name,
+        kind,
+        str(row.scans),
+        str(row.beams_changed),
+        f"{row.per_scan:.1f}",
+        str(row.max_in_scan),
+        str(row.scans_failed),
+    ]
+
+
+def _topic_line(t: TopicSummary) -> str:
+    extra = f", {t.scans_undecodable} undecodable (copied unfiltered)" if t.scans_undecodable else ""
+    return f"{t.scans_in} scans in, {t.scans_out} out, {t.scans_dropped} dropped by the chain{extra}"
+
+
+def _run_line(summary: RunSummary) -> str:
+    return (
+        f"{summary.input} ({summary.input_format}) → {summary.output} ({summary.output_format}): "
+        f"{summary.messages_in} messages read, {summary.messages_written} written in {summary.seconds:.2f} s"
+    )
+
+
+def _data_uri(png: bytes) -> str:
+    return "data:image/png;base64," + base64.b64encode(png).decode("ascii")
+
+
+def render_html(summary: RunSummary, sections: list[TopicSection]) -> str:
+    e = html.escape
+    parts = [
+        "<!doctype html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        f"<title>scanbatch report: {e(Path(summary.input).name)}</title>",
+        f"<style>{_CSS}</style></head><body>",
+        "<h1>scanbatch filter report</h1>",
+        f"<p>{e(_run_line(summary))}</p>",
+    ]
+    if not sections:
+        parts.append("<p>No LaserScan topic was filtered.</p>")
+    for section in sections:
+        t = section.summary
+        parts.append(f"<h2>{e(t.topic)} → {e(t.output_topic)}</h2>")
+        parts.append(f"<p>chain {e(t.chain)}: {e(_topic_line(t))}</p>")
+        parts.append("<table><tr>" + "".join(f"<th>{h}</th>" for h in _HEADERS) + "</tr>")
+        for row in section.rows:
+            cells = _cells(row)
+            tds = [f"<td>{e(c)}</td>" for c in cells[:2]] + [f'<td class="n">{c}</td>' for c in cells[2:]]
+            css = "" if row.enabled else ' class="disabled"'
+            parts.append(f"<tr{css}>" + "".join(tds) + "</tr>")
+        parts.append("</table>")
+        for fig in section.figures:
+            parts.append(
+                f'<figure><img src="{_data_uri(fig.png)}" alt="{e(fig.title)}">'
+                f"<figcaption>{e(fig.title)}. {e(fig.caption)}</figcaption></figure>"
+            )
+    if summary.damage:
+        parts.append("<h2>Damage in the input</h2><ul class='damage'>")
+        parts += [f"<li>{e(note)}</li>" for note in summary.damage]
+        parts.append("</ul>")
+    parts.append("</body></html>")
+    return "\n".join(parts) + "\n"
+
+
+def render_markdown(summary: RunSummary, sections: list[TopicSection]) -> str:
+    def md(text: str) -> str:
+        return text.replace("|", "\\|")
+
+    lines = ["# scanbatch filter report", "", _run_line(summary), ""]
+    if not sections:
+        lines += ["No LaserScan topic was filtered.", ""]
+    for section in sections:
+        t = section.summary
+        lines += [f"## {t.topic} → {t.output_topic}", "", f"chain {t.chain}: {_topic_line(t)}", ""]
+        lines.append("| " + " | ".join(_HEADERS) + " |")
+        lines.append("|" + "|".join(["---"] * 2 + ["---:"] * (len(_HEADERS) - 2)) + "|")
+        lines += ["| " + " | ".join(md(c) for c in _cells(row)) + " |" for row in section.rows]
+        lines.append("")
+        for fig in section.figures:
+            lines += [f"### {fig.title}", "", f"![{fig.title}]({_data_uri(fig.png)})", "", fig.caption, ""]
+    if summary.damage:
+        lines += ["## Damage in the input", ""] + [f"- {note}" for note in summary.damage] + [""]
+    return "\n".join(lines)
