@@ -45,6 +45,7 @@ class PlotResult:
     timeline: Timeline | None = None
     written: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    figures: list[Any] = field(default_factory=list)  # the matplotlib Figures saved (scan, then timeline)
 
 
 def result_lines(result: PlotResult) -> list[str]:
@@ -96,13 +97,15 @@ def run_plot(request: PlotRequest) -> PlotResult:
         title = f"{request.topic} against {request.filtered_topic or request.topic + '_filtered'}"
     from scanbatch.plot.figures import save, scan_figure, timeline_figure
 
-    save(scan_figure(result.trace, _scan_title(request, result), result.shapes, result.notes), request.output)
+    result.figures.append(scan_figure(result.trace, _scan_title(request, result), result.shapes, result.notes))
+    save(result.figures[0], request.output)
     result.written.append(request.output)
     if request.timeline:
         result.timeline = _chain_timeline(request) if request.chain is not None else _pair_timeline(request)
         mark = result.picked.seconds if result.timeline.by_stamp else float(result.picked.number)
         path = timeline_path(request.output)
-        save(timeline_figure(result.timeline, title, mark), path)
+        result.figures.append(timeline_figure(result.timeline, title, mark))
+        save(result.figures[1], path)
         result.written.append(path)
     return result
 
