@@ -1,0 +1,152 @@
+"""scanbatch filter --report: a self-contained page with the per-filter table and the figures."""
+
+from __future__ import annotations
+
+import base64
+import json
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from recordings import scans_from_batch, write_recording
+
+from scanbatch.chain.chain import FilterChain
+from scanbatch.chain.config import load_chain
+from scanbatch.filters.base import FilterContext
+from scanbatch.simulate import simulate_scans
+
+CHAIN = """scan_filter_chain:
+- name: range
+  type: laser_filters/LaserScanRangeFilter
+  params: {lower_threshold: 0.5, upper_threshold: 4.0, lower_replacement_value: .nan, upper_replacement_value: .inf}
+- name: dark
+  type: laser_filters/LaserScanIntensityFilter
+  params: {lower_threshold: 3000, upper_threshold: 100000}
+- name: spare
+  type: laser_filters/LaserScanRangeFilter
+  enabled: false
+  params: {lower_threshold: 1.0, upper_threshold: 2.0}
+"""
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture
+def recording(tmp_path) -> Path:
+    batch = simulate_scans(24, beams=120, fov=4.7, seed=5, rate=10.0)
+    return write_recording(tmp_path / "in.mcap", "mcap", "cdr", scans_from_batch(batch))
+
+
+@pytest.fixture
+def chain_file(tmp_path) -> Path:
+    path = tmp_path / "chain.yaml"
+    path.write_text(CHAIN)
+    return path
+
+
+def _run(run_cli, recording, chain_file, tmp_path, report: str):
+    result = run_cli(
+        "filter", recording, tmp_path / "out.mcap", "--chain", chain_file, "--json", "--report", tmp_path / report
+    )
+    assert result.exit_code == 0, result.output
+    return json.loads(result.stdout)
+
+
+def _images(text: str) -> list[bytes]:
+    return [base64.b64decode(m) for m in re.findall(r"data:image/png;base64,([A-Za-z0-9+/=]+)", text)]
+
+
+def test_html_report_holds_the_table_numbers_and_both_figures(run_cli, recording, chain_file, tmp_path):
+    summary = _run(run_cli, recording, chain_file, tmp_path, "run.html")
+    page = (tmp_path / "run.html").read_text()
+    assert page.startswith("<!doctype html>") and page.rstrip().endswith("</html>")
+    topic = summary["topics"][0]
+    assert f"{topic['scans_in']} scans in, {topic['scans_out']} out, 0 dropped by the chain" in page
+    rows = re.findall(r"<tr(?: class=\"disabled\")?>(.*?)</tr>", page)
+    cells = [re.findall(r"<td[^>]*>(.*?)</td>", row) for row in rows[1:]]
+    assert [c[0] for c in cells] == ["range", "dark", "spare"]
+    for stats, row in zip(topic["filters"], cells):
+        assert int(row[2]) == stats["scans"]
+        assert int(row[3]) == stats["beams_changed"]
+        assert row[4] == f"{stats['beams_changed'] / stats['scans']:.1f}" if stats["scans"] else row[4] == "0.0"
+        assert int(row[6]) == stats["scans_failed"]
+    assert cells[2][1] == "LaserScanRangeFilter (disabled)"
+    images = _images(page)
+    assert len(images) == 2 and all(image.startswith(PNG) for image in images)
+    assert "src=" in page and "http" not in page.split("<body>")[1]  # nothing fetched from elsewhere
+
+
+def test_report_max_per_scan_is_the_chain_on_each_scan(run_cli, recording, chain_file, tmp_path):
+    _run(run_cli, recording, chain_file, tmp_path, "run.md")
+    page = (tmp_path / "run.md").read_text()
+    batch = simulate_scans(24, beams=120, fov=4.7, seed=5, rate=10.0)
+    per_scan = []
+    for i in range(len(batch)):
+        chain = FilterChain(load_chain(chain_file))
+        chain.update(batch.select(np.array([i])), FilterContext())
+        per_scan.append([s.beams_changed for s in chain.stats if s.enabled])
+    per_scan = np.array(per_scan)
+    total = per_scan.sum(axis=0)
+    assert (
+        f"| range | LaserScanRangeFilter | 24 | {total[0]} | {total[0] / 24:.1f} | {per_scan[:, 0].max()} | 0 |" in page
+    )
+    assert (
+        f"| dark | LaserScanIntensityFilter | 24 | {total[1]} | {total[1] / 24:.1f} | {per_scan[:, 1].max()} | 0 |"
+        in page
+    )
+    assert "| spare | LaserScanRangeFilter (disabled) | 0 | 0 | 0.0 | 0 | 0 |" in page
+    images = _images(page)
+    assert len(images) == 2 and all(image.startswith(PNG) for image in images)
+    assert page.count("![") == 2
+
+
+def test_report_sections_carry_the_most_changed_scan(recording, chain_file):
+    from scanbatch.io import open_reader
+    from scanbatch.pipeline import FilterOptions, run_filter
+    from scanbatch.plot.command import _NoOutput
+    from scanbatch.report_page import build_sections
+
+    options = FilterOptions(chains={None: load_chain(chain_file)}, recorders={})
+    reader = open_reader(str(recording))
+    try:
+        summary = run_filter(reader, _NoOutput(), options, "-", "mcap")
+    finally:
+        reader.close()
+    (section,) = build_sections(summary, options, options.recorders)
+    recorder = options.recorders["/scan"]
+    totals = recorder.changed.sum(axis=1)
+    assert recorder.worst_position == int(np.argmax(totals))
+    assert [f.title for f in section.figures] == ["Timeline", "The scan the chain changed most"]
+    assert [r.max_in_scan for r in section.rows] == [*recorder.changed.max(axis=0).tolist(), 0]
+
+
+@pytest.mark.parametrize(
+    ("name", "message"), [("run.pdf", "write a .html or .md file"), ("no/dir/run.html", "no such directory")]
+)
+def test_bad_report_paths_exit_2_before_any_output(run_cli, recording, chain_file, tmp_path, name, message):
+    result = run_cli("filter", recording, tmp_path / "out.mcap", "--chain", chain_file, "--report", tmp_path / name)
+    assert result.exit_code == 2 and message in result.output
+    assert not (tmp_path / "out.mcap").exists()
+
+
+def test_report_without_matplotlib_says_how_to_install_it(run_cli, recording, chain_file, tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
+    result = run_cli("filter", recording, tmp_path / "out.mcap", "--chain", chain_file, "--report", tmp_path / "r.html")
+    assert result.exit_code == 2
+    assert "pip install 'scanbatch[plot]'" in result.output
+    assert not (tmp_path / "out.mcap").exists()
+
+
+def test_filter_without_report_records_nothing(recording, chain_file):
+    from scanbatch.io import open_reader
+    from scanbatch.pipeline import FilterOptions, run_filter
+    from scanbatch.plot.command import _NoOutput
+
+    options = FilterOptions(chains={None: load_chain(chain_file)})
+    reader = open_reader(str(recording))
+    try:
+        run_filter(reader, _NoOutput(), options, "-", "mcap")
+    finally:
+        reader.close()
+    assert options.recorders is None
