@@ -377,7 +377,10 @@ def test_cli_plot_with_a_chain(run_cli, recording, chain_file, tmp_path):
     assert f"wrote {out}" in result.output
 
 
-def test_plot_with_a_chain_matches_the_chain_run(recording, chain_file, tmp_path):
+@pytest.mark.parametrize(("family", "detail"), [("mcap", "cdr"), ("rosbag2", "sqlite3"), ("rosbag2", "mcap")])
+def test_plot_with_a_chain_matches_the_chain_run(chain_file, tmp_path, family, detail):
+    scans = scans_from_batch(simulate_scans(20, beams=90, fov=4.7, seed=1, rate=10.0))
+    recording = write_recording(tmp_path / ("in.mcap" if family == "mcap" else "in"), family, detail, scans)
     config = load_chain(chain_file)
     result = run_plot(PlotRequest(str(recording), str(tmp_path / "s.svg"), chain=config, index=7, timeline=True))
     assert result.picked.number == 7
@@ -415,11 +418,11 @@ def _pair_recording(tmp_path: Path, family: str = "mcap", detail: str = "cdr") -
         Scan([NAN, 2.0, 3.5, 4.0, 11.0], sec=102, angle_min=-0.4, angle_increment=0.2),
         Scan([2.0, 3.0, 4.0], sec=103, angle_min=-0.2, angle_increment=0.2),  # cut at both ends
     ]
-    name = "in.mcap" if family == "mcap" else "in.bag"
+    name = {"mcap": "in.mcap", "rosbag1": "in.bag", "rosbag2": "in"}[family]
     return write_recording(tmp_path / name, family, detail, raw, more_scans={"/scan_filtered": out})
 
 
-@pytest.mark.parametrize(("family", "detail"), [("mcap", "cdr"), ("rosbag1", "lz4")])
+@pytest.mark.parametrize(("family", "detail"), [("mcap", "cdr"), ("rosbag1", "lz4"), ("rosbag2", "sqlite3")])
 def test_plot_without_a_chain_compares_with_the_filtered_topic(tmp_path, family, detail):
     source = _pair_recording(tmp_path, family, detail)
     result = run_plot(PlotRequest(str(source), str(tmp_path / "p.png"), index=2, timeline=True))

@@ -2,10 +2,15 @@
 
 from scanbatch.filters import (  # noqa: F401
     angular_bounds,
+    array,
+    binning,
     blob,
     intensity,
     interpolation,
     mask,
     range,
     sector,
+    shadows,
+    spatial_median,
+    speckle,
 )

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import contextlib
+import sqlite3
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import apsw
 import yaml
@@ -19,6 +22,7 @@ from rosbags.typesys.store import Typestore
 
 from scanbatch.errors import DamagedInputError, ScanbatchError
 from scanbatch.io.recording import ROSBAG2, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo
+from scanbatch.io.worker import WriteWorker
 
 _SCHEMA_ENCODING = {MessageDefinitionFormat.MSG: "ros2msg", MessageDefinitionFormat.IDL: "ros2idl"}
 _READ_ERRORS = (ReaderError, AssertionError, KeyError, ValueError, TypeError, OSError, yaml.YAMLError, apsw.Error)
@@ -98,6 +102,9 @@ class Rosbag2Reader:
                     yield merged[key]
                 mapping[conn.id] = merged[key]
             per_bag.append(mapping)
+        if (table := SqliteTable.of(self._bags, per_bag, self.info)) is not None:
+            yield table
+            return
         for bag, mapping in zip(self._bags, per_bag, strict=True):
             try:
                 for conn, timestamp, data in bag.messages():
@@ -109,6 +116,61 @@ class Rosbag2Reader:
         for bag in self._bags:
             with contextlib.suppress(Exception):
                 bag.close()
+
+
+@dataclass
+class SqliteTable:
+    """Every message of a one-file, uncompressed sqlite3 bag, as one record.
+
+    A sqlite3 writer copies the whole messages table inside sqlite (no row passes through Python); the
+    pipeline reads only the scan topics out of it. Any other writer reads it message by message.
+    """
+
+    bag: Bag2Reader
+    db: Path
+    by_id: dict[int, Any]  # our connection id -> rosbags connection
+    storage_ids: dict[int, int]  # our connection id -> topics.id in the database
+    connections: dict[int, Connection]
+    family: str = ROSBAG2
+
+    @staticmethod
+    def of(bags: list[Bag2Reader], mappings: list[dict], info: SourceInfo) -> SqliteTable | None:
+        if len(bags) != 1 or info.storage != "sqlite3" or info.compression_mode:
+            return None
+        bag = bags[0]
+        storage = getattr(bag.storage, "storages", [bag.storage])
+        if len(storage) != 1 or not hasattr(storage[0], "connections"):
+            return None
+        ids = {(c.topic, c.msgtype): c.id for c in storage[0].connections}
+        mapping = mappings[0]
+        by_id = {mapping[c.id].id: c for c in bag.connections}
+        try:
+            storage_ids = {mapping[c.id].id: ids[(c.topic, c.msgtype)] for c in bag.connections}
+        except KeyError:
+            return None
+        return SqliteTable(bag, Path(str(storage[0].path)), by_id, storage_ids, {c.id: c for c in mapping.values()})
+
+    @property
+    def channel_ids(self) -> frozenset[int]:
+        return frozenset(i for i, c in self.by_id.items() if c.msgcount)
+
+    @property
+    def message_count(self) -> int:
+        return sum(c.msgcount for c in self.by_id.values())
+
+    def messages(self) -> Iterator[RawMessage]:
+        return self.messages_of(self.by_id)
+
+    def messages_of(self, connection_ids) -> Iterator[RawMessage]:
+        wanted = [self.by_id[i] for i in connection_ids if i in self.by_id]
+        if not wanted:
+            return
+        ours = {c.id: self.connections[i] for i, c in self.by_id.items()}
+        try:
+            for conn, timestamp, data in self.bag.messages(wanted):
+                yield RawMessage(ours[conn.id], timestamp, timestamp, data)
+        except _READ_ERRORS as err:
+            raise DamagedInputError(f"{self.db}: {_explain(err)}") from None
 
 
 def _first_file(directory: Path, bags: list[Bag2Reader]) -> Path:
@@ -140,16 +202,32 @@ def _connection(conn, connection_id: int) -> Connection:
 
 
 class Rosbag2Writer:
-    """Writes a ROS 2 bag directory with the input's storage and compression (or ``storage``)."""
+    """Writes a ROS 2 bag directory with the input's compression, in ``storage`` (sqlite3 or mcap).
+
+    rosbags' writer runs on a worker thread (sqlite and its I/O release the GIL, so storing overlaps the
+    filtering); messages travel to it in blocks.
+    """
+
+    BLOCK = 512
 
     def __init__(self, directory: Path, source: SourceInfo, storage: str) -> None:
-        plugin = StoragePlugin.SQLITE3 if storage == "sqlite3" else StoragePlugin.MCAP
-        self._bag = Bag2Writer(directory, version=Bag2Writer.VERSION_LATEST, storage_plugin=plugin)
-        if source.family == ROSBAG2 and source.compression_mode:
-            self._bag.set_compression(CompressionMode[source.compression_mode.upper()], CompressionFormat.ZSTD)
-        for key, value in source.custom_data.items():
-            self._bag.set_custom_data(str(key), str(value))
-        self._bag.open()
+        self._worker = WriteWorker("bag2-writer")
+        self._pending: list[tuple[Any, int, bytes]] = []
+        self._storage = storage
+        self._mirrors: dict[int, Any] = {}  # input connection id -> output connection of the same topic
+        self._compressed = bool(source.compression_mode)
+
+        def open_bag() -> Bag2Writer:
+            plugin = StoragePlugin.SQLITE3 if storage == "sqlite3" else StoragePlugin.MCAP
+            bag = Bag2Writer(directory, version=Bag2Writer.VERSION_LATEST, storage_plugin=plugin)
+            if source.family == ROSBAG2 and source.compression_mode:
+                bag.set_compression(CompressionMode[source.compression_mode.upper()], CompressionFormat.ZSTD)
+            for key, value in source.custom_data.items():
+                bag.set_custom_data(str(key), str(value))
+            bag.open()
+            return bag
+
+        self._bag = self._worker.call(open_bag)
 
     def add_connection(self, like: Connection, topic: str):
         if like.encoding != "cdr":
@@ -162,25 +240,109 @@ class Rosbag2Writer:
             qos = like.native.ext.offered_qos_profiles
         else:
             qos = parse_qos(like.metadata.get("offered_qos_profiles") or [])
-        return self._bag.add_connection(topic, like.msgtype, msgdef=msgdef, rihs01=rihs01, offered_qos_profiles=qos)
+        self._send()
+        return self._worker.call(
+            lambda: self._bag.add_connection(
+                topic, like.msgtype, msgdef=msgdef, rihs01=rihs01, offered_qos_profiles=qos
+            )
+        )
 
     def write(self, handle, log_time: int, publish_time: int, data: bytes, sequence: int = 0) -> None:
-        self._bag.write(handle, log_time, data)
+        self._pending.append((handle, log_time, data))
+        if len(self._pending) >= self.BLOCK:
+            self._send()
+
+    def write_block(self, handle, like: list[RawMessage], payloads) -> None:
+        self._pending.extend((handle, m.log_time, p.tobytes()) for m, p in zip(like, payloads, strict=True))
+        self._send()
+
+    def _send(self) -> None:
+        if self._pending:
+            block, self._pending = self._pending, []
+            store = _insert_rows if self._storage == "sqlite3" and not self._compressed else _write_rows
+            self._worker.submit(lambda: store(self._bag, block))
 
     def copy_extra(self, extra: Extra) -> None:
         """ROS 2 bags keep no attachments or metadata records."""
 
     def copy_chunk(self, chunk) -> bool:
-        return False
+        """Copy a whole sqlite3 bag's messages table inside sqlite; False if the table cannot be (then the
+        caller copies message by message, which also reads around damage)."""
+        if (
+            not isinstance(chunk, SqliteTable)
+            or self._storage != "sqlite3"
+            or self._compressed
+            or not chunk.channel_ids <= self._mirrors.keys()
+        ):
+            return False
+        targets = {chunk.storage_ids[i]: self._mirrors[i] for i in chunk.channel_ids}
+        self._send()
+        try:
+            return self._worker.call(lambda: _copy_table(self._bag, chunk.db, targets))
+        except (sqlite3.Error, AttributeError):
+            return False
 
     def close(self) -> None:
-        self._bag.close()
+        self._send()
+        self._worker.call(self._bag.close)
+        self._worker.finish()
 
     def abort(self) -> None:
         storage = self._bag.storage
-        if storage is not None:
+        if storage is not None and self._worker.error is None:
             with contextlib.suppress(Exception):
-                storage.abort()
+                self._worker.call(storage.abort)
+        self._worker.cancel()
+
+
+def _write_rows(bag: Bag2Writer, rows: list[tuple[Any, int, bytes]]) -> None:
+    for connection, timestamp, data in rows:
+        bag.write(connection, timestamp, data)
+
+
+def _insert_rows(bag: Bag2Writer, rows: list[tuple[Any, int, bytes]]) -> None:
+    """Worker thread: what Writer.write does for an uncompressed sqlite3 bag, as one executemany (rosbags
+    spends more per row in Python than sqlite does storing it)."""
+    bag.storage.cursor.executemany(
+        "INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)", [(c.id, t, d) for c, t, d in rows]
+    )
+    for connection, _, _ in rows:
+        bag.counts[connection.id] += 1
+    times = [t for _, t, _ in rows]
+    bag.min_timestamp = min(bag.min_timestamp, *times)
+    bag.max_timestamp = max(bag.max_timestamp, *times)
+
+
+def _copy_table(bag: Bag2Writer, db: Path, targets: dict[int, Any]) -> bool:
+    """Worker thread: INSERT ... SELECT every message of ``db`` into the bag being written, renumbering
+    topics; then account for them as rosbags' Writer.write would (counts and time span for metadata.yaml).
+
+    Uses rosbags' Sqlite3Writer connection and Writer bookkeeping (``storage.conn``, ``counts``,
+    ``min_timestamp``, ``max_timestamp``); an AttributeError there makes the caller fall back.
+    """
+    conn: sqlite3.Connection = bag.storage.conn
+    conn.commit()  # ATTACH is refused inside a transaction
+    conn.execute("ATTACH DATABASE ? AS source", (f"file:{db}?mode=ro&immutable=1",))
+    try:
+        spans = conn.execute(
+            "SELECT topic_id, COUNT(*), MIN(timestamp), MAX(timestamp) FROM source.messages GROUP BY topic_id"
+        ).fetchall()
+        renumber = " ".join(f"WHEN {int(a)} THEN {int(b.id)}" for a, b in targets.items())
+        conn.execute(
+            f"INSERT INTO messages (topic_id, timestamp, data) SELECT CASE topic_id {renumber} END, timestamp, data "
+            f"FROM source.messages WHERE topic_id IN ({', '.join(str(int(a)) for a in targets)}) ORDER BY id"
+        )
+        conn.commit()
+    finally:
+        with contextlib.suppress(sqlite3.Error):
+            conn.commit()
+            conn.execute("DETACH DATABASE source")
+    for topic_id, count, first, last in spans:
+        if topic_id in targets:
+            bag.counts[targets[topic_id].id] += count
+            bag.min_timestamp = min(bag.min_timestamp, first)
+            bag.max_timestamp = max(bag.max_timestamp, last)
+    return True
 
 
 def _definition(like: Connection) -> tuple[str, str]:

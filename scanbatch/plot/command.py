@@ -233,6 +233,9 @@ class _NoOutput:
     def write(self, handle: Any, log_time: int, publish_time: int, data: bytes, sequence: int = 0) -> None:
         pass
 
+    def write_block(self, handle: Any, like: list, payloads: Any) -> None:
+        pass
+
     def copy_extra(self, extra: Any) -> None:
         pass
 
