@@ -133,6 +133,7 @@ def test_a_beam_filled_in_by_a_later_filter_is_changed_not_removed():
     assert not trace.removed.any()
     assert np.flatnonzero(trace.moved).tolist() == [2, 5]
     assert trace.changed_by[2] == 0 and trace.changed_by[5] == 1
+    assert trace.filled_by[2] == trace.filled_by[5] == 1 and (trace.filled_by == 1).sum() == 2
     assert trace.final is not None
     assert trace.final.ranges[0, 2] == pytest.approx(1.0) and trace.final.ranges[0, 5] == pytest.approx(1.5)
 
@@ -208,10 +209,12 @@ def test_scan_figure_circles_changed_points_at_their_new_place():
     trace = trace_chain(chain_of(INTERP_CHAIN), scan)
     fig = scan_figure(trace, "t")
     fx, fy = xy(trace.final)
-    assert np.allclose(offsets_of(fig, "changed:range"), [[fx[2], fy[2]]])
+    assert np.allclose(offsets_of(fig, "changed:range:filled:interp"), [[fx[2], fy[2]]])
     assert np.allclose(offsets_of(fig, "changed:interp"), [[fx[5], fy[5]]])
+    assert tuple(by_gid(fig, "changed:range:filled:interp").get_edgecolor()[0]) == to_rgba(colour(0))
     assert tuple(by_gid(fig, "changed:interp").get_edgecolor()[0]) == to_rgba(colour(1))
-    assert "changed by interp (1)" in legend_labels(fig)
+    labels = legend_labels(fig)
+    assert "changed by range, filled in by interp (1)" in labels and "changed by interp (1)" in labels
 
 
 def test_scan_figure_says_when_the_scan_failed():

@@ -61,7 +61,8 @@ def result_lines(result: PlotResult) -> list[str]:
         lines.append(
             f"  {name} [{kind}]: changed {trace.counts[stage] if stage < len(trace.counts) else 0} beams, "
             f"removed {int((removed & (trace.removed_by == stage)).sum())} points, "
-            f"moved {int((moved & (trace.changed_by == stage)).sum())}{failed}"
+            f"moved {int((moved & (trace.changed_by == stage)).sum())}, "
+            f"filled in {int((trace.final_points & (trace.filled_by == stage)).sum())}{failed}"
         )
     lines += [f"  note: {note}" for note in result.notes + [s.note for s in result.shapes if s.note]]
     lines += [f"wrote {path}" for path in result.written]

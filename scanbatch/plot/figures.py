@@ -83,10 +83,11 @@ def scan_figure(trace: ScanTrace, title: str, shapes: Sequence[Shape] = (), note
                 gid=f"removed:{name}",
                 zorder=3,
             )
-        changed = moved & (trace.changed_by == stage)
-        if changed.any():
+        for filler in dict.fromkeys(trace.filled_by[moved & (trace.changed_by == stage)].tolist()):
+            changed = moved & (trace.changed_by == stage) & (trace.filled_by == filler)
             beams = trace.final_beam[changed]
             fx, fy = xy(trace.final)
+            filled = "" if filler in (NONE, stage) else f", filled in by {trace.names[filler]}"
             ax.scatter(
                 fx[beams],
                 fy[beams],
@@ -95,8 +96,8 @@ def scan_figure(trace: ScanTrace, title: str, shapes: Sequence[Shape] = (), note
                 facecolors="none",
                 edgecolors=colour(stage),
                 linewidths=1.0,
-                label=f"changed by {name} ({changed.sum()})",
-                gid=f"changed:{name}",
+                label=f"changed by {name}{filled} ({changed.sum()})",
+                gid=f"changed:{name}" + (f":filled:{trace.names[filler]}" if filled else ""),
                 zorder=4,
             )
     for shape in shapes:

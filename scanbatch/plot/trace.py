@@ -24,7 +24,9 @@ class ScanTrace:
 
     ``removed_by[i]``: the stage that made raw beam i stop being a point for good (it was a point in
     the raw scan and is none in the output, or the beam was cut away), else NONE. ``changed_by[i]``:
-    the first stage that changed the beam's range or intensity bits, else NONE. ``failed_by``: the
+    the first stage that changed the beam's range or intensity bits, else NONE. ``filled_by[i]``: the
+    last stage that made beam i a point when it was none (InterpolationFilter filling a gap), else
+    NONE. ``failed_by``: the
     stage that failed the scan (laser_filters' update() returned false: no output), else NONE.
     ``counts[k]``: beams stage k changed, as the run summary counts them.
     """
@@ -36,6 +38,7 @@ class ScanTrace:
     removed_by: np.ndarray
     changed_by: np.ndarray
     final_beam: np.ndarray  # raw beam i -> its beam in ``final`` (NONE where cut or failed)
+    filled_by: np.ndarray
     failed_by: int = NONE
     counts: list[int] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
@@ -128,7 +131,7 @@ def trace_pair(raw: ScanBatch, filtered: ScanBatch | None, name: str, kind: str 
 
 def _empty(scan: ScanBatch, names: list[str], types: list[str]) -> ScanTrace:
     none = np.full(scan.beams, NONE, np.int64)
-    return ScanTrace(scan, None, names, types, none.copy(), none.copy(), none.copy())
+    return ScanTrace(scan, None, names, types, none.copy(), none.copy(), none.copy(), none.copy())
 
 
 def _step(trace: ScanTrace, stage: int, before: ScanBatch, after: ScanBatch, origin: np.ndarray) -> np.ndarray:
@@ -148,9 +151,11 @@ def _step(trace: ScanTrace, stage: int, before: ScanBatch, after: ScanBatch, ori
         changed |= _bits(before.intensities[0, src]) != _bits(after.intensities[0, has])
     raw_changed = after_origin[has][changed]
     _first(trace.changed_by, raw_changed[raw_changed >= 0], stage)
-    lost = is_point(before)[0, src] & ~is_point(after)[0, has]
-    raw_lost = after_origin[has][lost]
+    was, now = is_point(before)[0, src], is_point(after)[0, has]
+    raw_lost = after_origin[has][was & ~now]
     trace.removed_by[raw_lost[raw_lost >= 0]] = stage
+    raw_gained = after_origin[has][~was & now]
+    trace.filled_by[raw_gained[raw_gained >= 0]] = stage
     return after_origin
 
 
