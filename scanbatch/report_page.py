@@ -109,7 +109,12 @@ def _figures(topic: TopicSummary, options: FilterOptions, recorder: ChainRecorde
     notes = []
     if chain.stateful:
         notes.append("stateful chain: this scan is replayed on its own, without the scans before it")
-    trace = trace_chain(chain, recorder.worst, FilterContext())
+    context = recorder.context if recorder.context is not None else FilterContext()  # the run's transforms
+    trace = trace_chain(chain, recorder.worst, context)
+    if trace.failed_by != -1 and recorder.failed_by[worst] == -1:
+        notes.append(
+            "replayed without the transforms of its time (the run's were pruned): it failed here, not in the run"
+        )
     scan = recorder.worst
     frame = str(scan.frame_id[0])
     stamp = int(scan.stamp_sec[0]) * 1_000_000_000 + int(scan.stamp_nsec[0])
@@ -118,7 +123,7 @@ def _figures(topic: TopicSummary, options: FilterOptions, recorder: ChainRecorde
         f"(stamp {int(scan.stamp_sec[0])}.{int(scan.stamp_nsec[0]):09d}): the scan the chain changed most\n"
         f"{Path(topic.chain).name}: {int(trace.final_points.sum())} of {int(trace.raw_points.sum())} points kept"
     )
-    fig = scan_figure(trace, title, chain_shapes(chain, frame, stamp), notes)
+    fig = scan_figure(trace, title, chain_shapes(chain, frame, stamp, context.tf), notes)
     figures.append(
         Figure(
             "The scan the chain changed most",

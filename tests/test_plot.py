@@ -488,3 +488,32 @@ def test_missing_matplotlib_says_how_to_install_it(run_cli, recording, chain_fil
     assert result.exit_code == 2
     assert result.output.strip().endswith("pip install 'scanbatch[plot]'")
     assert len(result.output.strip().splitlines()) == 1
+
+
+FOOTPRINT_CHAIN = """scan_filter_chain:
+- name: foot
+  type: laser_filters/LaserScanFootprintFilter
+  params: {inscribed_radius: 0.5}
+"""
+
+
+def test_plot_a_frame_aware_chain_with_the_recording_transforms(tmp_path):
+    """The footprint is a square around base_link; the laser sits 0.2 m ahead of it (from /tf_static)."""
+    ranges = [0.25, 0.4, 1.0, 0.6, 0.3]  # beams at -pi/2, -pi/4, 0, pi/4, pi/2
+    scans = [Scan(ranges, angle_min=-math.pi / 2, angle_increment=math.pi / 4, sec=100 + k) for k in range(3)]
+    laser = {"parent": "base_link", "child": "laser", "x": 0.2, "y": 0.0, "z": 0.0, "qx": 0.0, "qy": 0.0, "qz": 0.0}
+    laser |= {"qw": 1.0, "stamp_sec": 100, "stamp_nsec": 0, "static": True}
+    source = write_recording(tmp_path / "tf.mcap", "mcap", "cdr", scans, transforms=[laser])
+    chain = tmp_path / "foot.yaml"
+    chain.write_text(FOOTPRINT_CHAIN)
+    result = run_plot(
+        PlotRequest(str(source), str(tmp_path / "f.png"), chain=load_chain(chain), index=1, timeline=True)
+    )
+    # in base_link: (0.2, -0.25), (0.48, -0.28), (1.2, 0), (0.62, 0.42), (0.2, 0.3): |x|, |y| <= 0.5 inside
+    assert np.flatnonzero(result.trace.removed).tolist() == [0, 1, 4]
+    (foot,) = result.shapes
+    assert foot.note == ""
+    assert np.allclose(foot.x, [-0.7, 0.3, 0.3, -0.7, -0.7]) and np.allclose(foot.y, [-0.5, -0.5, 0.5, 0.5, -0.5])
+    line = by_gid(result.figures[0], "shape:foot")
+    assert np.allclose(line.get_xdata(), foot.x)
+    assert result.timeline.changed[:, 0].tolist() == [3, 3, 3] and not result.timeline.dropped.any()

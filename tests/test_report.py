@@ -150,3 +150,25 @@ def test_filter_without_report_records_nothing(recording, chain_file):
     finally:
         reader.close()
     assert options.recorders is None
+
+
+def test_report_of_a_frame_aware_chain(run_cli, tmp_path):
+    """The footprint filter needs /tf_static: the run and the report's replay of its scan both have it."""
+    from recordings import Scan
+
+    scans = [
+        Scan([0.25, 0.4, 1.0, 0.6, 0.3], angle_min=-1.5707964, angle_increment=0.7853982, sec=100 + k) for k in range(3)
+    ]
+    laser = {"parent": "base_link", "child": "laser", "x": 0.2, "y": 0.0, "z": 0.0, "qx": 0.0, "qy": 0.0, "qz": 0.0}
+    laser |= {"qw": 1.0, "stamp_sec": 100, "stamp_nsec": 0, "static": True}
+    source = write_recording(tmp_path / "tf.mcap", "mcap", "cdr", scans, transforms=[laser])
+    chain = tmp_path / "foot.yaml"
+    chain.write_text(
+        "scan_filter_chain:\n- name: foot\n  type: laser_filters/LaserScanFootprintFilter\n"
+        "  params: {inscribed_radius: 0.5}\n"
+    )
+    result = run_cli("filter", source, tmp_path / "out.mcap", "--chain", chain, "-q", "--report", tmp_path / "r.md")
+    assert result.exit_code == 0, result.output
+    page = (tmp_path / "r.md").read_text()
+    assert "| foot | LaserScanFootprintFilter | 3 | 9 | 3.0 | 3 | 0 |" in page
+    assert len(_images(page)) == 2

@@ -60,7 +60,7 @@ class FilterChain:
         """
         pending = [batch]
         if self.recorder is not None:
-            self.recorder.begin(batch)
+            self.recorder.begin(batch, context)
         for stage, (filt, stats) in enumerate(self.stages):
             passed = []
             for part in pending:

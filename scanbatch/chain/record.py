@@ -7,6 +7,8 @@ plus a copy of the one raw scan the chain changed most (for a report's scan figu
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from scanbatch.scan import ScanBatch
@@ -54,6 +56,7 @@ class ChainRecorder:
         self._keys = np.zeros(0, np.int64)
         self._order: np.ndarray | None = None
         self._batch: ScanBatch | None = None
+        self.context: Any = None  # the FilterContext of the last batch (its transforms, for a replay)
         self.worst: ScanBatch | None = None  # a 1-scan copy of the raw scan with the most beams changed
         self.worst_position = -1
         self._worst_count = -1
@@ -79,8 +82,9 @@ class ChainRecorder:
 
     # -- called by FilterChain.runs --------------------------------------------------------------
 
-    def begin(self, batch: ScanBatch) -> None:
-        """A new input batch: its scans get the next rows."""
+    def begin(self, batch: ScanBatch, context: Any = None) -> None:
+        """A new input batch: its scans get the next rows. ``context`` (the FilterContext) is kept for replays."""
+        self.context = context
         self._base = len(self)
         end = self._base + len(batch)
         for column in (*self._changed, self._failed, self._beams, self._stamps):
