@@ -11,6 +11,7 @@ import numpy as np
 
 from scanbatch.chain.chain import FilterChain, FilterStats
 from scanbatch.chain.config import ChainConfig
+from scanbatch.chain.record import ChainRecorder
 from scanbatch.codec import CodecError, Layout, decode_scans, encode_groups, layout_of
 from scanbatch.errors import DamagedInputError, ScanbatchError
 from scanbatch.filters.base import FilterContext
@@ -41,6 +42,7 @@ class FilterOptions:
     tf_wait_ns: int = DEFAULT_WAIT_NS  # log time a scan waits for its transforms
     cloud_topics: dict[str | None, str] = field(default_factory=dict)  # scan topic (None: any) -> cloud topic
     cloud_frame: str | None = None
+    recorders: dict[str, ChainRecorder] | None = None  # plot/report: given, filled with one per scan topic
 
 
 @dataclass
@@ -337,6 +339,8 @@ def _new_run(connection: Connection, options: FilterOptions) -> _TopicRun:
         raise ScanbatchError(f"no chain for topic {topic}: give --chain FILE or --chain {topic}=FILE")
     output_topic = topic if options.replace else options.output_topics.get(topic, f"{topic}_filtered")
     chain = FilterChain(config, options.disabled, options.compat)
+    if options.recorders is not None:  # plot/report: per-scan counts of each filter
+        options.recorders[topic] = chain.record()
     return _TopicRun(topic, output_topic, chain, config.source, options.batch_size)
 
 
