@@ -108,7 +108,7 @@ def check_disabled(configs: Collection[ChainConfig], disabled: Collection[str]) 
     names = {spec.name for config in configs for spec in config.filters}
     if unknown := sorted(set(disabled) - names):
         raise ScanbatchError(
-            f"--disable {unknown[0]}: no filter of that name in the chain ({', '.join(sorted(names))})"
+            f"--disable {unknown[0]}: no filter of that name in the chain ({', '.join(map(repr, sorted(names)))})"
         )
 
 

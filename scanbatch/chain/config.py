@@ -157,7 +157,7 @@ def _chain_of(document: Any, source: str) -> tuple[str, Any]:
     if len(candidates) == 1:
         return ROS1, document[candidates[0]]
     raise ScanbatchError(
-        f"{source}: cannot tell which key holds the chain ({', '.join(map(str, candidates))}); "
+        f"{source}: cannot tell which key holds the chain ({', '.join(map(repr, candidates))}); "
         "name it scan_filter_chain"
     )
 
@@ -173,7 +173,7 @@ def _ros2_chain(nodes: dict, source: str) -> dict:
         if any(_FILTER_KEY.match(str(k)) for k in params) or len(nodes) == 1:
             chains[node] = params
     if len(chains) > 1:
-        raise ScanbatchError(f"{source}: several nodes hold filter chains ({', '.join(chains)}); keep one per file")
+        raise ScanbatchError(f"{source}: several nodes hold filter chains ({', '.join(map(repr, chains))}); keep one per file")
     params = next(iter(chains.values()))
     for key in params:
         if not _FILTER_KEY.match(str(key)) and key not in NODE_PARAMETERS:
