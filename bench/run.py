@@ -68,6 +68,27 @@ FILTER_ROWS = {
     ),
     "LaserMedianFilter (median 5)": ("LaserMedianFilter", {"internal_filter": MEDIAN5}),
     "ScanBlobFilter": ("ScanBlobFilter", {"max_radius": 0.25, "min_points": 6}),
+    "LaserScanBoxFilter (static tf)": (
+        "LaserScanBoxFilter",
+        {
+            "box_frame": "base_link",
+            "min_x": -0.5,
+            "max_x": 0.5,
+            "min_y": -0.5,
+            "max_y": 0.5,
+            "min_z": -1.0,
+            "max_z": 1.0,
+        },
+    ),
+    "LaserScanPolygonFilter (static tf, 4 pts)": (
+        "LaserScanPolygonFilter",
+        {"polygon_frame": "base_link", "polygon": [[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]]},
+    ),
+    "StaticLaserScanPolygonFilter (static tf, 4 pts)": (
+        "StaticLaserScanPolygonFilter",
+        {"polygon_frame": "base_link", "polygon": [[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]]},
+    ),
+    "LaserScanFootprintFilter (static tf)": ("LaserScanFootprintFilter", {"inscribed_radius": 0.4}),
 }
 
 
@@ -159,7 +180,6 @@ def filter_costs(batch_size: int = 256, rounds: int = 20) -> list[dict]:
     from scanbatch.chain.chain import FilterChain
     from scanbatch.chain.config import parse_chain
     from scanbatch.errors import ScanbatchError
-    from scanbatch.filters.base import FilterContext
     from scanbatch.simulate import simulate_scans
 
     batches = {720: simulate_scans(batch_size, 720), 1081: simulate_scans(batch_size, 1081, fov=math.radians(270))}
@@ -177,7 +197,7 @@ def filter_costs(batch_size: int = 256, rounds: int = 20) -> list[dict]:
             except ScanbatchError:
                 result[beams] = None  # filter not available in this build
                 continue
-            context = FilterContext()
+            context = _static_tf_context()
             filt.update(batch, context)
             best = math.inf
             for _ in range(3):
@@ -188,6 +208,16 @@ def filter_costs(batch_size: int = 256, rounds: int = 20) -> list[dict]:
             result[beams] = best
         rows.append(result)
     return rows
+
+
+def _static_tf_context():
+    """base_link -> laser as a static transform, as the C++ timings injected one into each filter's listener."""
+    from scanbatch.filters.base import FilterContext
+    from scanbatch.tf.buffer import TransformBuffer, static_transform
+
+    buffer = TransformBuffer()
+    buffer.add([static_transform("base_link", "laser", 0.2, 0.0, 0.3, 0.0, 0.0, 0.0)], static=True)
+    return FilterContext(tf=buffer)
 
 
 def _table(results: list[dict], costs: list[dict]) -> str:
