@@ -173,7 +173,9 @@ def _ros2_chain(nodes: dict, source: str) -> dict:
         if any(_FILTER_KEY.match(str(k)) for k in params) or len(nodes) == 1:
             chains[node] = params
     if len(chains) > 1:
-        raise ScanbatchError(f"{source}: several nodes hold filter chains ({', '.join(map(repr, chains))}); keep one per file")
+        raise ScanbatchError(
+            f"{source}: several nodes hold filter chains ({', '.join(map(repr, chains))}); keep one per file"
+        )
     params = next(iter(chains.values()))
     for key in params:
         if not _FILTER_KEY.match(str(key)) and key not in NODE_PARAMETERS:

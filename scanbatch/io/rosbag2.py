@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import shutil
 import sqlite3
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -13,16 +14,16 @@ import apsw
 import yaml
 from rosbags.interfaces import MessageDefinitionFormat
 from rosbags.rosbag2 import Reader as Bag2Reader
-from rosbags.rosbag2 import ReaderError, StoragePlugin
+from rosbags.rosbag2 import ReaderError, StoragePlugin, WriterError
 from rosbags.rosbag2 import Writer as Bag2Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 from rosbags.rosbag2.metadata import dump_qos_v8, parse_qos
+from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
-from scanbatch.errors import DamagedInputError, ScanbatchError
+from scanbatch.errors import DamagedInputError, OutputError, ScanbatchError
 from scanbatch.io.recording import ROSBAG2, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo
-from scanbatch.io.worker import WriteWorker
 
 _SCHEMA_ENCODING = {MessageDefinitionFormat.MSG: "ros2msg", MessageDefinitionFormat.IDL: "ros2idl"}
 _READ_ERRORS = (ReaderError, AssertionError, KeyError, ValueError, TypeError, OSError, yaml.YAMLError, apsw.Error)
@@ -204,30 +205,26 @@ def _connection(conn, connection_id: int) -> Connection:
 class Rosbag2Writer:
     """Writes a ROS 2 bag directory with the input's compression, in ``storage`` (sqlite3 or mcap).
 
-    rosbags' writer runs on a worker thread (sqlite and its I/O release the GIL, so storing overlaps the
-    filtering); messages travel to it in blocks.
+    Messages are stored in blocks (one executemany for an uncompressed sqlite3 bag). This writer works in
+    the caller's thread: on a worker thread, sqlite's many short releases of the GIL made both threads
+    slower than one.
     """
 
     BLOCK = 512
 
     def __init__(self, directory: Path, source: SourceInfo, storage: str) -> None:
-        self._worker = WriteWorker("bag2-writer")
+        plugin = StoragePlugin.SQLITE3 if storage == "sqlite3" else StoragePlugin.MCAP
+        self._bag = Bag2Writer(directory, version=Bag2Writer.VERSION_LATEST, storage_plugin=plugin)
+        if source.family == ROSBAG2 and source.compression_mode:
+            self._bag.set_compression(CompressionMode[source.compression_mode.upper()], CompressionFormat.ZSTD)
+        for key, value in source.custom_data.items():
+            self._bag.set_custom_data(str(key), str(value))
+        self._bag.open()
         self._pending: list[tuple[Any, int, bytes]] = []
-        self._storage = storage
+        self._store = _insert_rows if storage == "sqlite3" and not source.compression_mode else _write_rows
+        self._table_copies = storage == "sqlite3" and not source.compression_mode
         self._mirrors: dict[int, Any] = {}  # input connection id -> output connection of the same topic
-        self._compressed = bool(source.compression_mode)
-
-        def open_bag() -> Bag2Writer:
-            plugin = StoragePlugin.SQLITE3 if storage == "sqlite3" else StoragePlugin.MCAP
-            bag = Bag2Writer(directory, version=Bag2Writer.VERSION_LATEST, storage_plugin=plugin)
-            if source.family == ROSBAG2 and source.compression_mode:
-                bag.set_compression(CompressionMode[source.compression_mode.upper()], CompressionFormat.ZSTD)
-            for key, value in source.custom_data.items():
-                bag.set_custom_data(str(key), str(value))
-            bag.open()
-            return bag
-
-        self._bag = self._worker.call(open_bag)
+        self._messages = 0  # written so far
 
     def add_connection(self, like: Connection, topic: str):
         if like.encoding != "cdr":
@@ -241,58 +238,67 @@ class Rosbag2Writer:
         else:
             qos = parse_qos(like.metadata.get("offered_qos_profiles") or [])
         self._send()
-        return self._worker.call(
-            lambda: self._bag.add_connection(
-                topic, like.msgtype, msgdef=msgdef, rihs01=rihs01, offered_qos_profiles=qos
-            )
+        connection = self._bag.add_connection(
+            topic, like.msgtype, msgdef=msgdef, rihs01=rihs01, offered_qos_profiles=qos
         )
+        if topic == like.topic:
+            self._mirrors[like.id] = connection
+        return connection
 
     def write(self, handle, log_time: int, publish_time: int, data: bytes, sequence: int = 0) -> None:
+        self._messages += 1
         self._pending.append((handle, log_time, data))
         if len(self._pending) >= self.BLOCK:
             self._send()
 
     def write_block(self, handle, like: list[RawMessage], payloads) -> None:
+        self._messages += len(like)
         self._pending.extend((handle, m.log_time, p.tobytes()) for m, p in zip(like, payloads, strict=True))
         self._send()
 
     def _send(self) -> None:
         if self._pending:
             block, self._pending = self._pending, []
-            store = _insert_rows if self._storage == "sqlite3" and not self._compressed else _write_rows
-            self._worker.submit(lambda: store(self._bag, block))
+            with _writing():
+                self._store(self._bag, block)
 
     def copy_extra(self, extra: Extra) -> None:
         """ROS 2 bags keep no attachments or metadata records."""
 
     def copy_chunk(self, chunk) -> bool:
-        """Copy a whole sqlite3 bag's messages table inside sqlite; False if the table cannot be (then the
-        caller copies message by message, which also reads around damage)."""
-        if (
-            not isinstance(chunk, SqliteTable)
-            or self._storage != "sqlite3"
-            or self._compressed
-            or not chunk.channel_ids <= self._mirrors.keys()
-        ):
+        """Copy a whole uncompressed sqlite3 bag's messages inside sqlite (or, when nothing was written yet and
+        the topic ids agree, as a file copy); False when that cannot be done: then the caller copies message by
+        message, which also reads around damage."""
+        if not (self._table_copies and isinstance(chunk, SqliteTable) and chunk.channel_ids <= self._mirrors.keys()):
             return False
         targets = {chunk.storage_ids[i]: self._mirrors[i] for i in chunk.channel_ids}
         self._send()
+        adopt = self._messages == 0 and all(a == b.id for a, b in targets.items()) and _same_schema(chunk.db)
         try:
-            return self._worker.call(lambda: _copy_table(self._bag, chunk.db, targets))
-        except (sqlite3.Error, AttributeError):
+            return (_adopt_database if adopt else _copy_table)(self._bag, chunk.db, targets)
+        except (sqlite3.Error, OSError, AttributeError):
             return False
 
     def close(self) -> None:
         self._send()
-        self._worker.call(self._bag.close)
-        self._worker.finish()
+        with _writing():
+            self._bag.close()
 
     def abort(self) -> None:
         storage = self._bag.storage
-        if storage is not None and self._worker.error is None:
+        if storage is not None:
             with contextlib.suppress(Exception):
-                self._worker.call(storage.abort)
-        self._worker.cancel()
+                storage.abort()
+
+
+@contextlib.contextmanager
+def _writing() -> Iterator[None]:
+    """sqlite's and rosbags' write failures (disk full: 'disk I/O error') as one clear OutputError."""
+    try:
+        yield
+    except (sqlite3.Error, WriterError, OSError) as err:
+        reason = err.strerror if isinstance(err, OSError) and err.strerror else str(err) or type(err).__name__
+        raise OutputError(f"writing the output failed: {reason}") from None
 
 
 def _write_rows(bag: Bag2Writer, rows: list[tuple[Any, int, bytes]]) -> None:
@@ -311,6 +317,66 @@ def _insert_rows(bag: Bag2Writer, rows: list[tuple[Any, int, bytes]]) -> None:
     times = [t for _, t, _ in rows]
     bag.min_timestamp = min(bag.min_timestamp, *times)
     bag.max_timestamp = max(bag.max_timestamp, *times)
+
+
+_TABLES = ("schema", "metadata", "topics", "message_definitions", "messages")
+
+
+def _same_schema(db: Path) -> bool:
+    """Whether ``db`` has the tables and columns of the sqlite3 bags rosbags writes (schema version 4)."""
+    try:
+        source = sqlite3.connect(f"file:{db}?mode=ro&immutable=1", uri=True)
+        fresh = sqlite3.connect(":memory:")
+        try:
+            fresh.executescript(Sqlite3Writer.SQLITE_SCHEMA)
+            return all(_columns(source, t) == _columns(fresh, t) for t in _TABLES)
+        finally:
+            source.close()
+            fresh.close()
+    except sqlite3.Error:
+        return False
+
+
+def _columns(conn: sqlite3.Connection, table: str) -> list[tuple]:
+    return [row[1:3] for row in conn.execute(f"PRAGMA table_info({table})")]
+
+
+def _adopt_database(bag: Bag2Writer, db: Path, targets: dict[int, Any]) -> bool:
+    """Worker thread: make the output database a copy of the input one (a file copy: nothing is re-stored),
+    keeping the rows rosbags' writer has put in its own small tables (schema, topics, definitions).
+
+    Only when the input's topic ids are the ids rosbags gave the same topics and nothing was written yet,
+    so every copied message row already points at its topic. Replaces rosbags' Sqlite3Writer connection
+    (``storage.conn``/``cursor``); then accounts for the messages as ``_copy_table`` does.
+    """
+    storage = bag.storage
+    conn: sqlite3.Connection = storage.conn
+    conn.commit()
+    own = {
+        table: conn.execute(f"SELECT * FROM {table}").fetchall()
+        for table in ("schema", "topics", "message_definitions")
+    }
+    conn.close()
+    shutil.copyfile(db, storage.path)
+    conn = sqlite3.connect(f"file:{storage.path}", uri=True)
+    storage.conn, storage.cursor = conn, conn.cursor()
+    conn.execute("DELETE FROM metadata")  # rosbags writes its own at close
+    for table, rows in own.items():
+        conn.execute(f"DELETE FROM {table}")
+        if rows:
+            conn.executemany(f"INSERT INTO {table} VALUES ({', '.join('?' * len(rows[0]))})", rows)
+    spans = conn.execute("SELECT topic_id, COUNT(*), MIN(timestamp), MAX(timestamp) FROM messages GROUP BY topic_id")
+    _account(bag, spans.fetchall(), targets)
+    return True
+
+
+def _account(bag: Bag2Writer, spans: list[tuple[int, int, int, int]], targets: dict[int, Any]) -> None:
+    """What rosbags' Writer.write keeps per message, for messages stored behind its back."""
+    for topic_id, count, first, last in spans:
+        if topic_id in targets:
+            bag.counts[targets[topic_id].id] += count
+            bag.min_timestamp = min(bag.min_timestamp, first)
+            bag.max_timestamp = max(bag.max_timestamp, last)
 
 
 def _copy_table(bag: Bag2Writer, db: Path, targets: dict[int, Any]) -> bool:
@@ -337,11 +403,7 @@ def _copy_table(bag: Bag2Writer, db: Path, targets: dict[int, Any]) -> bool:
         with contextlib.suppress(sqlite3.Error):
             conn.commit()
             conn.execute("DETACH DATABASE source")
-    for topic_id, count, first, last in spans:
-        if topic_id in targets:
-            bag.counts[targets[topic_id].id] += count
-            bag.min_timestamp = min(bag.min_timestamp, first)
-            bag.max_timestamp = max(bag.max_timestamp, last)
+    _account(bag, spans, targets)
     return True
 
 
