@@ -96,7 +96,8 @@ class _NewChunk:
     _HEADER = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log time, publish time
 
     def __init__(self) -> None:
-        self.content = bytearray()
+        self.parts: list[bytes | np.ndarray] = []  # message records, joined once when the chunk is finished
+        self.size = 0
         self.index: dict[int, list[tuple[int, int]]] = {}
         self.start, self.end = 0, 0
 
@@ -104,9 +105,10 @@ class _NewChunk:
         if not self.index:
             self.start = self.end = log_time
         self.start, self.end = min(self.start, log_time), max(self.end, log_time)
-        self.index.setdefault(channel, []).append((log_time, len(self.content)))
-        self.content += self._HEADER.pack(Opcode.MESSAGE, 22 + len(data), channel, sequence, log_time, publish_time)
-        self.content += data
+        self.index.setdefault(channel, []).append((log_time, self.size))
+        header = self._HEADER.pack(Opcode.MESSAGE, 22 + len(data), channel, sequence, log_time, publish_time)
+        self.parts += (header, data)
+        self.size += len(header) + len(data)
 
     def add_block(self, channel: int, like: list[RawMessage], payloads: np.ndarray) -> None:
         """One message record per payload row, all packed at once (same layout as ``add``)."""
@@ -120,13 +122,17 @@ class _NewChunk:
         records["log_time"] = log_times
         records["publish_time"] = [m.publish_time for m in like]
         records["data"] = payloads
-        first = len(self.content)
+        first = self.size
         if not self.index:
             self.start = self.end = log_times[0]
         self.start, self.end = min(self.start, *log_times), max(self.end, *log_times)
         offsets = range(first, first + count * records.itemsize, records.itemsize)
         self.index.setdefault(channel, []).extend(zip(log_times, offsets, strict=True))
-        self.content += records.tobytes()
+        self.parts.append(records)
+        self.size += records.nbytes
+
+    def content(self) -> bytes:
+        return b"".join(self.parts)
 
 
 class McapFileWriter:
@@ -225,14 +231,14 @@ class McapFileWriter:
     def write(self, handle: int, log_time: int, publish_time: int, data: bytes, sequence: int = 0) -> None:
         self._chunk.add(handle, log_time, publish_time, data, sequence)
         self._count(handle, 1, log_time, log_time)
-        if len(self._chunk.content) >= CHUNK_SIZE:
+        if self._chunk.size >= CHUNK_SIZE:
             self._finish_chunk()
 
     def write_block(self, handle: int, like: list[RawMessage], payloads: np.ndarray) -> None:
         self._chunk.add_block(handle, like, payloads)
         times = [m.log_time for m in like]
         self._count(handle, len(like), min(times), max(times))
-        if len(self._chunk.content) >= CHUNK_SIZE:
+        if self._chunk.size >= CHUNK_SIZE:
             self._finish_chunk()
 
     def copy_chunk(self, chunk: McapChunk) -> bool:
@@ -257,7 +263,7 @@ class McapFileWriter:
         builder = self._chunk
         if not builder.index:
             return
-        content, start, end = bytes(builder.content), builder.start, builder.end
+        content, start, end = builder.content(), builder.start, builder.end
         indexes = [MessageIndex(channel_id=channel, records=records) for channel, records in builder.index.items()]
         self._chunk = _NewChunk()
 
