@@ -60,17 +60,6 @@ class Extra(NamedTuple):
     native: Any
 
 
-class WriteEach:
-    """``write_block`` for writers that store messages one by one (the bag formats)."""
-
-    def write(self, handle: Any, log_time: int, publish_time: int, data: bytes, sequence: int = 0) -> None:
-        raise NotImplementedError
-
-    def write_block(self, handle: Any, like: list[RawMessage], payloads: Any) -> None:
-        for message, payload in zip(like, payloads, strict=True):
-            self.write(handle, message.log_time, message.publish_time, payload.tobytes(), message.sequence)
-
-
 class Chunk(Protocol):
     """A block of stored messages a writer of the same family can copy whole (an MCAP chunk)."""
 

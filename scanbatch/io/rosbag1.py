@@ -10,6 +10,7 @@ the independent reader in the tests.
 from __future__ import annotations
 
 import contextlib
+import functools
 import struct
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
@@ -46,7 +47,7 @@ from scanbatch.io.bag1_format import (
     u32,
     u64,
 )
-from scanbatch.io.recording import ROSBAG1, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo, WriteEach
+from scanbatch.io.recording import ROSBAG1, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo
 from scanbatch.io.worker import WriteWorker
 
 CHUNK_THRESHOLD = 768 * 1024  # rosbag record's default chunk size
@@ -328,7 +329,28 @@ class Rosbag1Reader:
         self._file.close()
 
 
-class Rosbag1Writer(WriteEach):
+_MESSAGE_HEADER_SIZE = 8 + 13 + 17  # the fields op (1 byte), conn (4) and time (8), each with its length
+
+
+@functools.lru_cache(maxsize=64)
+def _message_record(size: int) -> np.dtype:
+    """A message data record with a payload of ``size`` bytes, as ``build_record`` lays it out."""
+    return np.dtype(
+        [
+            ("header_size", "<u4"),
+            ("op", "S8"),
+            ("conn_field", "S9"),
+            ("conn", "<u4"),
+            ("time_field", "S9"),
+            ("sec", "<u4"),
+            ("nsec", "<u4"),
+            ("data_size", "<u4"),
+            ("data", "u1", (size,)),
+        ]
+    )
+
+
+class Rosbag1Writer:
     """Writes a ROS1 bag: copied input chunks, chunks of new messages (compressed like the input), index."""
 
     def __init__(self, path: Path, source: SourceInfo) -> None:
@@ -403,6 +425,32 @@ class Rosbag1Writer(WriteEach):
         )
         self._start = log_time if self._start is None else min(self._start, log_time)
         self._end = max(self._end, log_time)
+        if len(self._buffer) >= CHUNK_THRESHOLD:
+            self._finish_chunk()
+
+    def write_block(self, handle: int, like: list[RawMessage], payloads: np.ndarray) -> None:
+        """One message data record per payload row, packed at once (the layout ``write`` builds)."""
+        if handle not in self._in_chunks:
+            self._in_chunks.add(handle)
+            self._buffer += self._connection_record(self._connections[handle])
+        count, size = payloads.shape
+        records = np.empty(count, _message_record(size))
+        records["header_size"] = _MESSAGE_HEADER_SIZE
+        records["op"] = b"\x04\x00\x00\x00op=\x02"
+        records["conn_field"] = b"\x09\x00\x00\x00conn="
+        records["conn"] = handle
+        records["time_field"] = b"\x0d\x00\x00\x00time="
+        times = np.array([m.log_time for m in like], np.int64)
+        records["sec"], records["nsec"] = np.divmod(times, 1_000_000_000)
+        records["data_size"] = size
+        records["data"] = payloads
+        first = len(self._buffer)
+        offsets = range(first, first + count * records.itemsize, records.itemsize)
+        self._entries.setdefault(handle, []).extend(zip(times.tolist(), offsets, strict=True))
+        self._buffer += memoryview(records).cast("B")
+        low, high = int(times.min()), int(times.max())
+        self._start = low if self._start is None else min(self._start, low)
+        self._end = max(self._end, high)
         if len(self._buffer) >= CHUNK_THRESHOLD:
             self._finish_chunk()
 
