@@ -45,8 +45,13 @@ def build_header(fields: dict[str, bytes]) -> bytes:
 
 
 def build_record(fields: dict[str, bytes], data: bytes) -> bytes:
+    return record_prefix(fields, len(data)) + data
+
+
+def record_prefix(fields: dict[str, bytes], data_size: int) -> bytes:
+    """A record without its data: header length, header, data length (write the data after it)."""
     header = build_header(fields)
-    return _U32.pack(len(header)) + header + _U32.pack(len(data)) + data
+    return _U32.pack(len(header)) + header + _U32.pack(data_size)
 
 
 def u32(value: int) -> bytes:

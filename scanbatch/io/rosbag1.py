@@ -40,6 +40,7 @@ from scanbatch.io.bag1_format import (
     read_head,
     read_u32,
     record_at,
+    record_prefix,
     records_in,
     ros_lz4_compress,
     time_bytes,
@@ -137,15 +138,16 @@ class Bag1Chunk:
                 raise DamagedInputError(f"{self.path}: chunk index points at no message ({err})") from None
         return out
 
-    def record_bytes(self) -> bytes:
+    def record_parts(self) -> tuple[bytes, bytes]:
         """The chunk record as stored, except lz4 frames ROS1 cannot read, which are recompressed as roslz4's.
 
         roslz4 reads only frames with independent blocks, a content checksum and no content size (FLG 0x64);
         rosbags writes lz4's defaults. The content (every message byte) is unchanged either way.
         """
-        if self.compression == "lz4" and self.data[4:5] != b"\x64":
-            return build_record(self.fields, ros_lz4_compress(self.content()))
-        return build_record(self.fields, self.data)
+        data = self.data
+        if self.compression == "lz4" and data[4:5] != b"\x64":
+            data = ros_lz4_compress(self.content())
+        return record_prefix(self.fields, len(data)), data
 
 
 def _index_content(content: bytes) -> tuple[dict[int, np.ndarray], list[ConnectionRecord]]:
@@ -329,6 +331,25 @@ class Rosbag1Reader:
         self._file.close()
 
 
+class _Parts:
+    """The content of a chunk being filled: its pieces, joined once when the chunk is finished."""
+
+    def __init__(self) -> None:
+        self.parts: list[bytes | np.ndarray] = []
+        self.size = 0
+
+    def __iadd__(self, part: bytes | np.ndarray) -> _Parts:
+        self.parts.append(part)
+        self.size += part.nbytes if isinstance(part, np.ndarray) else len(part)
+        return self
+
+    def __len__(self) -> int:
+        return self.size
+
+    def join(self) -> bytes:
+        return b"".join(self.parts)
+
+
 _MESSAGE_HEADER_SIZE = 8 + 13 + 17  # the fields op (1 byte), conn (4) and time (8), each with its length
 
 
@@ -411,7 +432,7 @@ class Rosbag1Writer:
         return conn
 
     def _new_chunk(self) -> None:
-        self._buffer = bytearray()
+        self._buffer = _Parts()
         self._entries: dict[int, list[tuple[int, int]]] = {}
         self._start, self._end = None, 0
 
@@ -447,7 +468,7 @@ class Rosbag1Writer:
         first = len(self._buffer)
         offsets = range(first, first + count * records.itemsize, records.itemsize)
         self._entries.setdefault(handle, []).extend(zip(times.tolist(), offsets, strict=True))
-        self._buffer += memoryview(records).cast("B")
+        self._buffer += records
         low, high = int(times.min()), int(times.max())
         self._start = low if self._start is None else min(self._start, low)
         self._end = max(self._end, high)
@@ -462,7 +483,7 @@ class Rosbag1Writer:
     def _finish_chunk(self) -> None:
         if not self._entries:
             return
-        content, entries, start, end = bytes(self._buffer), self._entries, self._start, self._end
+        content, entries, start, end = self._buffer.join(), self._entries, self._start, self._end
         self._new_chunk()
         indexes = {}
         for conn, items in entries.items():
@@ -472,7 +493,7 @@ class Rosbag1Writer:
         def job() -> None:
             data = self._compress(content) if self._compress else content
             fields = {"op": bytes([OP_CHUNK]), "compression": self._compression.encode(), "size": u32(len(content))}
-            self._write_chunk(build_record(fields, data), indexes, start, end)
+            self._write_chunk((record_prefix(fields, len(data)), data), indexes, start, end)
 
         self._worker.submit(job)
 
@@ -482,13 +503,16 @@ class Rosbag1Writer:
         self._in_chunks.update(chunk.channel_ids)
         times = np.concatenate([e["sec"].astype(np.int64) * 10**9 + e["nsec"] for e in chunk.indexes.values()])
         start, end = (int(times.min()), int(times.max())) if len(times) else (0, 0)
-        self._worker.submit(lambda: self._write_chunk(chunk.record_bytes(), chunk.indexes, start, end))
+        self._worker.submit(lambda: self._write_chunk(chunk.record_parts(), chunk.indexes, start, end))
         return True
 
-    def _write_chunk(self, record: bytes, indexes: dict[int, np.ndarray], start: int, end: int) -> None:
-        """Worker thread: a chunk record and its index data records."""
+    def _write_chunk(self, record: tuple[bytes, bytes], indexes: dict[int, np.ndarray], start: int, end: int) -> None:
+        """Worker thread: a chunk record (its prefix, then its data: never joined) and its index data records."""
         position = self._file.tell()
-        parts = [record]
+        prefix, data = record
+        self._file.write(prefix)
+        self._file.write(data)
+        parts = []
         for conn, entries in indexes.items():
             fields = {"op": bytes([OP_INDEX]), "ver": u32(1), "conn": u32(conn), "count": u32(len(entries))}
             parts.append(build_record(fields, np.ascontiguousarray(entries, dtype=INDEX_ENTRY).tobytes()))
