@@ -47,6 +47,7 @@ class LaserScanRangeFilter(ScanFilter):
         else:
             below = ranges <= at_most(p.lower_threshold)
             above = ranges >= at_least(p.upper_threshold)
-        out = np.where(above, np.float32(p.upper_replacement_value), ranges)
-        out = np.where(below, np.float32(p.lower_replacement_value), out)
+        out = ranges.copy()
+        np.copyto(out, np.float32(p.upper_replacement_value), where=above)
+        np.copyto(out, np.float32(p.lower_replacement_value), where=below)  # the C++ tests lower first
         return batch.replace(ranges=out)
