@@ -23,7 +23,9 @@ test: lint
 demo: $(STAMP)
 	mkdir -p examples/out
 	$(BIN)/scanbatch info examples/office.mcap
-	$(BIN)/scanbatch filter examples/office.mcap examples/out/office_filtered.mcap --chain examples/chain.yaml --force
+	$(BIN)/scanbatch filter examples/office.mcap examples/out/office_filtered.mcap --chain examples/chain.yaml --force \
+		--report examples/out/office_report.html
+	$(BIN)/scanbatch plot examples/office.mcap --chain examples/chain.yaml --index 200 -o examples/out/office_scan200.png
 	$(BIN)/scanbatch info examples/out/office_filtered.mcap
 
 bench: $(STAMP)
