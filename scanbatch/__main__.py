@@ -1,3 +1,3 @@
-from scanbatch.cli import main
+from scanbatch.console import main
 
 main()

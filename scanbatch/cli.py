@@ -6,7 +6,6 @@ import contextlib
 import functools
 import json
 import os
-import signal
 import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -16,16 +15,12 @@ import click
 
 from scanbatch import __version__
 from scanbatch.chain.config import FLAVOURS, ChainConfig, load_chain
-from scanbatch.errors import EXIT_DAMAGED, EXIT_INTERRUPTED, EXIT_USAGE, ScanbatchError
+from scanbatch.errors import EXIT_DAMAGED, EXIT_INTERRUPTED, EXIT_USAGE, Interrupted, ScanbatchError
 from scanbatch.io import FAMILIES, Reader, Writer, open_reader, open_writer, output_family
 from scanbatch.io.atomic import atomic_output, check_output
 from scanbatch.pipeline import FilterOptions, RunSummary, run_filter
 
 STDIO = "-"
-
-
-class Interrupted(BaseException):
-    """SIGTERM, raised in the main thread so the temporary output is cleaned up like on Ctrl-C."""
 
 
 def _fail(message: str, code: int) -> None:
@@ -447,16 +442,3 @@ def plot_command(
     request = PlotRequest(input_path, output_path, topic, chain, disabled, compat, filtered_topic, at, index, timeline)
     result = run_plot(request)
     click.echo("\n".join(result_lines(result)))
-
-
-def main() -> None:
-    """The console script: SIGTERM is handled like Ctrl-C from the start (outputs are removed, exit 130)."""
-
-    def interrupted(signum: int, frame: Any) -> None:
-        raise Interrupted()
-
-    signal.signal(signal.SIGTERM, interrupted)
-    try:
-        cli(prog_name="scanbatch")
-    except (KeyboardInterrupt, Interrupted):  # outside a command (while parsing arguments)
-        _fail("interrupted", EXIT_INTERRUPTED)

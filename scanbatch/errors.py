@@ -8,6 +8,10 @@ EXIT_USAGE = 2  # a user mistake: bad path, bad chain, bad parameter, bad option
 EXIT_INTERRUPTED = 130  # SIGINT/SIGTERM: the temporary output was removed
 
 
+class Interrupted(BaseException):
+    """SIGTERM, raised in the main thread so a run cleans up as it does on Ctrl-C."""
+
+
 class ScanbatchError(Exception):
     """A user mistake (bad path, chain, parameter or option): one clear line, exit code 2."""
 

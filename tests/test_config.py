@@ -168,3 +168,17 @@ def test_laser_filters_own_examples_load(where, text):
         assert [f.type for f in config.filters] == ["laser_filters/PointCloudFootprintFilter"]
         return
     FilterChain(config)
+
+
+def test_ros2_nodes_without_filters_duplicate_names_and_huge_numbers():
+    two_nodes = "a:\n  ros__parameters: {x: 1}\nb:\n  ros__parameters: {y: 2}\n"
+    with pytest.raises(ScanbatchError, match=r"c.yaml: no node's ros__parameters holds filter1"):
+        parse_chain(two_nodes, "c.yaml")
+    duplicate = (
+        "- {name: a, type: laser_filters/LaserScanRangeFilter}\n- {name: a, type: laser_filters/InterpolationFilter}\n"
+    )
+    with pytest.raises(ScanbatchError, match=r"c.yaml:2: a filter named 'a' already exists in the chain \(line 1\)"):
+        parse_chain(duplicate, "c.yaml")
+    huge = "- {name: a, type: laser_filters/LaserScanRangeFilter, params: {lower_threshold: " + "9" * 400 + "}}\n"
+    with pytest.raises(ScanbatchError, match=r"'lower_threshold' is too large"):
+        FilterChain(parse_chain(huge, "c.yaml"))

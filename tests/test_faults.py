@@ -135,8 +135,8 @@ def test_the_output_folder_disappearing(big_inputs, tmp_path):
     shutil.rmtree(folder, ignore_errors=True)
     _, stderr = process.communicate(timeout=60)
     assert b"Traceback" not in stderr
-    if process.returncode != 0:
-        assert process.returncode == 1 and stderr.decode().startswith("scanbatch: error:")
+    if process.returncode != 0:  # 2: gone before the run checked it; 1: gone while writing
+        assert process.returncode in (1, 2) and stderr.decode().startswith("scanbatch: error:")
     assert not output.exists()
 
 

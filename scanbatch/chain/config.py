@@ -135,7 +135,21 @@ def parse_chain(text: str, source: str, flavour: str | None = None) -> ChainConf
     document = load_yaml(text, source)
     detected, filters = _chain_of(document, source)
     chosen = flavour or detected
-    return ChainConfig(source, chosen, parse_filter_list(filters, source, "chain"))
+    specs = parse_filter_list(filters, source, "chain")
+    _refuse_duplicate_names(specs)
+    return ChainConfig(source, chosen, specs)
+
+
+def _refuse_duplicate_names(specs: tuple[FilterSpec, ...]) -> None:
+    """ros/filters' FilterChain refuses two filters of one name (and --disable NAME would hit both)."""
+    seen: dict[str, FilterSpec] = {}
+    for spec in specs:
+        if spec.name in seen:
+            raise ScanbatchError(
+                f"{spec.where()}: a filter named {spec.name!r} already exists in the chain (line "
+                f"{seen[spec.name].line}); names must be unique"
+            )
+        seen[spec.name] = spec
 
 
 def _chain_of(document: Any, source: str) -> tuple[str, Any]:
@@ -175,6 +189,10 @@ def _ros2_chain(nodes: dict, source: str) -> dict:
     if len(chains) > 1:
         raise ScanbatchError(
             f"{source}: several nodes hold filter chains ({', '.join(map(repr, chains))}); keep one per file"
+        )
+    if not chains:
+        raise ScanbatchError(
+            f"{source}: no node's ros__parameters holds filter1, filter2, ... ({', '.join(map(repr, nodes))})"
         )
     params = next(iter(chains.values()))
     for key in params:

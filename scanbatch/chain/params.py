@@ -117,7 +117,10 @@ def _check(value: Any, kind: Any, meta: dict, flavour: str) -> Any:
     elif kind is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ValueError(f"must be a number, not {value!r}")
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:
+            raise ValueError(f"is too large for a number ({str(value)[:20]}...)") from None
     elif kind is str and not isinstance(value, str):
         raise ValueError(f"must be a string, not {value!r}")
     lo, hi = meta["minimum"], meta["maximum"]

@@ -1,0 +1,24 @@
+"""The console script. Signals are handled before anything heavy is imported, so that Ctrl-C or SIGTERM at
+any moment ends the run with one line and exit code 130 (a run under way removes its temporary output)."""
+
+from __future__ import annotations
+
+import signal
+import sys
+from typing import Any
+
+from scanbatch.errors import EXIT_INTERRUPTED, Interrupted
+
+
+def main() -> None:
+    def interrupted(signum: int, frame: Any) -> None:
+        raise Interrupted()
+
+    signal.signal(signal.SIGTERM, interrupted)
+    try:
+        from scanbatch.cli import cli
+
+        cli(prog_name="scanbatch")
+    except (KeyboardInterrupt, Interrupted):  # while starting up or parsing arguments
+        sys.stderr.write("scanbatch: error: interrupted; no output was written\n")
+        sys.exit(EXIT_INTERRUPTED)
