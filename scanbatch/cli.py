@@ -16,7 +16,7 @@ import click
 from scanbatch import __version__
 from scanbatch.chain.config import FLAVOURS, ChainConfig, load_chain
 from scanbatch.errors import EXIT_DAMAGED, EXIT_INTERRUPTED, EXIT_USAGE, Interrupted, ScanbatchError
-from scanbatch.io import FAMILIES, Reader, Writer, open_reader, open_writer, output_family
+from scanbatch.io import FAMILIES, Reader, Writer, detect_input, open_reader, open_writer, output_family
 from scanbatch.io.atomic import atomic_output, check_output
 from scanbatch.pipeline import FilterOptions, RunSummary, run_filter
 
@@ -79,6 +79,8 @@ def _parse_renames(values: tuple[str, ...]) -> dict[str, str]:
         source, sep, target = value.partition("=")
         if not sep or not source or not target:
             raise ScanbatchError(f"--output-topic {value!r}: write SRC=DST, e.g. /scan=/scan_clean")
+        if target in renames.values():
+            raise ScanbatchError(f"--output-topic {value!r}: two topics cannot both be filtered into {target}")
         renames[source] = target
     return renames
 
@@ -257,7 +259,7 @@ def filter_command(
         FilterChain(config, disabled, compat)  # every parameter checked before any output exists
     family = output_family(output_path, fmt)
     if output_path != STDIO:
-        check_output(Path(output_path), Path(input_path), force)
+        check_output(Path(output_path), detect_input(input_path)[1], force)
     if report_path:  # plot: per-scan counts for the report's figures
         from scanbatch.report_page import check_report
 
@@ -314,10 +316,14 @@ def _write(
 ) -> RunSummary:
     try:
         summary = run_filter(reader, writer, options, output_path, family, progress)
+        writer.close()
     except BaseException:
         writer.abort()
         raise
-    writer.close()
+    for note, messages in writer.lost:  # chunks the writer found damaged while copying them
+        summary.damage.append(note)
+        summary.messages_written -= messages
+        summary.data_lost = True
     return summary
 
 
@@ -354,7 +360,7 @@ def info_command(input_path: str, as_json: bool) -> None:
         reader.close()
     if as_json:
         click.echo(json.dumps(dataclasses.asdict(info) | {"duration_s": info.duration_s}, indent=2))
-        return
+        sys.exit(EXIT_DAMAGED if reader.damage.lost else 0)
     storage = f", storage {info.storage}" if info.storage else ""
     compression = f", {info.compression} compression" if info.compression else ""
     click.echo(f"{info.path}: {info.format}{storage}{compression}")
@@ -370,6 +376,10 @@ def info_command(input_path: str, as_json: bool) -> None:
             rate = f", {topic.rate_hz:.2f} Hz" if topic.rate_hz else ""
             line += f", {span} beams{rate}"
         click.echo(line)
+    for note in info.damage:
+        click.echo(f"scanbatch: warning: {info.path}: {note}", err=True)
+    if reader.damage.lost:
+        sys.exit(EXIT_DAMAGED)
 
 
 @cli.command("filters")

@@ -7,6 +7,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 from scanbatch.codec import CodecError, layout_of
+from scanbatch.errors import DamagedInputError
 from scanbatch.io import Connection, Extra, RawMessage, Reader
 
 
@@ -32,6 +33,7 @@ class RecordingInfo:
     start_ns: int | None = None
     end_ns: int | None = None
     topics: list[TopicInfo] = field(default_factory=list)
+    damage: list[str] = field(default_factory=list)  # what the reader found damaged
 
     @property
     def duration_s(self) -> float:
@@ -43,7 +45,10 @@ def _messages_and_connections(reader: Reader) -> Iterator[Connection | RawMessag
         if isinstance(record, Connection | RawMessage):
             yield record
         elif not isinstance(record, Extra):
-            yield from record.messages()  # a chunk
+            try:
+                yield from record.messages()  # a chunk
+            except DamagedInputError as err:
+                reader.damage.note(str(err), f"its {record.message_count} messages are not counted", lost=True)
 
 
 def inspect_recording(reader: Reader) -> RecordingInfo:
@@ -73,4 +78,5 @@ def inspect_recording(reader: Reader) -> RecordingInfo:
     ends = [t.last_ns for t in topics.values() if t.last_ns is not None]
     result.start_ns, result.end_ns = (min(starts), max(ends)) if starts else (None, None)
     result.topics = sorted(topics.values(), key=lambda t: t.topic)
+    result.damage = list(reader.damage.notes)
     return result

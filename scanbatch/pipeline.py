@@ -201,6 +201,7 @@ class _FilterJob:
         self.options = options
         self.summary = summary
         self.handles: dict[int, Any] = {}  # input connection id -> output handle
+        self.filtered: dict[int, Any] = {}  # input connection id -> the handle of its filtered topic
         self.runs: dict[str, _TopicRun] = {}  # scan topic -> its run
         self.scan_runs: dict[int, _TopicRun] = {}  # input connection id -> its topic's run
         self.seen_topics: dict[str, Connection] = {}
@@ -220,16 +221,18 @@ class _FilterJob:
             self.feed.watch(connection)  # tf
         if _selected(connection, self.options):
             run = self.runs.get(connection.topic)
-            if run is None:
+            new = run is None
+            if new:
                 run = self.runs[connection.topic] = _new_run(connection, self.options)
-                if not self.options.replace:
-                    if run.summary.output_topic in self.seen_topics:
-                        raise _taken(run.summary.output_topic)
-                    run.output_handle = self.writer.add_connection(connection, run.summary.output_topic)
-                if self.feed is not None:  # tf
-                    _attach_tf(run, connection, self.options, self.feed, self.writer, self.seen_topics, self.runs)
-                    if run.gate is not None:
-                        self.gated.append(run)
+                if not self.options.replace and run.summary.output_topic in self.seen_topics:
+                    raise _taken(run.summary.output_topic)
+            if not self.options.replace:  # like its source connection (the writer merges alike ones)
+                self.filtered[connection.id] = self.writer.add_connection(connection, run.summary.output_topic)
+                run.output_handle = run.output_handle or self.filtered[connection.id]
+            if new and self.feed is not None:  # tf
+                _attach_tf(run, connection, self.options, self.feed, self.writer, self.seen_topics, self.runs)
+                if run.gate is not None:
+                    self.gated.append(run)
             self.scan_runs[connection.id] = run
 
     def transforms(self, message: RawMessage) -> None:
@@ -267,27 +270,29 @@ class _FilterJob:
         return True
 
     def chunk(self, chunk: Chunk) -> None:
-        """Copy a chunk whole where the writer can, taking out only its scans; else message by message."""
-        scan_ids = chunk.channel_ids & self.scan_runs.keys()
-        tf_ids = chunk.channel_ids & self.feed.connection_ids if self.feed is not None else frozenset()  # tf
-        copied = not (self.options.replace and scan_ids) and self.writer.copy_chunk(chunk)
-        if copied:
-            self.summary.messages_in += chunk.message_count
-            self.summary.messages_written += chunk.message_count
+        """Copy a chunk whole where the writer can, taking out only its scans; else message by message.
+
+        A chunk holding scans is read first (decompressed and checked), so a damaged one is left out rather
+        than copied into an output other tools would refuse; the writer checks the ones it copies unread.
+        """
+        wanted = chunk.channel_ids & self.scan_runs.keys()
+        if self.feed is not None:
+            wanted |= chunk.channel_ids & self.feed.connection_ids  # tf
         try:
-            for message in chunk.messages_of(scan_ids | tf_ids) if copied else chunk.messages():
-                if copied:
-                    if self.feed is not None:
-                        self.transforms(message)  # tf
-                    self.scan(message)
-                else:
-                    self.message(message)
-        except DamagedInputError as err:
+            taken = list(chunk.messages_of(wanted)) if wanted and chunk.bounded else None
+            copied = not (self.options.replace and wanted & self.scan_runs.keys()) and self.writer.copy_chunk(chunk)
             if copied:
-                fate = f"its {chunk.message_count} messages were copied as they are, its scans not all filtered"
-            else:
-                fate = "the messages after the damage could not be read"
-            self.damage.note(str(err), fate, lost=True)
+                self.summary.messages_in += chunk.message_count
+                self.summary.messages_written += chunk.message_count
+            for message in (taken if taken is not None else chunk.messages_of(wanted)) if copied else chunk.messages():
+                if not copied:
+                    self.message(message)
+                    continue
+                if self.feed is not None:
+                    self.transforms(message)  # tf
+                self.scan(message)
+        except DamagedInputError as err:
+            self.damage.note(str(err), f"its {chunk.message_count} messages could not be read", lost=True)
 
     def emit(self, messages: list[RawMessage], payloads: np.ndarray | list[bytes], handle: Any = None) -> None:
         """Write filtered scans (on the filtered topic, or with --replace on their own connections); with
@@ -297,13 +302,14 @@ class _FilterJob:
                 self.writer.write(handle, message.log_time, message.publish_time, payload, message.sequence)
             self.summary.messages_written += len(messages)
             return
-        first = messages[0].connection.id
-        if self.options.replace and any(m.connection.id != first for m in messages):
-            for message, payload in zip(messages, payloads, strict=True):
-                self.emit([message], payload[None])
-            return
-        handle = self.handles[first] if self.options.replace else self.scan_runs[first].output_handle
-        self.writer.write_block(handle, messages, payloads)
+        handles = self.handles if self.options.replace else self.filtered
+        start = 0
+        for end in range(1, len(messages) + 1):  # one block per run of scans from one input connection
+            if end == len(messages) or messages[end].connection.id != messages[start].connection.id:
+                self.writer.write_block(
+                    handles[messages[start].connection.id], messages[start:end], payloads[start:end]
+                )
+                start = end
         self.summary.messages_written += len(messages)
 
     def finish(self) -> RunSummary:

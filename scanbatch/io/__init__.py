@@ -43,7 +43,7 @@ _SQLITE_MAGIC = b"SQLite format 3\x00"
 def detect_input(path: str) -> tuple[str, Path]:
     """The family of the recording at ``path`` (from its bytes, not its name) and the path to open."""
     if path == STDIO:
-        return MCAP, Path(STDIO)
+        return MCAP, Path(STDIO)  # stdin: checked for the MCAP magic when opened
     target = Path(path)
     if not target.exists():
         raise ScanbatchError(f"{path}: no such file or directory")
@@ -64,7 +64,7 @@ def detect_input(path: str) -> tuple[str, Path]:
         version = head.split(b"\n", 1)[0].decode("ascii", "replace")
         raise ScanbatchError(f"{path}: {version!r} is not supported; only ROS1 bag format 2.0 is")
     if head.startswith(_SQLITE_MAGIC):
-        return ROSBAG2, target.parent  # a .db3 without metadata.yaml: its storage file is read on its own
+        return ROSBAG2, target  # a .db3 without metadata.yaml beside it: that file is read on its own
     if not head:
         raise ScanbatchError(f"{path}: empty file, not a recording")
     raise ScanbatchError(f"{path}: not an MCAP file, ROS1 bag or ROS 2 bag")

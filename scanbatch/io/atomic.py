@@ -19,18 +19,29 @@ def _remove(path: Path) -> None:
             path.unlink()
 
 
-def check_output(output: Path, inputs: Path, force: bool) -> None:
-    """Refuse an OUTPUT that is the INPUT, that exists (without ``force``), or whose folder is missing."""
-    if output.resolve() == inputs.resolve() or (
-        inputs.exists() and output.exists() and os.path.samefile(output, inputs)
-    ):
+def check_output(output: Path, recording: Path, force: bool) -> None:
+    """Refuse an OUTPUT that is (or lies inside) the input recording, that exists (without ``force``), that is a
+    folder other than a ROS 2 bag, or whose folder is missing. ``recording`` is what the input path stands for
+    (the bag directory of a .db3 inside one)."""
+    if not output.resolve().name:
+        raise ScanbatchError(f"{output}: OUTPUT needs a file or folder name")
+    same = output.resolve() == recording.resolve() or (
+        recording.exists() and output.exists() and os.path.samefile(output, recording)
+    )
+    if same:
         raise ScanbatchError(f"{output}: OUTPUT is the INPUT; write the result to a new path")
-    if inputs.is_dir() and inputs.resolve() in output.resolve().parents:
+    if recording.is_dir() and recording.resolve() in output.resolve().parents:
         raise ScanbatchError(f"{output}: OUTPUT lies inside the INPUT bag directory")
     if output.exists() and not force:
         raise ScanbatchError(f"{output} exists; use --force to replace it")
+    if output.is_dir() and not _looks_like_a_bag(output):
+        raise ScanbatchError(f"{output} is a folder that is not a ROS 2 bag; scanbatch will not replace it")
     if not output.parent.is_dir():
         raise ScanbatchError(f"{output.parent}: output directory does not exist")
+
+
+def _looks_like_a_bag(folder: Path) -> bool:
+    return (folder / "metadata.yaml").exists() or any(p.suffix in (".db3", ".mcap") for p in folder.iterdir())
 
 
 @contextlib.contextmanager

@@ -23,7 +23,7 @@ from mcap.reader import make_reader
 from mcap.records import Attachment, Channel, Chunk, Header, Message, MessageIndex, Metadata, Schema
 from mcap.stream_reader import StreamReader, get_chunk_data_stream
 
-from scanbatch.errors import DamagedInputError
+from scanbatch.errors import DamagedInputError, ScanbatchError
 from scanbatch.io.recording import MCAP, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -55,6 +55,7 @@ class McapChunk:
     path: str
     connections: dict[int, Connection]  # the reader's, by channel id
     family: str = MCAP
+    bounded: bool = True
     _content: bytes | None = field(default=None, repr=False)
 
     @property
@@ -78,22 +79,23 @@ class McapChunk:
             self._content = stream.read(self.record.uncompressed_size) if self.record.uncompressed_size else b""
         return self._content
 
+    def validate(self) -> None:
+        self.content()
+
     def messages(self) -> list[RawMessage]:
-        """Every message of the chunk, in index order (log time, then position)."""
+        """Every message of the chunk, in file order."""
         return self.messages_of(self.channel_ids)
 
     def messages_of(self, channel_ids: Iterable[int]) -> list[RawMessage]:
         """The messages of some channels, taken straight from their offsets in the chunk."""
         connections = self.connections
         wanted = set(channel_ids)
-        entries = sorted(
-            (t, offset) for index in self.indexes if index.channel_id in wanted for t, offset in index.records
-        )
+        entries = sorted(offset for index in self.indexes if index.channel_id in wanted for _, offset in index.records)
         if not entries:
             return []
         content = self.content()
         out = []
-        for _, offset in entries:
+        for offset in entries:
             try:
                 opcode, length, channel, sequence, log_time, publish_time = _MESSAGE_HEADER.unpack_from(content, offset)
             except struct.error:
@@ -156,6 +158,8 @@ class McapReader:
         if stream.seekable():
             self._read_summary()
         size = self._size()  # no record is larger than the file
+        if not stream.seekable() and not stream.peek(len(MAGIC))[: len(MAGIC)].startswith(MAGIC):
+            raise ScanbatchError(f"{path}: standard input must be an MCAP stream (bags can only be read from files)")
         self._reader = StreamReader(stream, emit_chunks=True, record_size_limit=size or 4 * 2**30)
         self._records = iter(self._reader.records)
         try:
@@ -179,6 +183,7 @@ class McapReader:
             return
         self.schemas.update(summary.schemas)
         self.info.channel_ids = frozenset(summary.channels)
+        self.info.schema_ids = frozenset(summary.schemas)
         for channel in summary.channels.values():
             self._announce(channel)
         if summary.statistics is not None:
@@ -219,9 +224,10 @@ class McapReader:
             return []
         try:
             self._stream.seek(offset)
-            raw = self._stream.read()
-            if raw[:1] != bytes([0x06]):  # not a chunk
+            head = self._stream.read(9)
+            if head[:1] != bytes([0x06]):  # not a chunk
                 return []
+            raw = head + self._stream.read(struct.unpack_from("<Q", head, 1)[0])  # at most the chunk, never the file
             compression_size = struct.unpack_from("<I", raw, 37)[0]
             compression = raw[41 : 41 + compression_size].decode()
             data = raw[41 + compression_size + 8 :]

@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import struct
+import threading
 import zlib
 from typing import IO
 
@@ -37,7 +38,7 @@ from mcap.records import (
 )
 
 from scanbatch import __version__
-from scanbatch.errors import ScanbatchError
+from scanbatch.errors import DamagedInputError, ScanbatchError
 from scanbatch.io.mcap import MAGIC, McapChunk
 from scanbatch.io.recording import MCAP, ROSBAG1, Connection, Extra, RawMessage, SourceInfo
 from scanbatch.io.worker import WriteWorker
@@ -151,16 +152,20 @@ class McapFileWriter:
         self._schemas: dict[int, Schema] = {}
         self._channels: dict[int, Channel] = {}
         self._schema_ids: dict[tuple[str, str, bytes], int] = {}
-        self._next_new_id = _MAX_ID if self._mirror else 1
+        self._new_channels: dict[tuple, int] = {}  # (topic, encoding, schema id, metadata) -> new channel id
         self._new_channel_ids: set[int] = set()
+        self._new_schema_ids: set[int] = set()
         self._input_ids = source.channel_ids
+        self._input_schema_ids = source.schema_ids
         self._chunk = _NewChunk()
         self._chunk_indexes: list[ChunkIndex] = []
         self._attachment_indexes: list[AttachmentIndex] = []
         self._metadata_indexes: list[MetadataIndex] = []
         self._stats = Statistics(0, 0, {}, 0, 0, 0, 0, 0, 0)
+        self._stats_lock = threading.Lock()
+        self.lost: list[tuple[str, int]] = []  # copied chunks found damaged (left out) on the worker, and their sizes
         self._worker = WriteWorker("mcap-writer")
-        profile = source.profile or ("ros1" if source.family == ROSBAG1 else "ros2")
+        profile = source.profile if source.family == MCAP else ("ros1" if source.family == ROSBAG1 else "ros2")
         self._emit(lambda builder: Header(profile, LIBRARY).write(builder), magic=True)
 
     # -- connections -------------------------------------------------------------------------------
@@ -181,43 +186,55 @@ class McapFileWriter:
             self._add_channel(channel)
             return channel.id
         schema_id = self._schema_for(like, native)
-        channel_id = self._new_id()
         metadata = dict(native[0].metadata) if native else dict(like.metadata)
         encoding = native[0].message_encoding if native else like.encoding
-        self._add_channel(
-            Channel(id=channel_id, topic=topic, message_encoding=encoding, metadata=metadata, schema_id=schema_id)
-        )
-        return channel_id
+        key = (topic, encoding, schema_id, tuple(sorted(metadata.items())))
+        if key not in self._new_channels:  # input connections alike (one topic, several publishers) share one
+            channel_id = self._new_id()
+            self._add_channel(
+                Channel(id=channel_id, topic=topic, message_encoding=encoding, metadata=metadata, schema_id=schema_id)
+            )
+            self._new_channels[key] = channel_id
+        return self._new_channels[key]
 
     def _schema_for(self, like: Connection, native: tuple | None) -> int:
         if native is not None and native[1] is None:
             return 0
-        if native is not None and self._mirror:
+        if native is not None:  # an input MCAP channel: its schema keeps its id
             self._add_schema(native[1])
             return native[1].id
-        if native is not None:
-            key = (native[1].name, native[1].encoding, native[1].data)
-        else:
-            key = (like.msgtype, like.schema_encoding or _SCHEMA_ENCODING.get(like.encoding, ""), like.msgdef.encode())
+        key = (like.msgtype, like.schema_encoding or _SCHEMA_ENCODING.get(like.encoding, ""), like.msgdef.encode())
         if key not in self._schema_ids:
             name, encoding, data = key
             schema = Schema(id=self._new_id(schema=True), data=data, encoding=encoding, name=name)
             self._schema_ids[key] = schema.id
-            self._add_schema(schema)
+            self._add_schema(schema, new=True)
         return self._schema_ids[key]
 
     def _new_id(self, schema: bool = False) -> int:
-        if schema:  # only without mirroring: sequential
-            return len(self._schemas) + 1
+        """An id for a new channel (or schema) that no input channel (schema) has or will have: with input ids
+        kept, counted down from the top of the range, else up from 1."""
+        used, taken, new = (
+            (self._schemas, self._input_schema_ids, self._new_schema_ids)
+            if schema
+            else (self._channels, self._input_ids, self._new_channel_ids)
+        )
+        start = max(new, default=_MAX_ID + 1) - 1 if self._mirror else max(new, default=0) + 1
         step = -1 if self._mirror else 1
-        while self._next_new_id in self._channels or self._next_new_id in self._input_ids:
-            self._next_new_id += step
-        if not 0 < self._next_new_id <= _MAX_ID:
-            raise ScanbatchError("too many MCAP channels")
-        self._new_channel_ids.add(self._next_new_id)
-        return self._next_new_id
+        candidate = start
+        while candidate in used or candidate in taken:
+            candidate += step
+        if not 0 < candidate <= _MAX_ID:
+            raise ScanbatchError(f"too many MCAP {'schemas' if schema else 'channels'}")
+        new.add(candidate)
+        return candidate
 
-    def _add_schema(self, schema: Schema) -> None:
+    def _add_schema(self, schema: Schema, new: bool = False) -> None:
+        if not new and schema.id in self._new_schema_ids:
+            raise ScanbatchError(
+                f"MCAP stream: schema id {schema.id} arrived after scanbatch gave it to a new schema; "
+                "run on the file instead of a stream"
+            )
         if schema.id not in self._schemas:
             self._schemas[schema.id] = schema
             self._emit(schema.write)
@@ -245,14 +262,30 @@ class McapFileWriter:
         """Write an input chunk as it is; False when its channels were not all kept with their ids."""
         if not self._mirror or not chunk.channel_ids <= self._channels.keys() - self._new_channel_ids:
             return False
+        self._worker.submit(lambda: self._copy(chunk))
+        return True
+
+    def _copy(self, chunk: McapChunk) -> None:
+        """Worker thread: check a copied chunk (it may not have been read), then write it as it is, or leave a
+        damaged one out, so that readers checking CRCs (Foxglove) still open the output."""
+        try:
+            chunk.validate()
+        except DamagedInputError as err:
+            self.lost.append(
+                (f"{err}: its {chunk.message_count} messages were left out of the output", chunk.message_count)
+            )
+            return
         record = chunk.record
         for index in chunk.indexes:
             if index.records:
                 self._count(index.channel_id, len(index.records), record.message_start_time, record.message_end_time)
-        self._worker.submit(lambda: self._write_chunk(record, chunk.indexes))
-        return True
+        self._write_chunk(record, chunk.indexes)
 
     def _count(self, channel_id: int, n: int, start: int, end: int) -> None:
+        with self._stats_lock:  # new messages are counted on the main thread, copied ones on the worker
+            self._count_locked(channel_id, n, start, end)
+
+    def _count_locked(self, channel_id: int, n: int, start: int, end: int) -> None:
         stats = self._stats
         stats.message_start_time = start if stats.message_count == 0 else min(stats.message_start_time, start)
         stats.message_end_time = max(stats.message_end_time, end)

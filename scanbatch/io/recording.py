@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple, Protocol
 
@@ -64,6 +64,7 @@ class Chunk(Protocol):
     """A block of stored messages a writer of the same family can copy whole (an MCAP chunk)."""
 
     family: str
+    bounded: bool  # small enough to read whole (a chunk); False for a whole bag's table
 
     @property
     def channel_ids(self) -> frozenset[int]: ...
@@ -75,8 +76,12 @@ class Chunk(Protocol):
         """Every message in the chunk."""
         ...
 
-    def messages_of(self, connection_ids: frozenset[int] | set[int]) -> list[RawMessage]:
-        """The messages of these connections only (cheap: read through the chunk's index)."""
+    def messages_of(self, connection_ids: frozenset[int] | set[int]) -> Iterable[RawMessage]:
+        """The messages of these connections only (cheap: read through the chunk's index), in file order."""
+        ...
+
+    def validate(self) -> None:
+        """Raise DamagedInputError if the chunk does not decompress (or fails its checksum)."""
         ...
 
 
@@ -96,6 +101,7 @@ class SourceInfo:
     custom_data: dict[str, str] = field(default_factory=dict)
     message_count: int | None = None  # when the index tells it without a full pass
     channel_ids: frozenset[int] = frozenset()  # MCAP: every channel id the summary lists (new ids avoid them)
+    schema_ids: frozenset[int] = frozenset()  # MCAP: likewise for schemas
 
 
 class DamageLog:
@@ -116,7 +122,7 @@ class DamageLog:
             from scanbatch.errors import DamagedInputError
 
             raise DamagedInputError(f"{self.path}: {problem} (refused: --strict)")
-        self.notes.append(f"{problem}; {remedy}")
+        self.notes.append(f"{problem.removeprefix(f'{self.path}: ')}; {remedy}")
         self.lost = self.lost or lost
 
 
@@ -132,6 +138,8 @@ class Reader(Protocol):
 
 
 class Writer(Protocol):
+    lost: list[tuple[str, int]]  # after close(): copied chunks found damaged and left out (note, messages)
+
     def add_connection(self, like: Connection, topic: str) -> Any:
         """Register a connection like ``like`` under ``topic``; returns the handle ``write`` takes."""
         ...

@@ -96,6 +96,7 @@ class Bag1Chunk:
     connections: dict[int, Connection]
     path: str
     family: str = ROSBAG1
+    bounded: bool = True
     _content: bytes | None = field(default=None, repr=False)
 
     @property
@@ -118,6 +119,9 @@ class Bag1Chunk:
             except (OSError, ValueError, RuntimeError) as err:
                 raise DamagedInputError(f"{self.path}: a {self.compression} chunk does not decompress: {err}") from None
         return self._content
+
+    def validate(self) -> None:
+        self.content()
 
     def messages(self) -> list[RawMessage]:
         return self.messages_of(self.channel_ids)
@@ -173,6 +177,7 @@ class Rosbag1Reader:
         self.path = str(path)
         self._file: BinaryIO = path.open("rb")
         self.damage = DamageLog(self.path, strict)
+        self._chunk_positions: list[int] = []  # from the index: where to pick up after a damaged record
         self.connections: dict[int, Connection] = {}
         self._announced: list[Connection] = []
         try:
@@ -222,6 +227,7 @@ class Rosbag1Reader:
                 self._announce(ConnectionRecord(read_u32(fields["conn"]), fields["topic"].decode(), data))
             elif op_of(fields) == OP_CHUNK_INFO:
                 count += int(np.frombuffer(data, "<u4").reshape(-1, 2)[:, 1].sum())
+                self._chunk_positions.append(int.from_bytes(fields["chunk_pos"], "little"))
         self.info.message_count = count
         self.info.channel_ids = frozenset(self.connections)
 
@@ -287,12 +293,22 @@ class Rosbag1Reader:
             if op_of(fields) == OP_INDEX:
                 size = self._index_size(fields, size, start)
             return fields, read_exactly(stream, size)
-        except EOFError:
+        except (EOFError, DamagedInputError) as err:
+            later = [p for p in sorted(self._chunk_positions) if p > start]
+            if later:  # the index knows where the next chunk starts: go on from there
+                reason = "is cut short" if isinstance(err, EOFError) else str(err).removeprefix(f"{self.path}: ")
+                self.damage.note(
+                    f"the record at byte {start} {reason}",
+                    f"the bytes up to the next chunk (byte {later[0]}) were skipped",
+                    lost=True,
+                )
+                stream.seek(later[0])
+                return self._next_record()
             end = Path(self.path).stat().st_size
             if start < end:
                 self.damage.note(
-                    f"the bag is cut off: its last {end - start} bytes are not a whole record",
-                    "everything before them was read",
+                    f"the bag is cut off or damaged at byte {start}",
+                    f"everything before it was read, its last {end - start} bytes could not be",
                     lost=True,
                 )
             return None
@@ -383,6 +399,7 @@ class Rosbag1Writer:
         taken = source.channel_ids
         self._next_id = (max(taken) + 1 if taken else 1 << 30) if self._mirror else 0
         self._chunk_infos: list[tuple[int, int, int, dict[int, int]]] = []
+        self.lost: list[tuple[str, int]] = []  # copied chunks found damaged (left out) on the worker, and their sizes
         self._in_chunks: set[int] = set()  # connections whose record went into some chunk already
         self._new_chunk()
         self._worker = WriteWorker("bag-writer")
@@ -501,10 +518,25 @@ class Rosbag1Writer:
         if not (self._mirror and isinstance(chunk, Bag1Chunk) and chunk.channel_ids <= self._connections.keys()):
             return False
         self._in_chunks.update(chunk.channel_ids)
-        times = np.concatenate([e["sec"].astype(np.int64) * 10**9 + e["nsec"] for e in chunk.indexes.values()])
-        start, end = (int(times.min()), int(times.max())) if len(times) else (0, 0)
-        self._worker.submit(lambda: self._write_chunk(chunk.record_parts(), chunk.indexes, start, end))
+        self._worker.submit(lambda: self._copy(chunk))
         return True
+
+    def _copy(self, chunk: Bag1Chunk) -> None:
+        """Worker thread: check that a copied chunk decompresses (it may not have been read), then write it as
+        it is, or leave a damaged one out so that ROS1's rosbag still opens the output."""
+        try:
+            if chunk.compression != "none":
+                chunk.validate()
+            record = chunk.record_parts()
+        except DamagedInputError as err:
+            self.lost.append(
+                (f"{err}: its {chunk.message_count} messages were left out of the output", chunk.message_count)
+            )
+            return
+        entries = [e for e in chunk.indexes.values() if len(e)]
+        times = np.concatenate([e["sec"].astype(np.int64) * 10**9 + e["nsec"] for e in entries]) if entries else []
+        start, end = (int(min(times)), int(max(times))) if len(times) else (0, 0)
+        self._write_chunk(record, chunk.indexes, start, end)
 
     def _write_chunk(self, record: tuple[bytes, bytes], indexes: dict[int, np.ndarray], start: int, end: int) -> None:
         """Worker thread: a chunk record (its prefix, then its data: never joined) and its index data records."""

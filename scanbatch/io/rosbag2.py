@@ -53,34 +53,51 @@ class Rosbag2Reader:
     on their own (rosbags reads a .db3 or .mcap without its metadata), with a damage note.
     """
 
-    def __init__(self, directory: Path, strict: bool = False) -> None:
-        self.damage = DamageLog(str(directory), strict)
+    def __init__(self, path: Path, strict: bool = False) -> None:
+        """``path``: a bag directory, or a lone .db3/.mcap storage file (read on its own, without metadata)."""
+        self.damage = DamageLog(str(path), strict)
         meta: dict = {}
+        self._bags: list[Bag2Reader] = []
         try:
-            meta = bag_metadata(directory)
-            bags = [self._open(directory)]
-        except DamagedInputError as err:
-            files = storage_files(directory)
-            if not files:
-                raise DamagedInputError(f"{err}; and no .db3 or .mcap storage file is there to read") from None
-            self.damage.note(
-                str(err).removeprefix(f"{directory}: "),
-                f"read {', '.join(f.name for f in files)} on their own (`ros2 bag reindex {directory}` rebuilds "
-                "metadata.yaml)",
-                lost=False,
-            )
-            bags = [self._open(f) for f in files]
-        self._bags = bags
-        storage = meta.get("storage_identifier") or STORAGE_SUFFIXES[_first_file(directory, bags).suffix]
+            if path.is_file():
+                self._bags = [self._open(path)]
+            else:
+                try:
+                    meta = bag_metadata(path)
+                    self._bags = [self._open(path)]
+                except DamagedInputError as err:
+                    self._bags = self._without_metadata(path, err)
+        except BaseException:
+            self.close()
+            raise
+        bags = self._bags
+        storage = meta.get("storage_identifier") or STORAGE_SUFFIXES[_first_file(path, bags).suffix]
         self.info = SourceInfo(
             family=ROSBAG2,
-            path=str(directory),
+            path=str(path),
             storage=str(storage),
             compression=bags[0].compression_format or "",
             compression_mode=bags[0].compression_mode or "",
             custom_data=dict(meta.get("custom_data") or {}),
             message_count=sum(b.message_count for b in bags),
         )
+
+    def _without_metadata(self, directory: Path, err: DamagedInputError) -> list[Bag2Reader]:
+        """The storage files of a directory whose metadata.yaml is missing or wrong, each read on its own."""
+        files = storage_files(directory)
+        if not files:
+            raise DamagedInputError(f"{err}; and no .db3 or .mcap storage file is there to read") from None
+        self.damage.note(
+            str(err).removeprefix(f"{directory}: "),
+            f"read {', '.join(f.name for f in files)} on their own (`ros2 bag reindex {directory}` rebuilds "
+            "metadata.yaml)",
+            lost=False,
+        )
+        bags = []
+        for file in files:
+            bags.append(self._open(file))
+            self._bags = bags  # closed by __init__ if a later file fails
+        return bags
 
     @staticmethod
     def _open(path: Path) -> Bag2Reader:
@@ -132,7 +149,12 @@ class SqliteTable:
     by_id: dict[int, Any]  # our connection id -> rosbags connection
     storage_ids: dict[int, int]  # our connection id -> topics.id in the database
     connections: dict[int, Connection]
+    counts: dict[int, int]  # our connection id -> messages in the database (counted: metadata.yaml may be wrong)
     family: str = ROSBAG2
+    bounded: bool = False
+
+    def validate(self) -> None:
+        """sqlite checks its pages as it reads them; a damaged table fails its copy (then rows are read one by one)."""
 
     @staticmethod
     def of(bags: list[Bag2Reader], mappings: list[dict], info: SourceInfo) -> SqliteTable | None:
@@ -149,15 +171,22 @@ class SqliteTable:
             storage_ids = {mapping[c.id].id: ids[(c.topic, c.msgtype)] for c in bag.connections}
         except KeyError:
             return None
-        return SqliteTable(bag, Path(str(storage[0].path)), by_id, storage_ids, {c.id: c for c in mapping.values()})
+        db = Path(str(storage[0].path))
+        try:
+            with contextlib.closing(sqlite3.connect(f"file:{db}?mode=ro&immutable=1", uri=True)) as conn:
+                per_topic = dict(conn.execute("SELECT topic_id, COUNT(*) FROM messages GROUP BY topic_id"))
+        except sqlite3.Error:
+            return None  # read message by message, which reports the damage
+        counts = {i: per_topic.get(storage_id, 0) for i, storage_id in storage_ids.items()}
+        return SqliteTable(bag, db, by_id, storage_ids, {c.id: c for c in mapping.values()}, counts)
 
     @property
     def channel_ids(self) -> frozenset[int]:
-        return frozenset(i for i, c in self.by_id.items() if c.msgcount)
+        return frozenset(i for i, count in self.counts.items() if count)
 
     @property
     def message_count(self) -> int:
-        return sum(c.msgcount for c in self.by_id.values())
+        return sum(self.counts.values())
 
     def messages(self) -> Iterator[RawMessage]:
         return self.messages_of(self.by_id)
@@ -174,8 +203,8 @@ class SqliteTable:
             raise DamagedInputError(f"{self.db}: {_explain(err)}") from None
 
 
-def _first_file(directory: Path, bags: list[Bag2Reader]) -> Path:
-    files = storage_files(directory)
+def _first_file(path: Path, bags: list[Bag2Reader]) -> Path:
+    files = [path] if path.is_file() else storage_files(path)
     return files[0] if files else Path(str(bags[0].path))
 
 
@@ -225,6 +254,7 @@ class Rosbag2Writer:
         self._table_copies = storage == "sqlite3" and not source.compression_mode
         self._mirrors: dict[int, Any] = {}  # input connection id -> output connection of the same topic
         self._messages = 0  # written so far
+        self.lost: list[tuple[str, int]] = []  # nothing is copied unread here: always empty
 
     def add_connection(self, like: Connection, topic: str):
         if like.encoding != "cdr":
@@ -357,16 +387,22 @@ def _adopt_database(bag: Bag2Writer, db: Path, targets: dict[int, Any]) -> bool:
         for table in ("schema", "topics", "message_definitions")
     }
     conn.close()
-    shutil.copyfile(db, storage.path)
-    conn = sqlite3.connect(f"file:{storage.path}", uri=True)
-    storage.conn, storage.cursor = conn, conn.cursor()
-    conn.execute("DELETE FROM metadata")  # rosbags writes its own at close
-    for table, rows in own.items():
-        conn.execute(f"DELETE FROM {table}")
-        if rows:
-            conn.executemany(f"INSERT INTO {table} VALUES ({', '.join('?' * len(rows[0]))})", rows)
-    spans = conn.execute("SELECT topic_id, COUNT(*), MIN(timestamp), MAX(timestamp) FROM messages GROUP BY topic_id")
-    _account(bag, spans.fetchall(), targets)
+    try:  # from here on there is no going back to rosbags' own database
+        shutil.copyfile(db, storage.path)
+    except OSError as err:
+        raise OutputError(f"writing the output failed: {err.strerror or err}") from None
+    with _writing():  # a failure now cannot fall back to copying rows: the copy is already there
+        conn = sqlite3.connect(f"file:{storage.path}", uri=True)
+        storage.conn, storage.cursor = conn, conn.cursor()
+        conn.execute("DELETE FROM metadata")  # rosbags writes its own at close
+        for table, rows in own.items():
+            conn.execute(f"DELETE FROM {table}")
+            if rows:
+                conn.executemany(f"INSERT INTO {table} VALUES ({', '.join('?' * len(rows[0]))})", rows)
+        spans = conn.execute(
+            "SELECT topic_id, COUNT(*), MIN(timestamp), MAX(timestamp) FROM messages GROUP BY topic_id"
+        )
+        _account(bag, spans.fetchall(), targets)
     return True
 
 

@@ -5,12 +5,8 @@ from __future__ import annotations
 import queue
 import threading
 from collections.abc import Callable
-from concurrent.futures import Future
-from typing import TypeVar
 
 from scanbatch.errors import OutputError, ScanbatchError
-
-T = TypeVar("T")
 
 
 class WriteWorker(threading.Thread):
@@ -33,19 +29,6 @@ class WriteWorker(threading.Thread):
     def submit(self, job: Callable[[], None]) -> None:
         self.check()
         self._jobs.put(job)
-
-    def call(self, function: Callable[[], T]) -> T:
-        """Run ``function`` on the worker after everything queued before it, and return its result."""
-        future: Future[T] = Future()
-
-        def job() -> None:
-            try:
-                future.set_result(function())
-            except BaseException as err:
-                future.set_exception(err)
-
-        self.submit(job)
-        return future.result()
 
     def check(self) -> None:
         """Raise the worker's failure here: scanbatch's own errors as they are, others as an OutputError."""

@@ -228,6 +228,8 @@ def _chain_timeline(request: PlotRequest) -> Timeline:
 class _NoOutput:
     """A Writer that keeps nothing: the pipeline then reads only the scans out of whole chunks."""
 
+    lost: tuple = ()  # it copies nothing, so it finds nothing damaged
+
     def add_connection(self, like: Connection, topic: str) -> None:
         return None
 
