@@ -238,7 +238,7 @@ def write_recording(
     if family == "mcap":
         _write_mcap(path, messages, encoding, chunk_size)
     elif family == "rosbag1":
-        _write_bag1(path, messages, detail)
+        _write_bag1(path, messages, detail, chunk_size)
     else:
         _write_bag2(path, messages, detail)
     return path
@@ -263,8 +263,9 @@ def _write_mcap(path: Path, messages, encoding: str, chunk_size: int) -> None:
         writer.finish()
 
 
-def _write_bag1(path: Path, messages, compression: str) -> None:
+def _write_bag1(path: Path, messages, compression: str, chunk_size: int) -> None:
     writer = Bag1Writer(path)
+    writer.chunk_threshold = chunk_size
     if compression != "none":
         writer.set_compression(Bag1Writer.CompressionFormat[compression.upper()])
     with writer:

@@ -1,0 +1,234 @@
+"""Cases a review found: each failed (or hid data loss) before its fix."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import struct
+
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from recordings import ROS2_STORE, SCAN, _scan_message, read_back, scans_from_batch, write_recording
+
+from scanbatch.simulate import simulate_scans
+
+CHAIN = "scan_filter_chain:\n- {name: r, type: laser_filters/LaserScanRangeFilter, params: {upper_threshold: 4.0}}\n"
+
+
+@pytest.fixture
+def chain(tmp_path):
+    path = tmp_path / "chain.yaml"
+    path.write_text(CHAIN)
+    return path
+
+
+def _scans(n=30, beams=60, seed=8):
+    return scans_from_batch(simulate_scans(n, beams=beams, seed=seed))
+
+
+def _originals(path):
+    kept = [m for m in read_back(path) if not m.topic.endswith("_filtered") and m.topic != "/cloud"]
+    return sorted((m.topic, m.log_time, m.data) for m in kept)
+
+
+def test_cloud_output_leaves_every_input_schema_in_place(tmp_path, chain, run_cli):
+    """New schemas (PointCloud2) once took the id of an input schema not yet seen, so /tf decoded as a cloud."""
+    source = write_recording(tmp_path / "in.mcap", "mcap", "cdr", _scans())
+    output = tmp_path / "out.mcap"
+    result = run_cli(
+        "filter", source, output, "--chain", chain, "--cloud-topic", "/cloud", "--cloud-frame", "laser", "-q"
+    )
+    assert result.exit_code == 0, result.output
+    decoders = DecoderFactory()
+    with output.open("rb") as stream:
+        for schema, channel, message in make_reader(stream).iter_messages():
+            decoded = decoders.decoder_for(channel.message_encoding, schema)(message.data)
+            expected = {"/tf": "TFMessage", "/chatter": "String", "/cloud": "PointCloud2"}.get(
+                channel.topic, "LaserScan"
+            )
+            assert type(decoded).__name__.endswith(expected), (channel.topic, schema.name)
+    assert _originals(output) == _originals(source)
+
+
+def test_a_db3_path_guards_its_own_bag(tmp_path, chain, run_cli):
+    bag = write_recording(tmp_path / "victim", "rosbag2", "sqlite3", _scans(5))
+    before = sorted(p.name for p in bag.iterdir())
+    db3 = next(bag.glob("*.db3"))
+    for target in (bag, bag / "inside.mcap"):
+        result = run_cli("filter", db3, target, "--chain", chain, "--force")
+        assert result.exit_code == 2 and ("is the INPUT" in result.stderr or "inside the INPUT" in result.stderr)
+    assert sorted(p.name for p in bag.iterdir()) == before
+
+
+def test_force_never_replaces_a_folder_that_is_not_a_bag(tmp_path, chain, run_cli):
+    source = write_recording(tmp_path / "in.mcap", "mcap", "cdr", _scans(5))
+    precious = tmp_path / "precious"
+    precious.mkdir()
+    (precious / "important.txt").write_text("keep me")
+    result = run_cli("filter", source, precious, "--chain", chain, "--force")
+    assert result.exit_code == 2 and "not a ROS 2 bag" in result.stderr
+    assert (precious / "important.txt").read_text() == "keep me"
+    assert run_cli("filter", source, ".", "--chain", chain, "--force").exit_code == 2
+
+
+def test_sqlite_copy_counts_rows_not_metadata(tmp_path, chain, run_cli):
+    """A topic whose metadata.yaml count is 0 still has its rows copied (they were silently dropped)."""
+    bag = write_recording(tmp_path / "stale", "rosbag2", "sqlite3", _scans(10))
+    meta = bag / "metadata.yaml"
+    text = meta.read_text()
+    start = text.index("name: /tf")
+    head, tail = text[:start], text[start:]
+    meta.write_text(head[: head.rindex("message_count:")] + "message_count: 0\n    topic_metadata:\n      " + tail)
+    output = tmp_path / "out"
+    assert run_cli("filter", bag, output, "--chain", chain, "--storage", "sqlite3", "-q").exit_code == 0
+    assert _originals(output) == _originals(bag)
+
+
+def _mcap_with_small_chunks(path, scans):
+    return write_recording(path, "mcap", "cdr", scans, chunk_size=8_000)
+
+
+def test_a_damaged_mcap_chunk_is_left_out_so_the_output_opens(tmp_path, chain, run_cli):
+    source = _mcap_with_small_chunks(tmp_path / "in.mcap", _scans(60))
+    with source.open("rb") as stream:
+        chunk = make_reader(stream).get_summary().chunk_indexes[3]
+    data = bytearray(source.read_bytes())
+    data[chunk.chunk_start_offset + chunk.chunk_length - 50] ^= 0xFF
+    broken = tmp_path / "crc.mcap"
+    broken.write_bytes(bytes(data))
+    output = tmp_path / "out.mcap"
+    result = run_cli("filter", broken, output, "--chain", chain)
+    assert (result.exit_code == 1 and "left out" in result.stderr) or "could not be read" in result.stderr
+    with output.open("rb") as stream:
+        reader = make_reader(stream)
+        messages = list(reader.iter_messages())  # every chunk that is there passes its CRC
+        assert reader.get_summary().statistics.message_count == len(messages)
+    kept = {(c.topic, m.log_time, m.data) for _, c, m in messages if not c.topic.endswith("_filtered")}
+    assert kept <= set(_originals(source)) and 0 < len(kept) < len(_originals(source))
+
+
+def test_a_damaged_lz4_chunk_no_longer_sinks_a_bag_output(tmp_path, chain, run_cli):
+    source = write_recording(tmp_path / "in.bag", "rosbag1", "lz4", _scans(200, beams=400), chunk_size=60_000)
+    data = bytearray(source.read_bytes())
+    chunks = [i for i in range(len(data)) if data.startswith(b"compression=lz4", i)]
+    target = chunks[len(chunks) // 2]
+    data[target + 300 : target + 3300] = b"\xff" * 3000
+    broken = tmp_path / "lz4bad.bag"
+    broken.write_bytes(bytes(data))
+    output = tmp_path / "out.bag"
+    result = run_cli("filter", broken, output, "--chain", chain)
+    assert result.exit_code == 1 and "does not decompress" in result.stderr
+    assert output.exists()
+    kept = set(_originals(output))
+    assert kept <= set(_originals(source)) and len(kept) > len(_originals(source)) // 3
+
+
+def test_a_damaged_record_header_resyncs_at_the_next_indexed_chunk(tmp_path, chain, run_cli):
+    source = write_recording(tmp_path / "in.bag", "rosbag1", "none", _scans(300, beams=300), chunk_size=60_000)
+    from rosbags.rosbag1 import Reader
+
+    with Reader(source) as reader:
+        positions = [info.pos for info in reader.chunk_infos]
+    assert len(positions) > 4
+    data = bytearray(source.read_bytes())
+    struct.pack_into("<I", data, positions[2], 0xFFFFFFF0)
+    broken = tmp_path / "badrec.bag"
+    broken.write_bytes(bytes(data))
+    output = tmp_path / "out.bag"
+    result = run_cli("filter", broken, output, "--chain", chain)
+    assert result.exit_code == 1 and "skipped" in result.stderr
+    kept = set(_originals(output))
+    assert kept <= set(_originals(source)) and len(kept) > len(_originals(source)) * 2 // 3
+
+
+def test_several_connections_of_one_topic(tmp_path, chain, run_cli):
+    """Two publishers of /scan (ROS1: two callerids) go to a ROS 2 bag, to MCAP and with --replace."""
+    from recordings import ROS1_STORE, serialize
+    from rosbags.rosbag1 import Writer
+
+    source = tmp_path / "multi.bag"
+    scans = _scans(10)
+    with Writer(source) as writer:
+        a = writer.add_connection("/scan", SCAN, typestore=ROS1_STORE, callerid="/front_driver")
+        b = writer.add_connection("/scan", SCAN, typestore=ROS1_STORE, callerid="/other_driver")
+        for k, scan in enumerate(scans):
+            writer.write(a if k % 2 else b, 10**9 + k, serialize(_scan_message(scan, ROS1_STORE), SCAN, "ros1"))
+    for target, extra in (("out.mcap", []), ("out.bag", []), ("rep.bag", ["--replace"])):
+        output = tmp_path / target
+        result = run_cli("filter", source, output, "--chain", chain, "-q", *extra)
+        assert result.exit_code == 0, result.output
+        stored = read_back(output)
+        topic = "/scan" if extra else "/scan_filtered"
+        assert len([m for m in stored if m.topic == topic]) == 10
+        if target == "out.bag":
+            callers = {m.connection["callerid"] for m in stored if m.topic == "/scan_filtered"}
+            assert callers == {"/front_driver", "/other_driver"}  # each filtered scan keeps its publisher
+
+
+def test_several_output_topics_may_not_merge(tmp_path, chain, run_cli):
+    source = write_recording(tmp_path / "in.mcap", "mcap", "cdr", _scans(5), topic="/a", more_scans={"/b": _scans(5)})
+    result = run_cli(
+        "filter", source, tmp_path / "o.mcap", "--chain", chain, "--output-topic", "/a=/x", "--output-topic", "/b=/x"
+    )
+    assert result.exit_code == 2 and "cannot both be filtered into /x" in result.stderr
+
+
+def test_a_topic_mixing_encodings_keeps_each_on_its_own_channel(tmp_path, chain, run_cli):
+    from mcap.writer import Writer
+    from recordings import ROS1_STORE, serialize
+
+    source = tmp_path / "mixed.mcap"
+    scans = _scans(6)
+    with source.open("wb") as stream:
+        writer = Writer(stream)
+        writer.start("", "tests")
+        ids = {}
+        for encoding, store, name, schema_encoding in (
+            ("cdr", ROS2_STORE, SCAN, "ros2msg"),
+            ("ros1", ROS1_STORE, "sensor_msgs/LaserScan", "ros1msg"),
+        ):
+            definition = store.generate_msgdef(SCAN, ros_version=2 if encoding == "cdr" else 1)[0].encode()
+            ids[encoding] = writer.register_channel(
+                "/scan", encoding, writer.register_schema(name, schema_encoding, definition)
+            )
+        for k, scan in enumerate(scans):
+            encoding = "cdr" if k % 2 else "ros1"
+            store = ROS2_STORE if encoding == "cdr" else ROS1_STORE
+            writer.add_message(
+                ids[encoding], 10**9 + k, serialize(_scan_message(scan, store), SCAN, encoding), 10**9 + k
+            )
+        writer.finish()
+    output = tmp_path / "out.mcap"
+    result = run_cli("filter", source, output, "--chain", chain, "-q")
+    assert result.exit_code == 0, result.output
+    with output.open("rb") as stream:
+        reader = make_reader(stream)
+        assert reader.get_header().profile == ""  # an MCAP input's profile is kept, even an empty one
+        filtered = [(c.message_encoding, m.data) for _, c, m in reader.iter_messages() if c.topic == "/scan_filtered"]
+    from recordings import decode_scan
+
+    assert len(filtered) == 6
+    for encoding, data in filtered:
+        decode_scan(data, encoding)  # each payload decodes in its own channel's encoding
+
+
+def test_a_lone_db3_is_read_alone(tmp_path, chain, run_cli):
+    bag = write_recording(tmp_path / "bag", "rosbag2", "sqlite3", _scans(7))
+    loose = tmp_path / "loose"
+    loose.mkdir()
+    shutil.copy(next(bag.glob("*.db3")), loose / "run1.db3")
+    write_recording(loose / "other.mcap", "mcap", "cdr", _scans(11))
+    result = run_cli("filter", loose / "run1.db3", tmp_path / "out.mcap", "--chain", chain, "--json")
+    assert result.exit_code == 0, result.output
+    assert json.loads(result.stdout)["topics"][0]["scans_in"] == 7
+
+
+def test_info_reports_damage(tmp_path, run_cli):
+    source = write_recording(tmp_path / "in.mcap", "mcap", "cdr", _scans(60), chunk_size=8_000)
+    data = source.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) // 2])
+    result = run_cli("info", cut)
+    assert result.exit_code == 1 and "cut off or damaged" in result.stderr
+    assert "/scan:" in result.stdout
