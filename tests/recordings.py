@@ -263,7 +263,7 @@ def _write_mcap(path: Path, messages, encoding: str, chunk_size: int) -> None:
         writer.finish()
 
 
-def _write_bag1(path: Path, messages, compression: str, chunk_size: int) -> None:
+def _write_bag1(path: Path, messages, compression: str, chunk_size: int = 1 << 20) -> None:
     writer = Bag1Writer(path)
     writer.chunk_threshold = chunk_size
     if compression != "none":
