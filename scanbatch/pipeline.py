@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -118,8 +119,7 @@ class _TopicRun:
         """Filter the pending run (its first ``count`` scans) and emit one payload per scan that passed."""
         take = self.pending if count is None else self.pending[:count]
         self.pending = [] if count is None else self.pending[count:]
-        if self.gate is not None:
-            self.gate.taken(len(take))
+        versions = self.gate.taken(len(take)) if self.gate is not None else None  # tf: when each was released
         start = 0
         for end in range(1, len(take) + 1):  # held (tf) scans may mix beam counts: one batch per run of equals
             if (
@@ -127,34 +127,35 @@ class _TopicRun:
                 or end - start == self.batch_size
                 or _batch_key(take[end][1]) != _batch_key(take[start][1])
             ):
-                self._filter(take[start:end], emit)
+                self._filter(take[start:end], emit, None if versions is None else versions[start:end])
                 start = end
 
-    def _filter(self, take: list[tuple[RawMessage, Layout]], emit: Emit) -> None:
+    def _filter(self, take: list[tuple[RawMessage, Layout]], emit: Emit, versions: np.ndarray | None = None) -> None:
         messages = [m for m, _ in take]
         layouts = [layout for _, layout in take]
         batch = decode_scans([m.data for m in messages], layouts)
-        runs = self.chain.runs(batch, self.context)  # several when a filter changed beam counts unevenly
+        context = self.context if versions is None else dataclasses.replace(self.context, tf_as_of=versions)
+        runs = self.chain.runs(batch, context)  # several when a filter changed beam counts unevenly
         passed = sum(len(out) for out in runs)
         self.summary.scans_dropped += len(batch) - passed
         self.summary.scans_out += passed
         for out in runs:
-            clouds = self._clouds(out, messages[0].connection.encoding) if self.cloud else None
+            clouds = self._clouds(out, messages[0].connection.encoding, context) if self.cloud else None
             for rows, payloads in encode_groups(out, layouts[0].variant):
                 emit([messages[i] for i in out.index[rows].tolist()], payloads)
             if clouds:  # tf: each scan's cloud, same log time, as scan_to_cloud_filter_chain
                 kept = [(messages[i], c) for i, c in zip(out.index.tolist(), clouds) if c is not None]
                 emit([m for m, _ in kept], [c for _, c in kept], self.cloud[1])
 
-    def _clouds(self, out: ScanBatch, encoding: str) -> list[bytes | None]:
+    def _clouds(self, out: ScanBatch, encoding: str, context: FilterContext) -> list[bytes | None]:
         """tf: the filtered scans as PointCloud2 in the cloud frame (None where the transform is missing)."""
-        from scanbatch.filters.frame_aware import buffer_of, note_failures
+        from scanbatch.filters.frame_aware import as_of, buffer_of, note_failures
         from scanbatch.tf.cloud import encode_clouds
         from scanbatch.tf.project import project
 
         frame = self.cloud[0]
-        buffer = buffer_of(self.context)
-        points = project(out, frame, buffer, self.chain.flavour)
+        buffer = buffer_of(context)
+        points = project(out, frame, buffer, self.chain.flavour, as_of=as_of(context, out))
         note_failures(buffer, f"cloud {self.summary.cloud_topic}", points)
         clouds = encode_clouds(out, points, frame, encoding)
         self.summary.clouds_out += sum(c is not None for c in clouds)

@@ -68,6 +68,24 @@ class ScanBatch:
         """This batch with the scans in ``failed`` marked as failed by the current filter."""
         return self.replace(ok=self.ok & ~failed)
 
+    def frame_groups(self) -> list[tuple[str, np.ndarray]]:
+        """The scans of each frame_id: (frame, increasing row indices), one entry per distinct frame.
+
+        A batch whose scans share one frame (the usual case) is a single group of every row, found
+        without sorting; otherwise the groups come in frame order (np.unique). Empty batch: no group.
+        """
+        n = len(self.frame_id)
+        if n == 0:
+            return []
+        first = self.frame_id[0]
+        if (self.frame_id == first).all():
+            return [(str(first), np.arange(n))]
+        frames, inverse = np.unique(self.frame_id, return_inverse=True)
+        inverse = inverse.reshape(-1)
+        rows = np.argsort(inverse, kind="stable")  # stable: each group's rows stay increasing
+        bounds = np.cumsum(np.bincount(inverse, minlength=len(frames)))[:-1]
+        return [(str(frame), part) for frame, part in zip(frames, np.split(rows, bounds), strict=True)]
+
     @staticmethod
     def concatenate(batches: list[ScanBatch]) -> ScanBatch:
         """Join batches of equal beam and intensities counts."""

@@ -151,3 +151,37 @@ def test_defaults_ros1_and_required_ros2():
         build(ros2 + "      params: {}\n")
     with pytest.raises(ScanbatchError, match="needs parameter 'max_z'"):
         build(ros2 + "      params: {box_frame: a, min_x: 0, max_x: 1, min_y: 0, max_y: 1, min_z: 0}\n")
+
+
+ONE_BEAM = [0.5, math.nan, 0.0, 10.0]  # projectable, NaN, below range_min, at range_max
+HUGE = {"min_x": -50.0, "max_x": 50.0, "min_y": -50.0, "max_y": 50.0, "min_z": -50.0, "max_z": 50.0}
+
+
+@pytest.mark.parametrize("invert", [False, True])
+@pytest.mark.parametrize("frame", ["laser", "odom"])
+def test_a_one_beam_scan_is_never_inside_like_the_cpp(frame, invert):
+    """laser_geometry projects the only beam to NaN: kept without invert, removed with it (when projectable)."""
+    rng = np.random.default_rng(9)
+    buf, ref = buffers(moving=True)
+    rows = [random_scan(rng, 1, nsec=k * 20_000_000, time_increment=0.001) for k in range(len(ONE_BEAM))]
+    for row, r in zip(rows, ONE_BEAM):
+        row["ranges"] = [r]
+    out = check(make_batch(rows), build(box_chain(frame, invert, **HUGE)), buf, ref, invert, HUGE, frame)
+    assert out.ok.all()
+    assert np.isnan(out.ranges[:, 0]).tolist() == [invert, True, False, False]  # 0.5 m would be inside otherwise
+
+
+def test_a_scan_stamped_zero_is_filtered_with_the_latest_transforms():
+    rng = np.random.default_rng(10)
+    buf, ref = buffers(moving=True)
+    still = random_scan(rng, 240, sec=0, nsec=0, time_increment=0.0)
+    timed = random_scan(rng, 240, sec=0, nsec=0, time_increment=0.0001)  # waits for 24 ms after the epoch
+    batch = make_batch([still, timed])
+    out = check(batch, build(box_chain("odom")), buf, ref, False, BOX, "odom")
+    assert out.ok.tolist() == [True, False]
+    newest = 100 * 10**9 + 29 * 20_000_000  # the newest odom -> base_link sample
+    at_newest = build(box_chain("odom")).update(
+        make_batch([dict(still, sec=newest // 10**9, nsec=newest % 10**9)]), FilterContext(tf=buf)
+    )
+    np.testing.assert_array_equal(out.ranges[0], at_newest.ranges[0])
+    assert check(batch, build(box_chain("base_link")), buf, ref, False, BOX, "base_link").ok.all()  # static path

@@ -94,3 +94,40 @@ def test_missing_transform_and_parameter():
         with pytest.raises(ScanbatchError, match="inscribed_radius"):
             build(layout.format(params=""))
     assert build(ROS1.format(params="inscribed_radius: 1")).tf_frames() == ("base_link",)
+
+
+@pytest.mark.parametrize("layout", [ROS1, ROS2])
+def test_a_one_beam_scan_loses_its_beam_like_the_cpp(layout):
+    """The NaN point of a 1-beam scan fails every comparison of the square test, so it is inside."""
+    buf, ref = buffers(moving=True)
+    rows = [random_scan(np.random.default_rng(k), 1, nsec=k * 20_000_000, time_increment=0.001) for k in range(4)]
+    for row, r in zip(rows, [3.0, math.nan, 0.0, 10.0]):  # 3 m is far outside the 1 cm square
+        row["ranges"] = [r]
+    batch = make_batch(rows)
+    filt = build(layout.format(params="inscribed_radius: 0.01"))
+    out = filt.update(batch, FilterContext(tf=buf))
+    assert out.ok.tolist() == [True, False, False, False]  # no projectable beam: fails, as in the C++
+    assert np.isnan(out.ranges[0, 0])
+    want = reference(scan_row(batch, 0), ref, 0.01, legacy=filt.flavour == "ros1")  # the oracle divides by 0 as C++
+    np.testing.assert_array_equal(out.ranges[0], np.array(want, np.float32))
+
+
+@pytest.mark.parametrize("layout", [ROS1, ROS2])
+def test_a_scan_stamped_zero_asks_for_the_latest_transforms(layout):
+    buf, ref = buffers(moving=True)
+    for k in range(10):  # a laser moving in base_link
+        xyz, q = (0.1 * k, 0.0, 0.3), (0.0, 0.0, math.sin(0.05 * k), math.cos(0.05 * k))
+        buf.set_transform(TransformRecord("base_link", "spinner", 100 * 10**9 + k * 10**8, xyz, q), static=False)
+        ref.add("base_link", "spinner", 100 * 10**9 + k * 10**8, xyz, q)
+    rng = np.random.default_rng(14)
+    rows = [random_scan(rng, 60, sec=0, frame=f, time_increment=t) for f in ("laser", "spinner") for t in (0.0, 1e-3)]
+    for row in rows:
+        row["ranges"] = [r * 0.1 if math.isfinite(r) else r for r in row["ranges"]]
+        row["range_min"] = 0.0
+    batch = make_batch(rows)
+    filt = build(layout.format(params="inscribed_radius: 0.5"))
+    out = filt.update(batch, FilterContext(tf=buf))
+    assert out.ok.tolist() == [True, True, True, False]  # the last ends 59 ms after the epoch, on a dynamic path
+    for i in range(3):
+        want = reference(scan_row(batch, i), ref, 0.5, legacy=filt.flavour == "ros1")
+        np.testing.assert_array_equal(out.ranges[i], np.array(want, np.float32))

@@ -213,3 +213,31 @@ def test_configuration_errors():
         build("- name: p\n  type: laser_filters/StaticLaserScanPolygonFilter\n  params: {polygon_frame: a}")
     filt = build(chain("StaticLaserScanPolygonFilter", '"[[0, 0], [1, 0], [0, 1]]"', "base_link"))
     assert filt.tf_frames() == ("base_link",) and filt.params.transform_timeout == 5.0
+
+
+@pytest.mark.parametrize("invert", [False, True])
+def test_a_one_beam_scan_is_never_inside_like_the_cpp(invert):
+    """laser_geometry projects the only beam to NaN, which the crossing test never finds inside."""
+    rng = np.random.default_rng(12)
+    buf, ref = buffers(moving=True)
+    huge = [[-50.0, -50.0], [50.0, -50.0], [50.0, 50.0], [-50.0, 50.0]]
+    rows = [random_scan(rng, 1, nsec=k * 20_000_000, time_increment=0.001) for k in range(4)]
+    for row, r in zip(rows, [0.5, math.nan, 0.0, 10.0]):
+        row["ranges"] = [r]
+    batch = make_batch(rows)
+    out = build(chain("LaserScanPolygonFilter", huge, "odom", invert)).update(batch, FilterContext(tf=buf))
+    for i in range(len(batch)):
+        want = polygon_reference(scan_row(batch, i), "odom", ref, vertices(huge), invert)
+        np.testing.assert_array_equal(out.ranges[i], np.array(want, np.float32))
+    assert out.ok.all() and np.isnan(out.ranges[:, 0]).tolist() == [invert, True, False, False]
+
+
+def test_a_scan_stamped_zero_asks_for_the_latest_transforms():
+    rng = np.random.default_rng(13)
+    buf, ref = buffers(moving=True)
+    rows = [random_scan(rng, 120, sec=0, nsec=0, time_increment=0.0), random_scan(rng, 120, sec=0, time_increment=1e-3)]
+    batch = make_batch(rows)
+    out = build(chain("LaserScanPolygonFilter", CONCAVE, "odom")).update(batch, FilterContext(tf=buf))
+    assert out.ok.tolist() == [True, False]  # the second waits for 120 ms after the epoch
+    want = polygon_reference(scan_row(batch, 0), "odom", ref, vertices(CONCAVE), False)
+    np.testing.assert_array_equal(out.ranges[0], np.array(want, np.float32))

@@ -112,7 +112,7 @@ def test_random_trees_match_the_reference():
                 xyz = tuple(rng.uniform(-3, 3) for _ in range(3))
                 buf.set_transform(rec(parent, child, (k * 7 + 10) * S // 10, xyz, q), static=static)
                 ref.add(parent, child, (k * 7 + 10) * S // 10, xyz, q, static=static)
-        times = np.array([rng.randrange(0, 4 * S) for _ in range(12)])
+        times = np.array([rng.randrange(0, 4 * S) for _ in range(12)] + [0])  # 0: tf2's "latest"
         target, source = rng.sample(frames, 2)
         found = buf.lookup(target, source, times)
         for k, t in enumerate(times):
@@ -234,3 +234,71 @@ def test_edges_above_the_common_frame_are_not_needed():
     assert buf.lookup("camera", "laser", np.array([9 * S])).ok[0]
     assert not buf.lookup("map", "laser", np.array([9 * S])).ok[0]
     assert not buf.waiting("camera", "laser", 9 * S)
+
+
+def test_time_zero_is_the_latest_common_time_of_the_path():
+    buf, ref = TransformBuffer(), RefBuffer()
+    samples = [
+        ("map", "odom", [(2 * S, 0.0), (6 * S, 4.0)]),  # newest 6 s
+        ("odom", "base_link", [(1 * S, 0.0), (3 * S, 2.0), (5 * S, 4.0)]),  # newest 5 s: the common time
+        ("map", "beacon", [(9 * S, 7.0)]),  # not on the laser's path to odom
+    ]
+    for parent, child, points in samples:
+        for t, x in points:
+            buf.set_transform(rec(parent, child, t, (x, 0, 0)), static=False)
+            ref.add(parent, child, t, (x, 0, 0), (0, 0, 0, 1))
+    buf.set_transform(rec("base_link", "laser", 0, (0.5, 0, 0)), static=True)
+    ref.add("base_link", "laser", 0, (0.5, 0, 0), (0, 0, 0, 1), static=True)
+    for target, want_x in [("map", 3.0 + 4.0 + 0.5), ("odom", 4.5), ("base_link", 0.5)]:
+        found = buf.lookup(target, "laser", np.array([0]))
+        assert found.ok[0] and found.translation[0].tolist() == [want_x, 0.0, 0.0], target
+        assert ref.lookup(target, "laser", 0)[0] == (want_x, 0.0, 0.0)
+    # map -> odom is interpolated at 5 s; beacon <- map has one edge, whose newest (9 s) is the time
+    assert buf.lookup("beacon", "map", np.array([0])).translation[0].tolist() == [-7.0, 0.0, 0.0]
+    # beacon <- laser: the common time is 5 s, which beacon's single sample (9 s) cannot answer, as in tf2
+    found = buf.lookup("beacon", "laser", np.array([0, 0]))
+    assert not found.ok.any() and "beacon" in found.error and ref.lookup("beacon", "laser", 0) is None
+
+
+def test_time_zero_leaves_out_zero_stamps_and_static_paths():
+    buf = TransformBuffer()
+    buf.set_transform(rec("base_link", "laser", 7 * S, (0.5, 0, 0)), static=True)
+    found = buf.lookup("base_link", "laser", np.array([0]))  # a static path: time 0 itself, which statics answer
+    assert found.ok[0] and found.translation[0, 0] == 0.5
+    buf.set_transform(rec("odom", "base_link", 0, (1.0, 0, 0)), static=False)  # a dynamic sample stamped 0
+    buf.set_transform(rec("map", "odom", 0, (2.0, 0, 0)), static=False)
+    buf.set_transform(rec("map", "odom", 4 * S, (4.0, 0, 0)), static=False)
+    # base_link's newest stamp is 0, left out: the common time is odom's 4 s, which base_link's one sample (at 0)
+    # cannot answer, although both edges hold a sample at 0
+    assert not buf.lookup("map", "laser", np.array([0])).ok[0]
+    found = buf.lookup("odom", "laser", np.array([0]))  # only the 0-stamped edge: time 0, its sample
+    assert found.ok[0] and found.translation[0, 0] == 1.5
+
+
+def test_time_zero_as_of_an_earlier_buffer_version():
+    buf = TransformBuffer()
+    buf.set_transform(rec("base_link", "laser", 0, (0.5, 0, 0)), static=True)
+    versions = []
+    for k in range(1, 6):  # odom -> base_link at 1..5 s, x = k
+        buf.set_transform(rec("odom", "base_link", k * S, (float(k), 0, 0)), static=False)
+        versions.append(buf.version)
+    buf.set_transform(rec("odom", "base_link", S // 2, (0.5, 0, 0)), static=False)  # arrives late, older stamp
+    late = buf.version
+    as_of = np.array([versions[0], versions[2], versions[4], late, 1])
+    found = buf.lookup("odom", "laser", np.zeros(5, np.int64), as_of)
+    assert found.ok.tolist() == [True, True, True, True, False]  # version 1: only the static laser edge existed
+    assert found.translation[:4, 0].tolist() == [1.5, 3.5, 5.5, 5.5]
+    assert "had arrived" in found.error
+    assert buf.lookup("odom", "laser", np.array([0])).translation[0, 0] == 5.5  # without as_of: everything
+    mixed = buf.lookup("odom", "laser", np.array([0, 2 * S]), np.array([versions[0], versions[0]]))
+    assert mixed.translation[:, 0].tolist() == [1.5, 2.5]  # as_of only matters at time 0
+    buf.prune(3 * S)  # versions stay with their samples
+    assert buf.lookup("odom", "laser", np.array([0]), np.array([versions[3]])).translation[0, 0] == 4.5
+
+
+def test_waiting_at_time_zero_ends_once_connected():
+    buf = TransformBuffer()
+    buf.set_transform(rec("base_link", "laser", 0), static=True)
+    assert buf.waiting("odom", "laser", 0)
+    buf.set_transform(rec("odom", "base_link", 4 * S), static=False)
+    assert not buf.waiting("odom", "laser", 0)

@@ -24,6 +24,15 @@ def f32(v: float) -> float:
 # -- tf2 LinearMath -----------------------------------------------------------------------------
 
 
+def ieee_div(a: float, b: float) -> float:
+    """a / b as C++ doubles divide: +-inf, or NaN for 0 / 0, where Python raises."""
+    if b != 0.0:
+        return a / b
+    if a == 0.0 or math.isnan(a):
+        return math.nan
+    return math.copysign(math.inf, a) * math.copysign(1.0, b)
+
+
 def q_mul(a, b):
     ax, ay, az, aw = a
     bx, by, bz, bw = b
@@ -125,6 +134,8 @@ class RefBuffer:
         _, static, samples = self.edges[child]
         if static:
             return samples[0][1], samples[0][2]
+        if time_ns == 0:  # TimeCache::findClosest: time 0 is the newest sample
+            return samples[-1][1], samples[-1][2]
         for stamp, t, q in samples:
             if stamp == time_ns:
                 return t, q
@@ -152,6 +163,17 @@ class RefBuffer:
             frame = self.edges[frame][0]
         return acc
 
+    def latest_common_time(self, common, source, target):
+        """BufferCore::getLatestCommonTime: the smallest newest stamp of the path's edges (0 ones left out), or 0."""
+        newest = []
+        for frame in (source, target):
+            while frame != common:
+                parent, static, samples = self.edges[frame]
+                if not static and samples[-1][0] != 0:
+                    newest.append(samples[-1][0])
+                frame = parent
+        return min(newest, default=0)
+
     def lookup(self, target, source, time_ns):
         """(t, q) with p_target = q p_source + t, or None (tf2 evaluates only the edges up to the common frame)."""
         if target == source:
@@ -160,6 +182,8 @@ class RefBuffer:
         common = next((f for f in self.ancestors(source) if f in up_target), None)
         if common is None:
             return None
+        if time_ns == 0:  # ros::Time(0): "the latest"
+            time_ns = self.latest_common_time(common, source, target)
         from_source, from_target = self.to(common, source, time_ns), self.to(common, target, time_ns)
         if from_source is None or from_target is None:
             return None
@@ -190,7 +214,7 @@ def project_scan(scan: dict, target: str, buffer: RefBuffer, legacy: bool = Fals
             continue
         angle = scan["angle_min"] + i * scan["angle_increment"]
         x, y = f32(r * math.cos(angle)), f32(r * math.sin(angle))
-        ratio = 0.0 if n == 1 else (i / (n - 1.0) if legacy else i * (1.0 / (n - 1.0)))
+        ratio = ieee_div(i, n - 1.0) if legacy else i * ieee_div(1.0, n - 1.0)  # NaN for a 1-beam scan
         v = lerp(start_tf[0], end_tf[0], ratio)
         q = slerp(start_tf[1], end_tf[1], ratio)
         p = rotate(q, (x, y, 0.0))

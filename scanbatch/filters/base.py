@@ -15,10 +15,12 @@ class FilterContext:
     """What a filter may need beyond the scans: the recording's transforms (frame-aware filters).
 
     ``tf`` is a scanbatch.tf.buffer.TransformBuffer, or None when no transforms are at hand (then a
-    frame-aware filter can only look up a frame into itself).
+    frame-aware filter can only look up a frame into itself). ``tf_as_of`` (int64, by the scans'
+    ``index``, or None) is the buffer version at which each scan's "latest" (time 0) lookups are made.
     """
 
     tf: Any = None
+    tf_as_of: Any = None
 
 
 class ScanFilter:

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from scanbatch.chain.params import REQUIRED, param
 from scanbatch.chain.registry import register
 from scanbatch.filters.base import FilterContext, ScanFilter, at_least, at_most
-from scanbatch.filters.frame_aware import apply_hits, buffer_of, note_failures
+from scanbatch.filters.frame_aware import ONE_BEAM_NOTE, STAMP_ZERO_NOTE, apply_hits, as_of, buffer_of, note_failures
 from scanbatch.scan import ScanBatch
 
 
@@ -30,6 +30,8 @@ class LaserScanBoxFilter(ScanFilter):
     Beams laser_geometry does not project (NaN, +-inf, r >= range_max, r < range_min) are never
     touched, with or without invert. The scan fails (no output) when the transform is missing at
     stamp + n * time_increment (the C++ waitForTransform) or at the scan's start or end (the projection).
+    The beam of a 1-beam scan projects to NaN (laser_geometry's interpolation ratio is 0 * inf), which
+    is never inside the box. A scan stamped 0 asks tf for the latest transforms (tf2's time 0).
     """
 
     type_names = ("laser_filters/LaserScanBoxFilter",)
@@ -40,8 +42,7 @@ class LaserScanBoxFilter(ScanFilter):
         "C++ waitForTransform, up to 1 s of log time). When the transform at the waitForTransform time exists but "
         "the projection's lookup at the scan's start or end fails, the C++ returns true with the scan unfiltered "
         "(up_and_running_ is set in configure()); scanbatch fails the scan instead (no output, counted), as for any "
-        "missing transform. A 1-beam scan is projected with the start transform (laser_geometry computes a NaN "
-        "interpolation ratio for it, so the C++ never removes it). laser_geometry caches its cos/sin table on "
+        "missing transform. " + ONE_BEAM_NOTE + STAMP_ZERO_NOTE + "laser_geometry caches its cos/sin table on "
         "(beams, angle_min, angle_max) only; scanbatch computes it from angle_increment too."
     )
 
@@ -53,7 +54,7 @@ class LaserScanBoxFilter(ScanFilter):
 
         p = self.params
         buffer = buffer_of(context)
-        points = project(batch, p.box_frame, buffer, self.flavour, wait=True)
+        points = project(batch, p.box_frame, buffer, self.flavour, wait=True, as_of=as_of(context, batch))
         note_failures(buffer, "LaserScanBoxFilter", points)
         # float point vs double limit, strict: x < max <=> x < at_least(max), x > min <=> x > at_most(min)
         inside = (

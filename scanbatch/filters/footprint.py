@@ -8,7 +8,7 @@ from scanbatch.chain.config import ROS1
 from scanbatch.chain.params import param
 from scanbatch.chain.registry import register
 from scanbatch.filters.base import FilterContext, ScanFilter, at_least, at_most
-from scanbatch.filters.frame_aware import apply_hits, buffer_of, note_failures
+from scanbatch.filters.frame_aware import STAMP_ZERO_NOTE, apply_hits, as_of, buffer_of, note_failures
 from scanbatch.scan import ScanBatch
 
 BASE_FRAME = "base_link"  # hard-coded in the C++
@@ -26,6 +26,8 @@ class LaserScanFootprintFilter(ScanFilter):
     Only beams laser_geometry projects count (range_min <= r < range_max, finite). The scan fails
     (no output) when the transform laser -> base_link is missing at its start or end, and -- as in both
     C++ versions, whose index-channel check finds no point -- when no beam of it can be projected.
+    The beam of a 1-beam scan projects to NaN (laser_geometry's ratio is 0 / 0), which the C++ square
+    test (``not (x < -r or x > r or ...)``) counts as inside: it is always removed, as in the C++.
     """
 
     type_names = ("laser_filters/LaserScanFootprintFilter",)
@@ -33,8 +35,15 @@ class LaserScanFootprintFilter(ScanFilter):
     differences = (
         "The frame is base_link, hard-coded as in the C++. Noetic projects through the legacy sensor_msgs/"
         "PointCloud path (interpolation ratio i / (n - 1)), ROS 2 through PointCloud2 (i * (1 / (n - 1))); the "
-        "chain's flavour picks. A 1-beam scan is projected with the start transform (the C++ gets a NaN ratio, "
-        "a NaN point, and removes the beam). A scan with no projectable beam fails, as in the C++."
+        "chain's flavour picks. As in the C++, a 1-beam scan's projectable beam is always removed: its "
+        "interpolation ratio (0 / 0, or 0 * (1 / 0.0) in ROS 2) is NaN, so is its point, and every comparison of "
+        "the square test is false. A scan with no projectable beam fails, as in the C++. "
+        + STAMP_ZERO_NOTE
+        + "Noetic's legacy projection caches its cos/sin table under angle_min, angle_max and angle_increment "
+        "printed to 6 significant digits (and the beam count), so a later scan whose angles differ only past the "
+        "6th digit reuses the first one's table; scanbatch computes every scan's own (reproducing the cache would "
+        "turn valid points by up to about 1e-5 rad and make a scan's result depend on the scans before it). ROS "
+        "2's PointCloud2 projection caches it on (beams, angle_min, angle_max); scanbatch uses angle_increment too."
     )
 
     def tf_frames(self) -> tuple[str, ...]:
@@ -45,7 +54,8 @@ class LaserScanFootprintFilter(ScanFilter):
 
         r = self.params.inscribed_radius
         buffer = buffer_of(context)
-        points = project(batch, BASE_FRAME, buffer, self.flavour, legacy=self.flavour == ROS1, need_z=False)
+        legacy, versions = self.flavour == ROS1, as_of(context, batch)
+        points = project(batch, BASE_FRAME, buffer, self.flavour, legacy=legacy, need_z=False, as_of=versions)
         note_failures(buffer, "LaserScanFootprintFilter", points)
         # inFootprint: not (x < -r or x > r or y < -r or y > r), float point vs double radius
         outside = (

@@ -118,18 +118,19 @@ class LaserScanMaskFilter(ScanFilter):
 
     def update(self, batch: ScanBatch, context: FilterContext) -> ScanBatch:
         masks = self.params.masks
-        frames = [f for f in dict.fromkeys(batch.frame_id.tolist()) if f in masks]
+        groups = batch.frame_groups()
         value = np.float32(self.params.replacement_value)
         out = None
-        for frame in frames:
+        for frame, rows in groups:
+            if frame not in masks:
+                continue
             cols = self.columns(frame, batch.beams)
             if not cols.size:
                 continue
             if out is None:
                 out = batch.ranges.copy()
-            rows = batch.frame_id == frame
-            if rows.all():
+            if len(groups) == 1:  # every scan of the batch
                 out[:, cols] = value
             else:
-                out[np.ix_(np.flatnonzero(rows), cols)] = value
+                out[np.ix_(rows, cols)] = value
         return batch if out is None else batch.replace(ranges=out)

@@ -12,7 +12,7 @@ import numpy as np
 from scanbatch.chain.params import param
 from scanbatch.chain.registry import register
 from scanbatch.filters.base import FilterContext, ScanFilter
-from scanbatch.filters.frame_aware import apply_hits, buffer_of, note_failures
+from scanbatch.filters.frame_aware import ONE_BEAM_NOTE, STAMP_ZERO_NOTE, apply_hits, as_of, buffer_of, note_failures
 from scanbatch.scan import ScanBatch
 
 _NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
@@ -125,14 +125,18 @@ class LaserScanPolygonFilter(ScanFilter):
 
     Beams laser_geometry does not project (NaN, +-inf, r >= range_max, r < range_min) are never
     touched. The scan fails (no output) when a transform is missing (waitForTransform time, start, end).
+    The beam of a 1-beam scan projects to NaN (laser_geometry), which is never inside the polygon.
     """
 
     type_names = ("laser_filters/LaserScanPolygonFilter",)
     Params = PolygonParams
     differences = _POLYGON_DIFFERENCES + (
         "Transforms come from the recording's /tf and /tf_static (waiting up to 1 s of log time, like the C++ "
-        "waitForTransform). A 1-beam scan is projected with the start transform (laser_geometry's interpolation "
-        "ratio is NaN there)."
+        "waitForTransform). "
+        + ONE_BEAM_NOTE
+        + STAMP_ZERO_NOTE
+        + "laser_geometry caches its cos/sin table on (beams, angle_min, angle_max) only; scanbatch computes it from "
+        "angle_increment too."
     )
 
     def __init__(self, params: PolygonParams, flavour: str) -> None:
@@ -146,7 +150,8 @@ class LaserScanPolygonFilter(ScanFilter):
         from scanbatch.tf.project import project  # scipy loads when a frame-aware filter runs
 
         buffer = buffer_of(context)
-        points = project(batch, self.params.polygon_frame, buffer, self.flavour, wait=True, need_z=False)
+        frame = self.params.polygon_frame
+        points = project(batch, frame, buffer, self.flavour, wait=True, need_z=False, as_of=as_of(context, batch))
         note_failures(buffer, "LaserScanPolygonFilter", points)
         inside = in_polygon(points.x, points.y, self.vx, self.vy)
         hit = points.valid & (~inside if self.params.invert else inside)
@@ -167,8 +172,9 @@ class StaticLaserScanPolygonFilter(ScanFilter):
     differences = _POLYGON_DIFFERENCES + (
         "The C++ transforms the polygon with the newest transform a fresh tf listener holds when the first scan "
         "arrives; scanbatch uses the transform at the first scan's stamp (the same for the static transforms the "
-        "filter is meant for), and keeps one transformed polygon per scan frame_id (the C++ keeps the first "
-        "frame's for every later scan). transform_timeout is accepted; the pipeline waits for transforms itself. "
+        "filter is meant for; the latest, tf2's time 0, for a scan stamped 0), and keeps one transformed polygon "
+        "per scan frame_id (the C++ keeps the first frame's for every later scan). transform_timeout is accepted; "
+        "the pipeline waits for transforms itself. "
         "The C++ caches cos/sin on (beams, angle_min, angle_max) only; scanbatch computes them from "
         "angle_increment too."
     )
@@ -186,16 +192,11 @@ class StaticLaserScanPolygonFilter(ScanFilter):
 
         ok = np.ones(len(batch), bool)
         x, y, _ = laser_points(batch, with_valid=False)
-        frames = batch.frame_id
-        groups = (
-            [(str(frames[0]), np.arange(len(batch)))]
-            if len(batch) and (frames == frames[0]).all()
-            else [(frame, np.flatnonzero(frames == frame)) for frame in dict.fromkeys(str(f) for f in frames)]
-        )
+        groups = batch.frame_groups()
         hit = None if len(groups) == 1 else np.zeros(batch.ranges.shape, bool)
         for frame, rows in groups:
             if frame not in self.in_frame:
-                found = self._transform_polygon(frame, batch, rows, buffer_of(context))
+                found = self._transform_polygon(frame, batch, rows, buffer_of(context), as_of(context, batch))
                 if found is None:
                     ok[rows] = False
                     continue
@@ -211,11 +212,14 @@ class StaticLaserScanPolygonFilter(ScanFilter):
             hit = np.zeros(batch.ranges.shape, bool)
         return apply_hits(batch, hit, ok)
 
-    def _transform_polygon(self, frame: str, batch: ScanBatch, rows: np.ndarray, buffer) -> tuple | None:
+    def _transform_polygon(
+        self, frame: str, batch: ScanBatch, rows: np.ndarray, buffer, versions: np.ndarray | None
+    ) -> tuple | None:
         """(index in rows of the first scan whose lookup succeeds, polygon in ``frame``), or None."""
         from scanbatch.tf.project import stamps_ns
 
-        found = buffer.lookup(frame, self.params.polygon_frame, stamps_ns(batch)[rows])
+        versions = None if versions is None else versions[rows]
+        found = buffer.lookup(frame, self.params.polygon_frame, stamps_ns(batch)[rows], versions)
         good = np.flatnonzero(found.ok)
         failed = len(rows) if not len(good) else int(good[0])
         if failed:

@@ -5,8 +5,14 @@ times; a dynamic one is known between its oldest and newest sample and interpola
 (translation linearly, rotation by slerp); a lookup at a sample's exact stamp returns that sample;
 a lookup walks the tree from both frames to their common ancestor. A lookup outside a dynamic
 edge's samples, between frames that are not connected, or of a frame nobody published fails for
-that time only. Leading slashes of frame ids are dropped, as ROS1's tf does. Time 0 is a time like
-any other here (tf2 reads it as "the latest"; scanbatch never asks for that).
+that time only. Leading slashes of frame ids are dropped, as ROS1's tf does.
+
+Time 0 means "the latest", as in tf2 (BufferCore::getLatestCommonTime): a lookup at 0 is made at the
+newest time every dynamic edge on the path has a sample for (the smallest of their newest stamps,
+leaving out edges whose newest stamp is 0), or at 0 itself when the path is static. A scan stamped 0
+asks for that. A live node looks it up when the scan arrives, so a lookup may be given ``as_of``: the
+buffer ``version`` at that moment, and only the samples accepted by then count as the newest (the
+lookup at the time found then uses every sample, which is the same when transforms arrive in order).
 
 Rotation maths is scipy.spatial.transform's (quaternions in x, y, z, w order, normalised).
 """
@@ -47,7 +53,9 @@ class _Edge:
     pinned: bool = False  # given on the command line: the recording's transforms for it are ignored
     stamps: list[int] = field(default_factory=list)
     values: list[tuple[float, ...]] = field(default_factory=list)  # x, y, z, qx, qy, qz, qw
+    versions: list[int] = field(default_factory=list)  # the buffer version that accepted each sample
     _arrays: tuple[np.ndarray, np.ndarray, Rotation] | None = None
+    _arrivals: tuple[np.ndarray, np.ndarray] | None = None
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, Rotation]:
         """Stamps (k,) int64, translations (k, 3), rotations (k), rebuilt after a change."""
@@ -56,8 +64,18 @@ class _Edge:
             self._arrays = (np.array(self.stamps, dtype=np.int64), values[:, :3], Rotation.from_quat(values[:, 3:]))
         return self._arrays
 
+    def newest(self, as_of: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The newest stamp among the samples accepted by each buffer version of ``as_of``, and whether any was."""
+        if self._arrivals is None:
+            order = np.argsort(np.array(self.versions, dtype=np.int64), kind="stable")
+            stamps = np.array(self.stamps, dtype=np.int64)[order]
+            self._arrivals = (np.array(self.versions, dtype=np.int64)[order], np.maximum.accumulate(stamps))
+        versions, newest = self._arrivals
+        at = np.searchsorted(versions, as_of, side="right") - 1
+        return newest[np.maximum(at, 0)], at >= 0
+
     def changed(self) -> None:
-        self._arrays = None
+        self._arrays = self._arrivals = None
 
 
 def _strip(frame: str) -> str:
@@ -104,10 +122,10 @@ class TransformBuffer:
         elif edge.parent != parent:
             # tf2 keeps a parent per sample; scanbatch keeps one parent per frame and starts over.
             self.rejected[f"{child} moved from parent {edge.parent} to {parent} (older samples dropped)"] += 1
-            edge.parent, edge.stamps, edge.values = parent, [], []
+            edge.parent, edge.stamps, edge.values, edge.versions = parent, [], [], []
         self._frames.update((parent, child))
         if edge.static:  # tf2's static cache keeps the last value it was given, whatever its stamp
-            edge.stamps, edge.values = [record.stamp_ns], [values]
+            edge.stamps, edge.values, edge.versions = [record.stamp_ns], [values], [self.version + 1]
         else:
             at = bisect.bisect_left(edge.stamps, record.stamp_ns)
             if at < len(edge.stamps) and edge.stamps[at] == record.stamp_ns:
@@ -115,6 +133,7 @@ class TransformBuffer:
                 return False
             edge.stamps.insert(at, record.stamp_ns)
             edge.values.insert(at, values)
+            edge.versions.insert(at, self.version + 1)
         edge.changed()
         self.version += 1
         return True
@@ -126,7 +145,7 @@ class TransformBuffer:
                 continue
             keep_from = bisect.bisect_right(edge.stamps, before_ns) - 1
             if keep_from > 0:
-                del edge.stamps[:keep_from], edge.values[:keep_from]
+                del edge.stamps[:keep_from], edge.values[:keep_from], edge.versions[:keep_from]
                 edge.changed()
 
     # -- queries -------------------------------------------------------------------------------
@@ -145,6 +164,7 @@ class TransformBuffer:
 
         True while the frames are not connected, or while a dynamic edge between them has no sample at
         or after ``time_ns`` yet; False once the lookup can be answered, or can never be (too old).
+        At time 0 ("the latest") that is as soon as the frames are connected.
         """
         target, source = _strip(target), _strip(source)
         if not target or not source or target == source:
@@ -154,8 +174,12 @@ class TransformBuffer:
             return True
         return any(not e.static and e.stamps[-1] < time_ns for e in path[0] + path[1])
 
-    def lookup(self, target: str, source: str, times_ns: np.ndarray) -> LookupResult:
-        """target <- source at each time of ``times_ns`` (int64 ns), as tf2's lookupTransform."""
+    def lookup(self, target: str, source: str, times_ns: np.ndarray, as_of: np.ndarray | None = None) -> LookupResult:
+        """target <- source at each time of ``times_ns`` (int64 ns), as tf2's lookupTransform.
+
+        A time of 0 is "the latest" (see the module docstring); ``as_of`` (one buffer version per time,
+        optional) says which samples had arrived when each such lookup was made.
+        """
         times = np.asarray(times_ns, dtype=np.int64).reshape(-1)
         m = len(times)
         target, source = _strip(target), _strip(source)
@@ -166,6 +190,9 @@ class TransformBuffer:
         up_source, up_target = path
         ok = np.ones(m, bool)
         errors: list[str] = []
+        latest = times == 0
+        if latest.any():
+            times = self._latest(up_source + up_target, times, latest, as_of, ok, errors)
         t_s, r_s = self._compose(up_source, times, ok, errors)
         t_t, r_t = self._compose(up_target, times, ok, errors)
         inverse = r_t.inv()
@@ -211,6 +238,39 @@ class TransformBuffer:
                 return f"a loop in the transform tree above {frame}"
             frame = edge.parent
 
+    def _latest(
+        self,
+        edges: list[_Edge],
+        times: np.ndarray,
+        latest: np.ndarray,
+        as_of: np.ndarray | None,
+        ok: np.ndarray,
+        errors: list[str],
+    ) -> np.ndarray:
+        """``times`` with each 0 (where ``latest``) replaced by tf2's latest common time of the path's edges."""
+        rows = np.flatnonzero(latest)
+        never = np.iinfo(np.int64).max
+        common = np.full(len(rows), never)
+        versions = None if as_of is None else np.asarray(as_of, dtype=np.int64).reshape(-1)[rows]
+        for edge in edges:
+            if edge.static:
+                continue
+            if versions is None:
+                newest, known = np.full(len(rows), edge.stamps[-1]), np.ones(len(rows), bool)
+            else:
+                newest, known = edge.newest(versions)
+            if not known.all():
+                errors.append(f"no transform {edge.parent} -> {self._child(edge)} had arrived for the latest lookup")
+                ok[rows[~known]] = False
+            counted = known & (newest != 0)  # tf2 leaves out the edges whose newest stamp is 0
+            common[counted] = np.minimum(common[counted], newest[counted])
+        out = times.copy()
+        out[rows] = np.where(common == never, 0, common)
+        return out
+
+    def _child(self, edge: _Edge) -> str:
+        return next(c for c, e in self._edges.items() if e is edge)
+
     def _compose(
         self, edges: list[_Edge], times: np.ndarray, ok: np.ndarray, errors: list[str]
     ) -> tuple[np.ndarray, Rotation]:
@@ -233,7 +293,7 @@ class TransformBuffer:
         below = np.searchsorted(stamps, times, side="right") - 1  # stamps[below] <= t
         known = (below >= 0) & (times <= stamps[-1])
         if not known.all():
-            child = next(c for c, e in self._edges.items() if e is edge)
+            child = self._child(edge)
             where = "after its newest" if times[~known][0] > stamps[-1] else "before its oldest"
             errors.append(f"no transform {edge.parent} -> {child} at the scan's time ({where} sample)")
             ok &= known

@@ -6,6 +6,10 @@ frames are connected and every dynamic transform between them has a sample at or
 last lookup time), or once the recording's log time has moved ``wait`` past the scan's own log time
 (laser_filters' waitForTransform gives up after 1 s; the scan then fails for want of its transform),
 or at the end of the input. Released scans keep their order.
+
+Each released scan keeps the buffer version of its release: that is when a live node would have looked
+its transforms up, which matters for a scan stamped 0, whose lookups ask for "the latest" transforms
+(tf2's time 0) -- the ones in the buffer then, not those read by the time its batch is filtered.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ class Need(NamedTuple):
     time_ns: int  # the latest time a lookup for this scan asks for
     stamp_ns: int
     deadline_ns: int  # log time after which the scan stops waiting
+    version: int | None = None  # the buffer version when the scan was released
 
 
 def scan_need(data: bytes, layout: Layout, log_time: int, wait_ns: int) -> Need:
@@ -71,16 +76,20 @@ class TfGate:
                     self._blocked = (need, version)
                     break
                 self.urgent = True
+            self.needs[self.ready] = need._replace(version=version)
             self.ready += 1
         return self.ready
 
-    def taken(self, count: int) -> None:
-        """The oldest ``count`` held scans were filtered."""
-        for _ in range(count):
-            self.needs.popleft()
+    def taken(self, count: int) -> np.ndarray:
+        """The oldest ``count`` held scans were filtered; their release versions (now, for unreleased ones)."""
+        versions = np.empty(count, np.int64)
+        for k in range(count):
+            version = self.needs.popleft().version
+            versions[k] = self.buffer.version if version is None else version
         self.ready = max(0, self.ready - count)
         if not self.ready:
             self.urgent = False
+        return versions
 
     def oldest_stamp(self) -> int | None:
         return min((n.stamp_ns for n in self.needs), default=None)

@@ -7,6 +7,12 @@ It then looks the transform up at the scan's start (``stamp``) and end (``stamp 
 time_increment``) and moves beam i by the transform interpolated between them at ``i / (n - 1)``
 (translation linearly, rotation by slerp) -- the "high fidelity" projection. The box and polygon
 filters first wait for the transform at ``stamp + n * time_increment`` (one increment later).
+
+A 1-beam scan gets the ratio ``0 * (1 / 0.0)`` (``0 / 0.0`` in the legacy path) = NaN, and tf's
+``setInterpolate3`` turns the translation, so the point, into NaN: its projected beam is (NaN, NaN,
+NaN) whatever the transforms. A scan stamped 0 looks its transforms up at time 0, which tf2 reads as
+"the latest" (see scanbatch.tf.buffer); its end time is 0 too only when ``(n - 1) * time_increment``
+is (as a ROS duration), else it is that many seconds after the epoch, looked up as such.
 """
 
 from __future__ import annotations
@@ -99,13 +105,15 @@ def project(
     legacy: bool = False,
     wait: bool = False,
     need_z: bool = True,
+    as_of: np.ndarray | None = None,
 ) -> Projection:
     """Project every scan of ``batch`` into ``target`` with transforms from ``buffer``, vectorised.
 
     ``wait`` also requires the transform at the box/polygon filters' waitForTransform time. ``legacy``
     is the sensor_msgs/PointCloud path (footprint filter, Noetic): the interpolation ratio is
-    ``i / (n - 1)`` instead of ``i * (1 / (n - 1))``. A 1-beam scan takes ratio 0 (laser_geometry
-    computes 0 * inf = NaN there and projects the beam to NaN). Without ``need_z`` (2-D tests), z is None.
+    ``i / (n - 1)`` instead of ``i * (1 / (n - 1))``. A 1-beam scan's beam is projected to NaN, as
+    laser_geometry does (its ratio is NaN). ``as_of`` (per scan, optional) is the buffer version at
+    which each scan's lookups at time 0 ("the latest") are made. Without ``need_z`` (2-D tests), z is None.
     """
     n, beams = batch.ranges.shape
     x, y, valid = laser_points(batch)
@@ -115,9 +123,10 @@ def project(
     q0, q1 = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)), np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
     ok = np.ones(n, bool)
     errors: dict[str, int] = {}
-    for frame, rows in _by_frame(batch.frame_id):
-        found = buffer.lookup(target, frame, np.concatenate([t[rows] for t in times]))
-        m = len(found.ok) // len(times)
+    for frame, rows in batch.frame_groups():
+        versions = None if as_of is None else np.tile(as_of[rows], len(times))
+        found = buffer.lookup(target, frame, np.concatenate([t[rows] for t in times]), versions)
+        m = len(rows)
         quat = found.rotation.as_quat()
         t0[rows], t1[rows] = found.translation[:m], found.translation[m : 2 * m]
         q0[rows], q1[rows] = quat[:m], quat[m : 2 * m]
@@ -125,7 +134,10 @@ def project(
         ok[rows] = scan_ok
         if found.error is not None:
             errors[found.error] = errors.get(found.error, 0) + int(np.count_nonzero(~scan_ok))
-    moving = ok & ((t0 != t1).any(axis=1) | (q0 != q1).any(axis=1)) & (beams > 1)
+    if beams == 1:  # ratio NaN: setInterpolate3 gives a NaN translation, so a NaN point
+        nan = np.full((n, 1), np.nan, np.float32)
+        return Projection(nan, nan.copy(), nan.copy() if need_z else None, valid, ok, errors)
+    moving = ok & ((t0 != t1).any(axis=1) | (q0 != q1).any(axis=1))
     px, py, pz = _move(x, y, t0, q0, t1, q1, moving, legacy, need_z)
     return Projection(px, py, pz, valid, ok, errors)
 
@@ -232,16 +244,3 @@ def _interpolated(
         along += other
         out.append(along.astype(np.float32))
     return out[0], out[1], out[2]
-
-
-def _by_frame(frame_ids: np.ndarray) -> list[tuple[str, np.ndarray | slice]]:
-    """(frame, rows) groups; one slice when the whole batch shares a frame (the usual case)."""
-    if len(frame_ids) == 0:
-        return []
-    first = frame_ids[0]
-    if all(f == first for f in frame_ids):
-        return [(str(first), slice(None))]
-    groups: dict[str, list[int]] = {}
-    for i, frame in enumerate(frame_ids):
-        groups.setdefault(str(frame), []).append(i)
-    return [(frame, np.array(rows)) for frame, rows in groups.items()]
