@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from chain_run import run_cli_chain
+from recordings import Scan
 from tf_reference import f32, project_scan, wait_ok
 from tf_scans import buffers, build, make_batch, random_scan, scan_row
 
@@ -185,3 +187,12 @@ def test_a_scan_stamped_zero_is_filtered_with_the_latest_transforms():
     )
     np.testing.assert_array_equal(out.ranges[0], at_newest.ranges[0])
     assert check(batch, build(box_chain("base_link")), buf, ref, False, BOX, "base_link").ok.all()  # static path
+
+
+def test_cli_one_beam_scans(run_cli, tmp_path):
+    scans = [Scan([r], angle_min=0.0, angle_max=0.0, angle_increment=0.0) for r in (0.5, math.nan, 20.0)]
+    for invert, want in ((False, [0.5, math.nan, 20.0]), (True, [math.nan, math.nan, 20.0])):
+        (tmp_path / str(invert)).mkdir()
+        result, out = run_cli_chain(run_cli, tmp_path / str(invert), box_chain("laser", invert, **HUGE), scans)
+        assert result.exit_code == 0, result.output
+        np.testing.assert_array_equal([m.ranges[0] for m in out], np.array(want, np.float32))

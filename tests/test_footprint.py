@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from chain_run import run_cli_chain
+from recordings import Scan
 from tf_reference import f32, project_scan
 from tf_scans import buffers, build, make_batch, random_scan, scan_row
 
@@ -131,3 +133,11 @@ def test_a_scan_stamped_zero_asks_for_the_latest_transforms(layout):
     for i in range(3):
         want = reference(scan_row(batch, i), ref, 0.5, legacy=filt.flavour == "ros1")
         np.testing.assert_array_equal(out.ranges[i], np.array(want, np.float32))
+
+
+@pytest.mark.parametrize("layout", [ROS1, ROS2])
+def test_cli_one_beam_scans_lose_their_beam(layout, run_cli, tmp_path):
+    scans = [Scan([r], angle_min=0.0, angle_max=0.0, angle_increment=0.0, frame_id="base_link") for r in (3.0, 20.0)]
+    result, out = run_cli_chain(run_cli, tmp_path, layout.format(params="inscribed_radius: 0.01"), scans)
+    assert result.exit_code == 0, result.output
+    assert len(out) == 1 and math.isnan(out[0].ranges[0])  # 20 m is past range_max: no projected beam, no output

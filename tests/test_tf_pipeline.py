@@ -78,11 +78,14 @@ def moving_recording(
     static: bool = True,
     tf_delay: float = 0.0,
     chunk_size: int = 16 * 1024,
+    zero_stamps: bool = False,
+    scan_delay: float = 0.005,
 ) -> tuple[Path, list[Scan], dict]:
     """A laser on a base driving through odom: /tf odom->base_link at ``tf_rate``, /tf_static base_link->laser.
 
-    Scans are logged at their stamp + 5 ms, transforms at their stamp + ``tf_delay``. MCAP chunks are
-    small, so that scanbatch copies many of them whole and takes their scans and transforms out.
+    Scans are logged at their stamp + ``scan_delay``, transforms at their stamp + ``tf_delay``. MCAP chunks
+    are small, so that scanbatch copies many of them whole and takes their scans and transforms out.
+    ``zero_stamps``: the scans are stamped 0 with time_increment 0 (logged when they would have been).
     """
     encoding = "ros1" if family in ("rosbag1", "mcap-ros1") else "cdr"
     store = ROS1_STORE if encoding == "ros1" else ROS2_STORE
@@ -109,17 +112,17 @@ def moving_recording(
             angle_min=float(np.float32(-math.pi / 2)),
             angle_max=float(np.float32(math.pi / 2)),
             angle_increment=float(np.float32(math.pi / (BEAMS - 1))),
-            time_increment=float(INCREMENT),
+            time_increment=0.0 if zero_stamps else float(INCREMENT),
             scan_time=1 / RATE,
             range_min=0.05,
             range_max=5.5,
-            sec=t_ns // S,
-            nsec=t_ns % S,
+            sec=0 if zero_stamps else t_ns // S,
+            nsec=0 if zero_stamps else t_ns % S,
             frame_id="laser",
             seq=k,
         )
         scans.append(scan)
-        messages.append(("/scan", SCAN, t_ns + 5_000_000, _scan_message(scan, store)))
+        messages.append(("/scan", SCAN, t_ns + round(scan_delay * S), _scan_message(scan, store)))
     messages.sort(key=lambda m: m[2])
     if family.startswith("mcap"):
         _write_mcap(path, messages, encoding, chunk_size)
@@ -246,6 +249,46 @@ def test_box_on_a_moving_laser_and_batch_independence(family, tmp_path, run_cli)
     ]
     assert len(filtered) == len(scans)
     removed = sum(int(np.isnan(f.ranges).sum() - np.isnan(np.array(s.ranges)).sum()) for f, s in zip(filtered, scans))
+    assert removed > 0
+
+
+@pytest.mark.parametrize("family", ["mcap", "rosbag1"])
+def test_scans_stamped_zero_take_the_latest_transforms_of_their_arrival(family, tmp_path, run_cli):
+    """tf2's time 0: the newest odom sample logged before the scan, whatever the batch size."""
+    source, scans, samples = moving_recording(
+        tmp_path / output_name(family, "in"), family, zero_stamps=True, scan_delay=0.004
+    )
+    chain = tmp_path / "chain.yaml"
+    chain.write_text(BOX_CHAIN.replace("box_frame: base_link", "box_frame: odom"))
+    outputs = []
+    for size in (1, 5, 256):
+        output = tmp_path / output_name(family, f"out{size}")
+        args = ["--cloud-topic", "/cloud", "--cloud-frame", "odom", "--batch-size", str(size), "--json"]
+        result = run_cli("filter", source, output, "--chain", chain, *args)
+        assert result.exit_code == 0, result.output
+        assert json.loads(result.stdout)["topics"][0]["scans_out"] == len(scans)
+        outputs.append(sorted((m.topic, m.log_time, m.data) for m in read_back(output)))
+    assert outputs[0] == outputs[1] == outputs[2]
+    encoding = "ros1" if family == "rosbag1" else "cdr"
+    filtered = [(t, decode_scan(d, encoding)) for topic, t, d in outputs[0] if topic == "/scan_filtered"]
+    clouds = read_clouds(tmp_path / output_name(family, "out1"), family)
+    removed = 0
+    for (log_time, out), (_, msg), scan in zip(filtered, clouds, scans, strict=True):
+        latest = max(t for t in samples if t <= log_time)  # /tf is logged at its stamps
+        assert (
+            (out.header.stamp.sec, out.header.stamp.nanosec)
+            == (0, 0)
+            == (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        )
+        at_latest = {**scan.__dict__, "sec": latest // S, "nsec": latest % S}
+        want = expected_cloud(Scan(**{**at_latest, "ranges": list(out.ranges)}), samples)  # the kept beams
+        np.testing.assert_allclose(cloud_table(msg)[:, :3], want[:, :3], rtol=0, atol=2e-6)
+        points = expected_cloud(Scan(**at_latest), samples)  # every projectable beam of the input
+        inside = (np.abs(points[:, 0] - 0.15) < 0.45) & (np.abs(points[:, 1]) < 0.4)
+        near = (np.abs(np.abs(points[:, 0] - 0.15) - 0.45) < 1e-5) | (np.abs(np.abs(points[:, 1]) - 0.4) < 1e-5)
+        gone = np.isnan(np.array(out.ranges))[points[:, 4].astype(int)]
+        assert (gone == inside)[~near].all()
+        removed += int(gone.sum())
     assert removed > 0
 
 
