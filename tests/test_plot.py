@@ -326,6 +326,18 @@ def test_recorder_counts_each_filter_per_scan_and_the_failed_scans():
     assert np.array_equal(recorder.worst.ranges[0], batch.ranges[best], equal_nan=True)
 
 
+def test_recorder_keeps_the_worst_scans_own_transform_version_for_its_replay():
+    batch = simulate_scans(12, beams=60, fov=4.0, seed=3)
+    chain = chain_of(INTERP_CHAIN.split("- name: interp")[0])
+    recorder = chain.record()
+    for start, end in ((0, 5), (5, 12)):
+        part = batch.select(slice(start, end))
+        part.index = np.arange(len(part))
+        chain.runs(part, FilterContext(tf_as_of=np.arange(start, end) + 100))  # tf: the buffer version per scan
+    best = int(np.argmax(_oracle_range_changes(batch.ranges)))
+    assert recorder.context.tf_as_of.tolist() == [100 + best] and recorder.worst.index.tolist() == [0]
+
+
 def test_timeline_figure_plots_each_filter_share_and_the_dropped_scans():
     stamps = np.array([0, 1, 2, 3, 4], np.int64) * 10**9 // 2 + 5 * 10**9
     changed = np.array([[10, 0], [20, 5], [0, 0], [50, 0], [5, 1]])

@@ -7,6 +7,7 @@ plus a copy of the one raw scan the chain changed most (for a report's scan figu
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -56,7 +57,8 @@ class ChainRecorder:
         self._keys = np.zeros(0, np.int64)
         self._order: np.ndarray | None = None
         self._batch: ScanBatch | None = None
-        self.context: Any = None  # the FilterContext of the last batch (its transforms, for a replay)
+        self.context: Any = None  # the FilterContext to replay ``worst`` with (its batch's, narrowed to it)
+        self._batch_context: Any = None
         self.worst: ScanBatch | None = None  # a 1-scan copy of the raw scan with the most beams changed
         self.worst_position = -1
         self._worst_count = -1
@@ -84,7 +86,7 @@ class ChainRecorder:
 
     def begin(self, batch: ScanBatch, context: Any = None) -> None:
         """A new input batch: its scans get the next rows. ``context`` (the FilterContext) is kept for replays."""
-        self.context = context
+        self._batch_context = context
         self._base = len(self)
         end = self._base + len(batch)
         for column in (*self._changed, self._failed, self._beams, self._stamps):
@@ -113,12 +115,19 @@ class ChainRecorder:
         if totals[best] > self._worst_count:
             self._worst_count = int(totals[best])
             self.worst = batch.select(np.array([best]))
+            self.context = _for_scan(self._batch_context, int(batch.index[best]))
             self.worst.index = np.zeros(1, np.int64)
             self.worst_position = self._base + best
 
     def _rows(self, index: np.ndarray) -> np.ndarray:
         at = np.searchsorted(self._keys, index)
         return self._base + (at if self._order is None else self._order[at])
+
+
+def _for_scan(context: Any, index: int) -> Any:
+    """``context`` for a replay of one scan of its batch: tf_as_of (by ``index``) cut down to that scan's."""
+    versions = getattr(context, "tf_as_of", None)
+    return context if versions is None else dataclasses.replace(context, tf_as_of=versions[index : index + 1])
 
 
 def _increasing(index: np.ndarray) -> bool:
