@@ -418,6 +418,8 @@ class McapFileWriter:
         stats = self._stats
         stats.schema_count, stats.channel_count = len(self._schemas), len(self._channels)
         stats.chunk_count = len(self._chunk_indexes)
+        # counted from two threads: sorted, so the same input always gives the same bytes
+        stats.channel_message_counts = dict(sorted(stats.channel_message_counts.items()))
         summary_start = self._out.position
         groups = [
             (Opcode.SCHEMA, list(self._schemas.values())),
