@@ -38,7 +38,7 @@ def handles_errors(command: Callable) -> Callable:
         except ScanbatchError as err:
             _fail(str(err), err.exit_code)
         except (KeyboardInterrupt, Interrupted):
-            _fail("interrupted; no output was written", EXIT_INTERRUPTED)
+            _fail("interrupted; nothing is left half-written", EXIT_INTERRUPTED)
         except PermissionError as err:
             _fail(f"{err.filename or 'a file'}: permission denied", EXIT_USAGE)
         except OSError as err:

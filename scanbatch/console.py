@@ -20,5 +20,5 @@ def main() -> None:
 
         cli(prog_name="scanbatch")
     except (KeyboardInterrupt, Interrupted):  # while starting up or parsing arguments
-        sys.stderr.write("scanbatch: error: interrupted; no output was written\n")
+        sys.stderr.write("scanbatch: error: interrupted; nothing is left half-written\n")
         sys.exit(EXIT_INTERRUPTED)
