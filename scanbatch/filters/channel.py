@@ -19,7 +19,8 @@ import numpy as np
 from scanbatch.chain.config import ROS1, FilterSpec, parse_filter_list
 from scanbatch.chain.params import REQUIRED, build_params, param
 from scanbatch.errors import ScanbatchError
-from scanbatch.filters.wirth import blocks, median_rank, select
+from scanbatch.filters.pairs import blocks
+from scanbatch.filters.wirth import median_rank, select
 
 #: Type-name prefixes a chain may use: ros/filters' own, and laser_filters' (its examples write that).
 PREFIXES = ("filters/", "laser_filters/", "")
@@ -113,7 +114,7 @@ class WindowMean(WindowFilter):
         total = np.zeros_like(window[0])  # data_out = 0, then += each row, in float as the C++ does
         length = np.float32(len(window))
         with np.errstate(invalid="ignore"):  # inf + -inf is NaN, as in the C++
-            for part in blocks(total.shape):  # the block stays in the CPU cache through the sum
+            for part in blocks(len(total), int(np.prod(total.shape[1:]))):  # the block stays in cache through the sum
                 block = total[part]
                 for row in window:
                     block += row[part]

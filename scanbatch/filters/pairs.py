@@ -11,14 +11,21 @@ from collections.abc import Iterator
 
 import numpy as np
 
-BLOCK = 32768  # beams per block: the float32 temporaries stay in L2
+BLOCK = 32768  # values per block: a block's float32 temporaries stay in L2
 
 
-def blocks(n: int, beams: int) -> Iterator[slice]:
-    """Row slices of about BLOCK beams that cover n scans."""
-    rows = max(1, BLOCK // max(beams, 1))
-    for first in range(0, n, rows):
-        yield slice(first, min(first + rows, n))
+def blocks(rows: int, width: int, size: int = BLOCK) -> Iterator[slice]:
+    """Slices of whole rows, about ``size`` values (rows of ``width``) each, covering ``rows`` rows.
+
+    The one cache-blocking helper of the filters. A loop over its blocks is not a per-scan or per-beam
+    loop: every iteration runs numpy over ~``size`` values at once, and the loop only exists so that a
+    chain of numpy steps works on a block small enough to stay in the CPU cache between steps (a pass
+    over the whole batch per step would stream it through main memory each time). Its Python overhead
+    is one iteration per ~32k values.
+    """
+    step = max(1, size // max(width, 1))
+    for first in range(0, rows, step):
+        yield slice(first, min(first + step, rows))
 
 
 def pair(y: int, size: int) -> tuple[slice, slice]:

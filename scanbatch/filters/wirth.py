@@ -4,9 +4,9 @@ ros/filters' median filters call ``kth_smallest`` (N. Wirth's selection, N. Devi
 beam's window in buffer order, with ``k = (L - 1) // 2`` (the lower median for even L). Without NaN it
 returns the k-th smallest value, which a pruned min/max sorting network computes for every lane at
 once. NaN compares false with everything, so with a NaN in the window the result depends on where the
-values sit; and -0.0 == 0.0, so which zero comes back depends on it too. For those lanes the result is
-a function of the window's comparison pattern alone: each lane's pattern gets a code, each code is run
-once through a transcription of ``kth_smallest`` (cached), and the lane takes the element it names.
+values sit; and -0.0 == 0.0, so which zero comes back depends on it too. Those lanes run
+``kth_smallest`` itself, in lockstep over all of them (``kth_smallest_lanes``); short windows look the
+result up by the window's comparison pattern instead, in a fixed-size table filled the same way.
 """
 
 from __future__ import annotations
@@ -16,9 +16,11 @@ from functools import cache
 
 import numpy as np
 
-_DENSE_TABLE_MAX = 1 << 22  # patterns (L+1)^L up to this get a lookup array, larger ones a dict
+from scanbatch.filters.pairs import blocks
+
+_DENSE_TABLE_MAX = 1 << 22  # windows with (L+1)^L patterns up to this (L <= 7) look the result up in a table
 _NETWORK_MAX = 32  # windows up to this length use a sorting network, longer ones np.partition
-_BLOCK = 1 << 15  # elements per block of the network: its working set stays in the CPU cache
+_LOCKSTEP_BLOCK = 1 << 17  # window values per block of kth_smallest_lanes (fastest near 16k lanes of 9)
 
 
 def kth_smallest_index(values: Sequence[float], k: int) -> int:
@@ -78,12 +80,97 @@ def select(wires: Sequence[np.ndarray], k: int) -> np.ndarray:
     if special.any():
         lanes = np.flatnonzero(special)
         window = np.stack([w.reshape(-1)[lanes] for w in wires])  # (L, m): one row per window element
-        chosen = np.full(len(lanes), kth_smallest_index([float("nan")] * length, k), np.intp)
-        mixed = ~np.isnan(window).all(axis=0)  # all-NaN windows (no return, scan after scan) need no pattern
-        if mixed.any():
-            chosen[mixed] = _pattern_choice(window[:, mixed], k)
-        result.reshape(-1)[lanes] = window[chosen, np.arange(len(lanes))]
+        result.reshape(-1)[lanes] = _special_lanes(window, k)
     return result
+
+
+def _special_lanes(window: np.ndarray, k: int) -> np.ndarray:
+    """What ``kth_smallest`` returns for each column of ``window`` (L, m), by table or in lockstep."""
+    length, m = window.shape
+    if (length + 1) ** length <= _DENSE_TABLE_MAX:
+        return window[_pattern_choice(window, k), np.arange(m)]
+    out = np.empty(m, window.dtype)
+    nan = np.isnan(window).all(axis=0)  # no return beam after beam: common, and needs no selection
+    if nan.any():
+        out[nan] = window[_all_nan_choice(length, k), nan]
+    rest = np.flatnonzero(~nan)
+    for part in blocks(len(rest), length, _LOCKSTEP_BLOCK):
+        lanes = rest[part]
+        out[lanes] = kth_smallest_lanes(window[:, lanes], k)
+    return out
+
+
+@cache
+def _all_nan_choice(length: int, k: int) -> int:
+    return kth_smallest_index([float("nan")] * length, k)
+
+
+def kth_smallest_lanes(window: np.ndarray, k: int) -> np.ndarray:
+    """The value ``kth_smallest`` returns from every column of ``window`` (L, m), bit for bit."""
+    return _lockstep(window, k, False)[0]
+
+
+def kth_smallest_rows(window: np.ndarray, k: int) -> np.ndarray:
+    """The row (0..L-1) of the element ``kth_smallest`` returns from every column of ``window`` (L, m)."""
+    origin = _lockstep(window, k, True)[1]
+    assert origin is not None
+    return origin
+
+
+def _lockstep(window: np.ndarray, k: int, track: bool) -> tuple[np.ndarray, np.ndarray | None]:
+    """``kth_smallest`` run on every column of ``window`` at once: the values, and (``track``) their rows.
+
+    The C++ steps, each applied with numpy to every lane that takes it: the i and j scans, the swap
+    and the narrowing of [lo, hi]. A lane leaves each loop when the C++ would, so the work is that of
+    the C++ summed over the lanes, and the Python loops run at most about L times each (the C++'s
+    bound for one window), never once per lane. Values are compared as float32, as the C++ compares
+    floats, and moved, not recomputed, so the result is the C++'s bit for bit (-0.0, NaN payloads).
+    """
+    length, m = window.shape
+    flat = np.ascontiguousarray(window.T).reshape(-1)  # lane-major: one lane's window is contiguous
+    origin = np.tile(np.arange(length, dtype=np.intp), m) if track else None  # which row each value came from
+    kp = np.arange(m, dtype=np.intp) * length + k  # positions are flat indices into lane-major order
+    lo = kp - k
+    hi = lo + (length - 1)
+    active = np.flatnonzero(lo < hi)
+    while active.size:  # while (l < m): one partition of every active lane
+        kk = kp[active]
+        x = flat[kk]
+        lo_a, hi_a = lo[active], hi[active]
+        i_out, j_out = lo_a.copy(), hi_a.copy()  # each lane's i and j when its do-while ends
+        lane = np.arange(active.size)  # lanes (into active) still in the do-while
+        i, j = lo_a.copy(), hi_a.copy()
+        while lane.size:
+            _scan(flat, i, x, +1)  # while (a[i] < x) i++
+            _scan(flat, j, x, -1)  # while (x < a[j]) j--
+            keep = i <= j  # if (i <= j) swap, i++, j--; then while (i <= j)
+            if not keep.all():
+                i_out[lane[~keep]], j_out[lane[~keep]] = i[~keep], j[~keep]
+                lane, i, j, x = lane[keep], i[keep], j[keep], x[keep]
+            flat[i], flat[j] = flat[j], flat[i]
+            if origin is not None:
+                origin[i], origin[j] = origin[j], origin[i]
+            i += 1
+            j -= 1
+            keep = i <= j
+            if not keep.all():
+                i_out[lane[~keep]], j_out[lane[~keep]] = i[~keep], j[~keep]
+                lane, i, j, x = lane[keep], i[keep], j[keep], x[keep]
+        lo_a = np.where(j_out < kk, i_out, lo_a)  # if (j < k) l = i
+        hi_a = np.where(kk < i_out, j_out, hi_a)  # if (k < i) m = j
+        lo[active], hi[active] = lo_a, hi_a
+        active = active[lo_a < hi_a]
+    return flat[kp], None if origin is None else origin[kp]
+
+
+def _scan(flat: np.ndarray, pos: np.ndarray, x: np.ndarray, step: int) -> None:
+    """Move each ``pos`` by ``step`` while ``flat[pos] < x`` (step +1) or ``x < flat[pos]`` (step -1)."""
+    go = flat[pos] < x if step > 0 else x < flat[pos]
+    moving = np.flatnonzero(go)
+    while moving.size:  # a lane moves at most L - 1 times: the C++ stops at x itself or a swapped value
+        pos[moving] += step
+        at = flat[pos[moving]]
+        moving = moving[at < x[moving] if step > 0 else x[moving] < at]
 
 
 def _mixed_zeros(wires: Sequence[np.ndarray], where: np.ndarray) -> np.ndarray:
@@ -106,17 +193,10 @@ def order_statistic(wires: Sequence[np.ndarray], k: int) -> np.ndarray:
     """Each lane's k-th smallest (meaningless where a NaN is), as a new array; block by block."""
     result = np.empty(wires[0].shape, wires[0].dtype)
     pool: list[np.ndarray] = []
-    for part in blocks(result.shape):  # a block's arrays stay in the CPU cache through the whole network
+    shape = result.shape
+    for part in blocks(shape[0], int(np.prod(shape[1:]))):  # a block stays in the CPU cache through the network
         network_select([w[part] for w in wires], k, out=result[part], pool=pool)
     return result
-
-
-def blocks(shape: tuple[int, ...], size: int = _BLOCK) -> list[tuple[slice, ...]]:
-    """Index tuples cutting an array of ``shape`` along its first axis into blocks of about ``size`` elements."""
-    if len(shape) < 2:
-        return [(slice(None),)]
-    rows = max(1, size // max(1, int(np.prod(shape[1:]))))
-    return [(slice(start, start + rows),) for start in range(0, shape[0], rows)] or [(slice(None),)]
 
 
 def network_select(
@@ -202,58 +282,29 @@ def _pattern_choice(window: np.ndarray, k: int) -> np.ndarray:
 
     A window's comparison pattern gives each element a digit: the count of elements strictly below
     it, or L for NaN (NaN compares false, so it counts nothing and nothing counts it). ``a < b`` holds
-    exactly when neither is NaN and a's digit is below b's, so the digits decide what the C++ does.
+    exactly when neither is NaN and a's digit is below b's, so the digits decide what the C++ does. The
+    table has one entry per pattern, (L+1)^L of them (at most 2M bytes): it never grows, and a pattern
+    met for the first time is resolved in lockstep with every other new one of the call.
     """
     length, m = window.shape
     base = length + 1
-    if base**length <= _DENSE_TABLE_MAX:
-        codes = np.zeros(m, np.int32)
-        for i in range(length):
-            weight = np.int32(base**i)
-            codes += np.isnan(window[i]) * np.int32(length * weight)
-            for j in range(length):
-                if j != i:
-                    codes += (window[j] < window[i]) * weight
-        table = _dense_table(length, k)
-        chosen = table[codes]
-        missing = chosen < 0
-        if missing.any():
-            for code in np.unique(codes[missing]).tolist():
-                table[code] = kth_smallest_index(_pattern_values(code, length), k)
-            chosen = table[codes]
-        return chosen.astype(np.intp)
-    digits = np.empty((m, length), np.int16)
+    codes = np.zeros(m, np.int32)
     for i in range(length):
-        below = np.zeros(m, np.int16)
+        weight = np.int32(base**i)
+        codes += np.isnan(window[i]) * np.int32(length * weight)
         for j in range(length):
             if j != i:
-                below += window[j] < window[i]
-        digits[:, i] = np.where(np.isnan(window[i]), length, below)
-    rows, inverse = np.unique(digits, axis=0, return_inverse=True)
-    cache = _sparse_table(length, k)
-    picks = np.empty(len(rows), np.intp)
-    for r, row in enumerate(rows.tolist()):
-        key = tuple(row)
-        if key not in cache:
-            cache[key] = kth_smallest_index([v if v < length else float("nan") for v in row], k)
-        picks[r] = cache[key]
-    return picks[inverse.reshape(-1)]
-
-
-def _pattern_values(code: int, length: int) -> list[float]:
-    """A window with the comparison pattern ``code`` (base L+1 digits; digit L is NaN)."""
-    values = []
-    for _ in range(length):
-        code, digit = divmod(code, length + 1)
-        values.append(float("nan") if digit == length else float(digit))
-    return values
+                codes += (window[j] < window[i]) * weight
+    table = _dense_table(length, k)
+    chosen = table[codes]
+    missing = chosen < 0
+    if missing.any():
+        new, first = np.unique(codes[missing], return_index=True)
+        table[new] = kth_smallest_rows(window[:, np.flatnonzero(missing)[first]], k)
+        chosen = table[codes]
+    return chosen.astype(np.intp)
 
 
 @cache
 def _dense_table(length: int, k: int) -> np.ndarray:
     return np.full((length + 1) ** length, -1, np.int8)
-
-
-@cache
-def _sparse_table(length: int, k: int) -> dict[tuple[int, ...], int]:
-    return {}
