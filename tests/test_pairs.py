@@ -64,3 +64,35 @@ def test_libm_is_the_c_library_and_the_fallback_rounds_the_double():
     rounded = np.float32([fallback["cos"](float(v)) for v in x])
     np.testing.assert_array_equal(rounded, np.cos(x.astype(np.float64)).astype(np.float32))
     assert np.mean(rounded == np.float32([c.cosf(float(v)) for v in x])) > 0.95
+
+
+def test_increment_tables_build_each_increment_once_and_keep_the_latest():
+    built = []
+
+    def build(increments):
+        built.append(increments.view(np.uint32).tolist())
+        return np.stack([increments, 2 * increments], axis=1)
+
+    tables = libm.IncrementTables(max_values=8)  # four rows of two
+    table, inverse = tables.lookup(np.float32([0.5, 0.25, 0.5, -0.0, 0.0]), build)
+    np.testing.assert_array_equal(table[inverse][:, 1], np.float32([1, 0.5, 1, -0.0, 0]))
+    assert np.signbit(table[inverse][3, 0]) and not np.signbit(table[inverse][4, 0])  # keyed by bits
+    assert len(built) == 1 and len(tables) == 4  # one build for all the new increments; at capacity
+    tables.lookup(np.float32([0.25, 0.0]), build)
+    assert len(built) == 1  # all known: nothing built
+    tables.lookup(np.float32([7.0]), build)  # evicts the least recently used one, 0.5
+    assert built[-1] == np.float32([7.0]).view(np.uint32).tolist() and len(tables) == 4
+    tables.lookup(np.float32([0.25, 0.0, 7.0, -0.0]), build)
+    assert len(built) == 2
+    tables.lookup(np.float32([0.5]), build)
+    assert len(built) == 3 and len(tables) == 4
+    table, _ = tables.lookup(np.float32([0.25]), lambda inc: np.stack([inc, inc, inc], axis=1), tag=3)
+    assert table.shape == (1, 3) and len(tables) == 3  # another tag is another key; two old rows made room
+
+
+def test_many_new_increments_at_once_are_all_returned():
+    tables = libm.IncrementTables(max_values=2)
+    incs = np.float32([1, 2, 3, 4, 5, 1])
+    table, inverse = tables.lookup(incs, lambda inc: inc[:, None] * np.float32(10))
+    np.testing.assert_array_equal(table[inverse][:, 0], incs * np.float32(10))
+    assert len(tables) == 2

@@ -212,6 +212,72 @@ def test_tiny_scans_and_big_windows(flavour):
             check_against_cpp(batch, flavour, window=window, neighbors=3, remove_shadow_start_point=True)
 
 
+def _counting_libm(monkeypatch) -> list[str]:
+    """Count the C library calls the filters make (libm's table of functions, wrapped)."""
+    from scanbatch.filters import libm
+
+    calls: list[str] = []
+    for name, function in list(libm._FUNCTIONS.items()):
+        monkeypatch.setitem(libm._FUNCTIONS, name, lambda x, f=function, n=name: calls.append(n) or f(x))
+    return calls
+
+
+@pytest.mark.parametrize("flavour", [ROS1, ROS2])
+def test_windows_longer_than_the_scan(flavour):
+    """Offsets past the scan pair with nothing; Noetic's angles still come from sums over the whole window."""
+    rng = np.random.default_rng(21)
+    batch = batch_of(random_ranges(rng, 2, 30), math.radians(0.7))
+    check_against_cpp(batch, flavour, window=20000, neighbors=3)
+    long, short = shadows(flavour, min_angle=10, max_angle=170, window=20000), shadows(flavour, **_SHORT)
+    tables_long, tables_short = long._geometry(batch.angle_increment, 29), short._geometry(batch.angle_increment, 29)
+    drifted = not all(same_bits(a, b) for a, b in zip(tables_long, tables_short))
+    assert drifted == (flavour == ROS1)  # 20000 float additions move Noetic's angles; ROS 2's are y * inc
+
+
+_SHORT = {"min_angle": 10, "max_angle": 170, "window": 29}
+
+
+@pytest.mark.parametrize("flavour", [ROS1, ROS2])
+def test_a_huge_window_costs_what_the_scan_needs(flavour, monkeypatch):
+    """window: 1000000 on 40-beam scans: 78 offsets and 158 C calls, not 2 million of each."""
+    from scanbatch.filters import pairs
+
+    rng = np.random.default_rng(22)
+    batch = batch_of(random_ranges(rng, 3, 40), math.radians(1))
+    offsets = []
+    real_pair = pairs.pair
+    monkeypatch.setattr(pairs, "pair", lambda y, size: offsets.append(y) or real_pair(y, size))
+    f = shadows(flavour, min_angle=10, max_angle=170, window=1000000, remove_shadow_start_point="true")
+    calls = _counting_libm(monkeypatch)
+    out = f.update(batch, None)
+    assert len(calls) <= 2 * 79 and len(offsets) == 78  # sinf and cosf of offsets -39..39; pairs +-1..39
+    assert np.isnan(out.ranges).any()
+    if flavour == ROS2:  # y * inc does not depend on the window: the same as the longest useful one
+        want = shadows(flavour, min_angle=10, max_angle=170, window=39, remove_shadow_start_point="true")
+        want = want.update(batch, None)
+        assert same_bits(out.ranges, want.ranges)
+
+
+@pytest.mark.parametrize("flavour", [ROS1, ROS2])
+def test_tables_are_kept_per_increment(flavour, monkeypatch):
+    """Scans whose increment varies (rplidar without angle compensation): no C call once each one is known."""
+    rng = np.random.default_rng(23)
+    f = shadows(flavour, min_angle=10, max_angle=170, window=3, neighbors=2)
+    incs = np.float32(math.radians(0.5)) * np.float32([1.0, 1.001, 1.002, 1.003])
+    calls = _counting_libm(monkeypatch)
+    for round_ in range(3):
+        batch = batch_of(random_ranges(rng, 8, 50))
+        batch.angle_increment[:] = incs[rng.integers(0, 4, 8)]
+        batch.angle_increment[:4] = incs  # every increment in every batch
+        out = f.update(batch, None)
+        assert (0 < len(calls) <= 4 * 2 * 7) if round_ == 0 else not calls  # sinf, cosf of 7 angles of 4 increments
+        calls.clear()
+        p = (10, 170, 3, 2, False)
+        oracle = noetic_shadows if flavour == ROS1 else ros2_shadows
+        for i in range(len(batch)):
+            assert same_bits(out.ranges[i], oracle(batch.ranges[i], batch.angle_increment[i], *p))
+
+
 def test_thresholds_to_the_ulp():
     """Neighbours placed so the tangent sits on tan(min_angle) and tan(max_angle), moved by ulps."""
     rng = np.random.default_rng(9)

@@ -235,6 +235,29 @@ def test_increments_an_ulp_apart():
     check_against_cpp(batch, filter_type=1, max_range=3.0, max_range_difference=0.05, filter_window=2)
 
 
+@pytest.mark.parametrize("flavour", [ROS1, ROS2])
+def test_radius_outlier_cosines_are_kept_per_increment(flavour, monkeypatch):
+    """Increments varying scan to scan among a few values: C cosf is called only for the first batch."""
+    from scanbatch.filters import libm
+
+    calls = []
+    real = libm._FUNCTIONS["cos"]
+    monkeypatch.setitem(libm._FUNCTIONS, "cos", lambda x: calls.append(x) or real(x))
+    p = {"filter_type": 1, "max_range": 3.0, "max_range_difference": 0.15, "filter_window": 2}
+    f = speckle(flavour, **p)
+    incs = np.float32(0.01) * np.float32([1.0, 1.001, 1.002])
+    rng = np.random.default_rng(31)
+    for round_ in range(3):
+        batch = batch_of(random_ranges(rng, 6, 30))
+        batch.angle_increment[:] = np.concatenate([incs, incs[rng.integers(0, 3, 3)]])
+        out = f.update(batch, None)
+        assert (0 < len(calls) <= 3 * 5) if round_ == 0 else not calls  # cosf(y * inc), y = -2..2, once
+        calls.clear()
+        for i in range(len(batch)):
+            want = cpp_speckle(batch.ranges[i], batch.angle_increment[i], 1, 3.0, 0.15, 2, flavour)
+            assert same_bits(out.ranges[i], want)
+
+
 def test_huge_ranges_use_both_products():
     """(2 * r1) * r2 != (2 * r2) * r1 when a doubling overflows: each beam gets its own distance."""
     # beam 0: (2 * 3e38) * 0.5 = inf, no neighbour; beam 1: (2 * 0.5) * 3e38 is finite, beam 0 is its neighbour.

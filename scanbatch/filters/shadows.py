@@ -68,31 +68,33 @@ class ScanShadowsFilter(ScanFilter):
         # ScanShadowDetector::configure: tanf of the float angles, signs forced (min >= 0, max <= 0).
         self.min_tan = abs(libm.tanf(np.float32(params.min_angle * math.pi / 180.0)))
         self.max_tan = -abs(libm.tanf(np.float32(params.max_angle * math.pi / 180.0)))
+        self._tables = libm.IncrementTables()
 
     def update(self, batch: ScanBatch, context: FilterContext) -> ScanBatch:
         ranges = batch.ranges
         n, beams = ranges.shape
         if self.params.window == 0 or beams < 2 or n == 0:
             return batch
-        sines, cosines = self._geometry(batch.angle_increment)
+        span = min(self.params.window, beams - 1)  # offsets past the scan's ends pair with nothing
+        sines, cosines = self._geometry(batch.angle_increment, span)
         flat = ranges.reshape(-1)
         start = np.zeros(n * beams, bool)
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             for rows in pairs.blocks(n, beams):
-                span = slice(rows.start * beams, rows.stop * beams)
+                part = slice(rows.start * beams, rows.stop * beams)
                 tables = (sines, cosines) if len(sines) == 1 else (sines[rows], cosines[rows])
-                self._starts(flat[span], *tables, beams, start[span])
+                self._starts(flat[part], *tables, beams, start[part])
         return self._remove(batch, start.reshape(n, beams))
 
     def _starts(self, r: np.ndarray, sines: np.ndarray, cosines: np.ndarray, beams: int, out: np.ndarray) -> None:
-        """OR into ``out`` the shadow starts of a flat block of whole scans."""
-        w = self.params.window
+        """OR into ``out`` the shadow starts of a flat block of whole scans (tables over offsets -w..w)."""
+        w = sines.shape[1] // 2
         size = r.size
         magnitude = np.abs(r)  # |r2 * sin| == |r2| * |sin|
         perpendicular, tangent = np.empty(size, np.float32), np.empty(size, np.float32)
         hit, above = np.empty(size, bool), np.empty(size, bool)
         for y in range(-w, w + 1):
-            if y == 0 or abs(y) >= beams:
+            if y == 0:
                 continue
             here, there = pairs.pair(y, size)
             s = pairs.per_beam(sines, y + w, beams)  # a scalar, or one value per beam (scans differ)
@@ -118,24 +120,29 @@ class ScanShadowsFilter(ScanFilter):
         np.greater(tangent, self.max_tan, out=work)
         out &= work
 
-    def _geometry(self, increment: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """|sin| and cos of the angle of offset y = -window..window: a (1, 2w+1) table, or (n, 2w+1) if scans differ.
+    def _geometry(self, increment: np.ndarray, span: int) -> tuple[np.ndarray, np.ndarray]:
+        """|sin| and cos of the angle of offset y = -span..span: a (1, 2 span + 1) table, or (n, ...) if scans differ.
 
-        Noetic (prepareForInput) accumulates in float32 from -window * increment; ROS 2 uses y * increment.
+        Kept per increment. Noetic (prepareForInput) accumulates in float32 from -window * increment (the
+        whole window, so the angles of the offsets used are those sums); ROS 2 uses y * increment.
         """
-        bits, inverse = np.unique(increment.view(np.uint32), return_inverse=True)
-        increments = bits.view(np.float32)
+        table, inverse = self._tables.lookup(increment, lambda inc: self._sin_cos(inc, span), tag=span)
+        sines, cosines = table[:, 0], table[:, 1]
+        return (sines, cosines) if len(table) == 1 else (sines[inverse], cosines[inverse])
+
+    def _sin_cos(self, increments: np.ndarray, span: int) -> np.ndarray:
+        """(d, 2, 2 span + 1): |sinf| and cosf of each offset's angle, for each of d increments."""
         w = self.params.window
-        if self.flavour == ROS1:
-            angles = np.empty((len(increments), 2 * w + 1), np.float32)
-            angle = np.float32(-w) * increments
-            for k in range(2 * w + 1):
-                angles[:, k] = angle
-                angle = angle + increments
+        if self.flavour == ROS1:  # included_angle = -window * inc, then += inc once per offset, in float
+            width = w + span + 1  # the angle of offset span is the sum after w + span additions
+            angles = np.empty((len(increments), 2 * span + 1), np.float32)
+            for rows in pairs.blocks(len(increments), width, 1 << 22):  # a huge window: a few MB at a time
+                steps = np.repeat(increments[rows, None], width, axis=1)
+                steps[:, 0] = np.float32(-w) * increments[rows]
+                angles[rows] = np.add.accumulate(steps, axis=1)[:, w - span :]  # sequential float32 sums
         else:
-            angles = np.arange(-w, w + 1, dtype=np.float32)[None, :] * increments[:, None]
-        sines, cosines = np.abs(libm.sinf(angles)), libm.cosf(angles)
-        return (sines, cosines) if len(increments) == 1 else (sines[inverse], cosines[inverse])
+            angles = np.arange(-span, span + 1, dtype=np.float32)[None, :] * increments[:, None]
+        return np.stack([np.abs(libm.sinf(angles)), libm.cosf(angles)], axis=1)
 
     def _remove(self, batch: ScanBatch, start: np.ndarray) -> ScanBatch:
         """NaN every beam within ``neighbors`` of a shadow start and farther than it (the start too, if asked)."""

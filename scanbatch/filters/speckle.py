@@ -71,6 +71,7 @@ class LaserScanSpeckleFilter(ScanFilter):
         super().__init__(params, flavour)
         self.limit = at_most(params.max_range_difference)  # float32 x <= limit  <=>  x <= the double
         self.squared_limit = _squared_limit(self.limit)
+        self._tables = libm.IncrementTables()
 
     def update(self, batch: ScanBatch, context: FilterContext) -> ScanBatch:
         p = self.params
@@ -101,7 +102,8 @@ class LaserScanSpeckleFilter(ScanFilter):
         window = self.params.filter_window
         n, beams = ranges.shape
         offsets = np.arange(-window, window + 1, dtype=np.float32)
-        cosines = libm.cosf(offsets[None, :] * increment[:, None])  # cosf(float(y) * angle_increment)
+        table, inverse = self._tables.lookup(increment, lambda inc: libm.cosf(offsets[None, :] * inc[:, None]))
+        cosines = table[inverse]  # cosf(float(y) * angle_increment), a row per scan
         count = np.zeros(n * beams, np.uint8 if window < 128 else np.uint16)  # at most 2 * window
         flat = ranges.reshape(-1)
         for rows in pairs.blocks(n, beams):
