@@ -7,6 +7,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+#: Nanoseconds in a second (stamps are handled as int64 nanosecond counts).
+NS = 1_000_000_000
+
 #: The float32 per-scan fields of sensor_msgs/LaserScan, in message order.
 GEOMETRY_FIELDS = (
     "angle_min",
@@ -61,7 +64,7 @@ class ScanBatch:
         return dataclasses.replace(self, **changes)
 
     def select(self, keep: np.ndarray) -> ScanBatch:
-        """The scans where ``keep`` (a boolean mask or index array) holds, as a new batch."""
+        """The scans ``keep`` (a boolean mask, index array or slice) picks, as a new batch."""
         return ScanBatch(**{f.name: getattr(self, f.name)[keep] for f in dataclasses.fields(self)})
 
     def failed(self, failed: np.ndarray) -> ScanBatch:

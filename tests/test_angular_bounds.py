@@ -146,6 +146,7 @@ def test_scans_with_different_angle_min_come_back_as_ordered_runs():
     runs = check_bounds([scan([1, 2, 3, 4, 5], angle_min=a) for a in (-1.0, -0.9, -1.0)], -0.6, 0.6)
     assert [r.index.tolist() for r in runs] == [[0], [1], [2]]
     assert [r.ranges.shape[1] for r in runs] == [3, 2, 3]
+    assert all(r.ranges.flags.c_contiguous and r.intensities.flags.c_contiguous for r in runs)
 
 
 def test_random_scans_match_the_cpp_loop_bit_for_bit():

@@ -121,6 +121,20 @@ def test_runs_never_cross_scans():
     assert same_bits(out, [[-5.0, -1.0, -1.0], [-1.0, -1.0, -5.0]])  # two blobs of 2, not one of 4
 
 
+def test_ranges_of_any_memory_layout():
+    """Fortran-ordered or strided ranges: the kept centres still get |r| back, in a C-contiguous output."""
+    ranges = [[1.0, 1.0, 1.0, -1.0, 2.0, 2.0, 2.0], [5.0, 1.0, 1.01, 1.02, 1.0, nan, 3.0]]
+    want = check(ranges, min_points=2)
+    assert (want > 0).sum() == 2  # two blobs kept
+    filt = configure(BLOB, {"max_radius": 0.1, "min_points": 2})
+    for layout in (np.asfortranarray, lambda r: np.repeat(r, 2, axis=1)[:, ::2]):
+        batch = make_batch(ranges)
+        batch.ranges = layout(batch.ranges)
+        assert not batch.ranges.flags.c_contiguous
+        out = filt.update(batch, None).ranges
+        assert out.flags.c_contiguous and same_bits(out, want)
+
+
 @pytest.mark.parametrize("seed", range(6))
 def test_random_scans_match_the_reference(seed):
     rng = np.random.default_rng(seed)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -80,8 +79,11 @@ class LaserScanAngularBoundsFilter(ScanFilter):
         cuts = (np.flatnonzero(np.diff(count)) + 1).tolist()
         if not cuts:
             return out.replace(ranges=ranges, intensities=intensities)
-        return [
-            _run(out, a, b, ranges[a:b, : count[a]], intensities[a:b, : lengths[a]])
+        return [  # a run of scans with one beam count each: scans a..b with their cut arrays
+            out.select(slice(a, b)).replace(
+                ranges=np.ascontiguousarray(ranges[a:b, : count[a]]),
+                intensities=np.ascontiguousarray(intensities[a:b, : lengths[a]]),
+            )
             for a, b in zip([0, *cuts], [*cuts, len(batch)])
         ]
 
@@ -118,16 +120,6 @@ def _cut(batch: ScanBatch, start: np.ndarray, count: np.ndarray) -> tuple[np.nda
     else:
         intensities = np.zeros(source.shape, np.float32)
     return np.ascontiguousarray(ranges), np.ascontiguousarray(intensities, np.float32), lengths
-
-
-_FIELDS = tuple(f.name for f in dataclasses.fields(ScanBatch))
-
-
-def _run(batch: ScanBatch, a: int, b: int, ranges: np.ndarray, intensities: np.ndarray) -> ScanBatch:
-    """Scans a..b of ``batch`` with these (already cut) ranges and intensities."""
-    fields = {name: getattr(batch, name)[a:b] for name in _FIELDS}
-    fields.update(ranges=np.ascontiguousarray(ranges), intensities=np.ascontiguousarray(intensities))
-    return ScanBatch(**fields)
 
 
 def _intervals(value: Any) -> tuple[tuple[float, float], ...]:

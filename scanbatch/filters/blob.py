@@ -56,7 +56,8 @@ class ScanBlobFilter(ScanFilter):
     def update(self, batch: ScanBatch, context: FilterContext) -> ScanBatch:
         ranges = batch.ranges
         bits = ranges.view(np.uint32)
-        out = (bits | _SIGN).view(np.float32)  # -|r| for every reading (the C++ writes -1.0 * fabs(r))
+        # -|r| for every reading (the C++ writes -1.0 * fabs(r)), into a C-contiguous array whatever the input's layout
+        out = np.bitwise_or(bits, _SIGN, out=np.empty(bits.shape, np.uint32))
         start, length = _runs(ranges >= 0)  # members: neither negative nor NaN
         big = length > self.params.min_points
         start, length = start[big], length[big]
@@ -66,8 +67,8 @@ class ScanBlobFilter(ScanFilter):
                 y = ranges * batch.angle_increment[:, None]
                 kept = _radius(y, ranges, start, length, inc) < self.params.max_radius
             centre = start[kept] + length[kept] // 2
-            out.view(np.uint32).ravel()[centre] = bits.ravel()[centre] & ~_SIGN  # |r|
-        return batch.replace(ranges=out)
+            out.reshape(-1)[centre] = bits.reshape(-1)[centre] & ~_SIGN  # |r|; out is C-contiguous: a view
+        return batch.replace(ranges=out.view(np.float32))
 
 
 def _runs(member: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

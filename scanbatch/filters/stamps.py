@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from scanbatch.chain.config import ROS1
+from scanbatch.scan import NS
 
-NS = 1_000_000_000
 _INT32 = (-(2**31), 2**31 - 1)
 
 

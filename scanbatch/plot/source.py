@@ -15,9 +15,8 @@ from scanbatch.codec import CodecError, decode_scans, layout_of
 from scanbatch.errors import DamagedInputError, ScanbatchError
 from scanbatch.io import Connection, Extra, RawMessage, Reader
 from scanbatch.plot.trace import trace_pair
-from scanbatch.scan import ScanBatch
+from scanbatch.scan import NS, ScanBatch
 
-NS = 1_000_000_000
 PENDING_LIMIT = 8192  # raw scans waiting for their filtered twin; older ones count as dropped
 
 

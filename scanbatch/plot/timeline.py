@@ -7,8 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from scanbatch.chain.record import NOT_FAILED, ChainRecorder
-
-NS = 1_000_000_000
+from scanbatch.scan import NS
 
 
 @dataclass

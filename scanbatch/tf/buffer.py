@@ -24,7 +24,6 @@ from scipy.spatial.transform import Rotation
 
 from scanbatch.tf.messages import TransformRecord
 
-NS = 1_000_000_000
 MAX_DEPTH = 1000  # tf2's MAX_GRAPH_DEPTH: deeper chains mean a loop in the tree
 _QUATERNION_TOLERANCE = 10e-3  # tf2 refuses quaternions whose squared norm is further than this from 1
 

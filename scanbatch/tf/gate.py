@@ -16,11 +16,10 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 from scanbatch.codec import Layout, message_dtype
+from scanbatch.scan import NS
 
 if TYPE_CHECKING:  # the buffer (and scipy) load only when a chain needs transforms
     from scanbatch.tf.buffer import TransformBuffer
-
-NS = 1_000_000_000
 
 DEFAULT_WAIT_NS = NS  # laser_filters' waitForTransform timeout (1 s)
 CACHE_NS = 10 * NS  # tf's default cache time: transforms this much older than the scans still due are dropped

@@ -17,8 +17,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from scanbatch.chain.config import ROS1
-from scanbatch.scan import ScanBatch
-from scanbatch.tf.buffer import NS, TransformBuffer
+from scanbatch.scan import NS, ScanBatch
+from scanbatch.tf.buffer import TransformBuffer
 
 
 @dataclass
