@@ -72,7 +72,7 @@ def select(wires: Sequence[np.ndarray], k: int) -> np.ndarray:
         special = np.isnan(result)  # min/max propagate NaN: a NaN anywhere in a window shows here
     else:
         stacked = np.stack(wires, axis=-1)
-        result = np.partition(stacked, k, axis=-1)[..., k]
+        result = np.ascontiguousarray(np.partition(stacked, k, axis=-1)[..., k])  # reshape(-1) below: a view
         special = np.isnan(stacked).any(axis=-1)
     zero = result == 0
     if zero.any():
