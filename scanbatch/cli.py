@@ -16,11 +16,9 @@ import click
 from scanbatch import __version__
 from scanbatch.chain.config import FLAVOURS, ChainConfig, load_chain
 from scanbatch.errors import EXIT_DAMAGED, EXIT_INTERRUPTED, EXIT_USAGE, Interrupted, ScanbatchError
-from scanbatch.io import FAMILIES, Reader, Writer, detect_input, open_reader, open_writer, output_family
+from scanbatch.io import FAMILIES, STDIO, Reader, Writer, detect_input, open_reader, open_writer, output_family
 from scanbatch.io.atomic import atomic_output, check_output
 from scanbatch.pipeline import FilterOptions, RunSummary, run_filter
-
-STDIO = "-"
 
 
 def _fail(message: str, code: int) -> None:

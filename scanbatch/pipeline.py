@@ -172,14 +172,19 @@ def run_filter(
     progress: Callable[[int], None] | None = None,
 ) -> RunSummary:
     """Copy every record of ``reader`` to ``writer`` and add the filtered scans; return what was done."""
-    job = _FilterJob(writer, options, RunSummary(reader.info.path, output, reader.info.family, output_format))
-    job.damage = reader.damage
+    summary = RunSummary(reader.info.path, output, reader.info.family, output_format)
+    job = _FilterJob(writer, options, summary, reader.damage)
     started = time.perf_counter()
+    selection_checked = False
     for record in reader.records():
+        if isinstance(record, Connection):
+            job.connection(record)
+            continue
+        if reader.info.connections_first and not selection_checked:  # a typo in --topic fails before any work
+            _check_selection(options, job.seen_topics)
+            selection_checked = True
         if isinstance(record, RawMessage):
             job.message(record)
-        elif isinstance(record, Connection):
-            job.connection(record)
         elif isinstance(record, Extra):
             writer.copy_extra(record)
         else:
@@ -197,7 +202,7 @@ def run_filter(
 class _FilterJob:
     """The state of one run: output handles per input connection and one _TopicRun per scan topic."""
 
-    def __init__(self, writer: Writer, options: FilterOptions, summary: RunSummary) -> None:
+    def __init__(self, writer: Writer, options: FilterOptions, summary: RunSummary, damage: DamageLog) -> None:
         self.writer = writer
         self.options = options
         self.summary = summary
@@ -207,7 +212,7 @@ class _FilterJob:
         self.scan_runs: dict[int, _TopicRun] = {}  # input connection id -> its topic's run
         self.seen_topics: dict[str, Connection] = {}
         self.reported = 0
-        self.damage = DamageLog(summary.input, strict=False)
+        self.damage = damage  # the reader's: damage found while copying goes with what it found reading
         self.feed = _tf_feed(options)  # tf: None unless a chain or --cloud-topic needs transforms
         self.gated: list[_TopicRun] = []  # tf: the runs that hold scans back for their transforms
 
@@ -411,4 +416,5 @@ def _check_selection(options: FilterOptions, seen: dict[str, Connection]) -> Non
             known = ", ".join(sorted(t for t, c in seen.items() if c.is_laserscan)) or "none"
             raise ScanbatchError(f"topic {topic} is not in the recording (LaserScan topics: {known})")
         if not seen[topic].is_laserscan:
-            raise ScanbatchError(f"topic {topic} holds {seen[topic].msgtype}, not sensor_msgs/LaserScan")
+            kind = seen[topic].msgtype or "messages without a schema"
+            raise ScanbatchError(f"topic {topic} holds {kind}, not sensor_msgs/LaserScan")

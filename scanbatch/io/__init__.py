@@ -24,6 +24,7 @@ __all__ = [
     "MCAP",
     "ROSBAG1",
     "ROSBAG2",
+    "STDIO",
     "Connection",
     "Extra",
     "RawMessage",

@@ -126,7 +126,7 @@ def records_in(content: bytes) -> Iterator[tuple[dict[str, bytes], int, int, int
         pos = data_start + size
 
 
-def decompress(compression: str, data: bytes, size: int) -> bytes:
+def decompress(compression: str, data: bytes) -> bytes:
     if compression == "none":
         return data
     if compression == "bz2":

@@ -183,6 +183,7 @@ class McapReader:
             return
         self.schemas.update(summary.schemas)
         self.info.channel_ids = frozenset(summary.channels)
+        self.info.connections_first = True
         self.info.schema_ids = frozenset(summary.schemas)
         for channel in summary.channels.values():
             self._announce(channel)

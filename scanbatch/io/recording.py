@@ -102,6 +102,7 @@ class SourceInfo:
     message_count: int | None = None  # when the index tells it without a full pass
     channel_ids: frozenset[int] = frozenset()  # MCAP: every channel id the summary lists (new ids avoid them)
     schema_ids: frozenset[int] = frozenset()  # MCAP: likewise for schemas
+    connections_first: bool = False  # every connection comes before the first other record (an index has them)
 
 
 class DamageLog:

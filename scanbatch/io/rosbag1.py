@@ -113,9 +113,8 @@ class Bag1Chunk:
 
     def content(self) -> bytes:
         if self._content is None:
-            size = read_u32(self.fields.get("size", u32(0)))
             try:
-                self._content = decompress(self.compression, self.data, size)
+                self._content = decompress(self.compression, self.data)
             except (OSError, ValueError, RuntimeError) as err:
                 raise DamagedInputError(f"{self.path}: a {self.compression} chunk does not decompress: {err}") from None
         return self._content
@@ -230,6 +229,7 @@ class Rosbag1Reader:
                 self._chunk_positions.append(int.from_bytes(fields["chunk_pos"], "little"))
         self.info.message_count = count
         self.info.channel_ids = frozenset(self.connections)
+        self.info.connections_first = True
 
     def _first_compression(self) -> str:
         self._file.seek(self._data_start)
@@ -421,8 +421,12 @@ class Rosbag1Writer:
     def add_connection(self, like: Connection, topic: str) -> int:
         if like.encoding != "ros1":
             raise ScanbatchError(
-                f"{like.topic} holds {like.encoding} messages; a ROS1 bag holds ros1 messages only "
-                "(converting between ROS 2 and ROS1 serialisation is not supported)"
+                f"{like.topic} holds {like.encoding} messages; a ROS1 bag holds ros1 messages only"
+                + (
+                    " (converting between ROS 2 and ROS1 serialisation is not supported)"
+                    if like.encoding == "cdr"
+                    else ""
+                )
             )
         native = like.native if isinstance(like.native, ConnectionRecord) else None
         if self._mirror and native is not None and topic == native.topic and native.conn not in self._connections:

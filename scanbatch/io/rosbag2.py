@@ -80,6 +80,7 @@ class Rosbag2Reader:
             compression_mode=bags[0].compression_mode or "",
             custom_data=dict(meta.get("custom_data") or {}),
             message_count=sum(b.message_count for b in bags),
+            connections_first=True,
         )
 
     def _without_metadata(self, directory: Path, err: DamagedInputError) -> list[Bag2Reader]:
@@ -259,14 +260,21 @@ class Rosbag2Writer:
     def add_connection(self, like: Connection, topic: str):
         if like.encoding != "cdr":
             raise ScanbatchError(
-                f"{like.topic} holds {like.encoding} messages; a ROS 2 bag holds cdr messages only "
-                "(converting between ROS1 and ROS 2 serialisation is not supported)"
+                f"{like.topic} holds {like.encoding} messages; a ROS 2 bag holds cdr messages only"
+                + (
+                    " (converting between ROS1 and ROS 2 serialisation is not supported)"
+                    if like.encoding == "ros1"
+                    else ""
+                )
             )
         msgdef, rihs01 = _definition(like)
         if like.native is not None and hasattr(like.native, "ext"):
             qos = like.native.ext.offered_qos_profiles
         else:
-            qos = parse_qos(like.metadata.get("offered_qos_profiles") or [])
+            try:
+                qos = parse_qos(like.metadata.get("offered_qos_profiles") or [])
+            except Exception:  # an MCAP channel's malformed QoS text: ROS 2 takes a topic without profiles
+                qos = []
         self._send()
         connection = self._bag.add_connection(
             topic, like.msgtype, msgdef=msgdef, rihs01=rihs01, offered_qos_profiles=qos
@@ -315,10 +323,8 @@ class Rosbag2Writer:
             self._bag.close()
 
     def abort(self) -> None:
-        storage = self._bag.storage
-        if storage is not None:
-            with contextlib.suppress(Exception):
-                storage.abort()
+        with contextlib.suppress(Exception):
+            self._bag.abort()
 
 
 @contextlib.contextmanager
@@ -337,7 +343,7 @@ def _write_rows(bag: Bag2Writer, rows: list[tuple[Any, int, bytes]]) -> None:
 
 
 def _insert_rows(bag: Bag2Writer, rows: list[tuple[Any, int, bytes]]) -> None:
-    """Worker thread: what Writer.write does for an uncompressed sqlite3 bag, as one executemany (rosbags
+    """What Writer.write does for an uncompressed sqlite3 bag, as one executemany (rosbags
     spends more per row in Python than sqlite does storing it)."""
     bag.storage.cursor.executemany(
         "INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)", [(c.id, t, d) for c, t, d in rows]
@@ -372,7 +378,7 @@ def _columns(conn: sqlite3.Connection, table: str) -> list[tuple]:
 
 
 def _adopt_database(bag: Bag2Writer, db: Path, targets: dict[int, Any]) -> bool:
-    """Worker thread: make the output database a copy of the input one (a file copy: nothing is re-stored),
+    """Make the output database a copy of the input one (a file copy: nothing is re-stored),
     keeping the rows rosbags' writer has put in its own small tables (schema, topics, definitions).
 
     Only when the input's topic ids are the ids rosbags gave the same topics and nothing was written yet,
@@ -416,7 +422,7 @@ def _account(bag: Bag2Writer, spans: list[tuple[int, int, int, int]], targets: d
 
 
 def _copy_table(bag: Bag2Writer, db: Path, targets: dict[int, Any]) -> bool:
-    """Worker thread: INSERT ... SELECT every message of ``db`` into the bag being written, renumbering
+    """INSERT ... SELECT every message of ``db`` into the bag being written, renumbering
     topics; then account for them as rosbags' Writer.write would (counts and time span for metadata.yaml).
 
     Uses rosbags' Sqlite3Writer connection and Writer bookkeeping (``storage.conn``, ``counts``,
