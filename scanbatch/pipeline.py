@@ -287,13 +287,13 @@ class _FilterJob:
         try:
             taken = list(chunk.messages_of(wanted)) if wanted and chunk.bounded else None
             copied = not (self.options.replace and wanted & self.scan_runs.keys()) and self.writer.copy_chunk(chunk)
-            if copied:
-                self.summary.messages_in += chunk.message_count
-                self.summary.messages_written += chunk.message_count
-            for message in (taken if taken is not None else chunk.messages_of(wanted)) if copied else chunk.messages():
-                if not copied:
+            if not copied:
+                for message in chunk.messages():
                     self.message(message)
-                    continue
+                return
+            self.summary.messages_in += chunk.message_count
+            self.summary.messages_written += chunk.message_count
+            for message in taken if taken is not None else chunk.messages_of(wanted):
                 if self.feed is not None:
                     self.transforms(message)  # tf
                 self.scan(message)
