@@ -9,7 +9,7 @@ import pytest
 from chain_run import run_cli_chain
 from recordings import Scan
 from tf_reference import f32, project_scan, wait_ok
-from tf_scans import buffers, build, make_batch, random_scan, scan_row
+from tf_scans import beams_at_zero, buffers, build, make_batch, moving_rows, random_scan, scan_row
 
 from scanbatch.errors import ScanbatchError
 from scanbatch.filters.base import FilterContext
@@ -58,9 +58,7 @@ def check(batch, filt, buf, ref, invert, limits, frame):
 def test_matches_the_cpp_loop(frame, invert):
     rng = np.random.default_rng(7)
     buf, ref = buffers(moving=True)
-    rows = [random_scan(rng, 240, nsec=k * 25_000_000, time_increment=1 / 40 / 240) for k in range(6)]
-    rows.append(random_scan(rng, 240, sec=101))  # past the odom samples: fails in odom only
-    batch = make_batch(rows)
+    batch = make_batch(moving_rows(rng))  # the last scan is past the odom samples: fails in odom only
     out = check(batch, build(box_chain(frame, invert)), buf, ref, invert, BOX, frame)
     assert out.ok.sum() == (6 if frame == "odom" else 7)
     assert np.isnan(out.ranges).sum() > np.isnan(batch.ranges).sum()
@@ -68,17 +66,7 @@ def test_matches_the_cpp_loop(frame, invert):
 
 def test_limits_are_strict_and_double():
     # identity transform: beam 0 at angle 0 has x == r exactly, y == 0, z == 0
-    row = {
-        "ranges": [1.0, f32(1.0000001), 0.5],
-        "angle_min": 0.0,
-        "angle_increment": 0.0,
-        "time_increment": 0.0,
-        "range_min": 0.05,
-        "range_max": 10.0,
-        "sec": 1,
-        "nsec": 0,
-        "frame_id": "laser",
-    }
+    row = beams_at_zero([1.0, f32(1.0000001), 0.5])
     batch = make_batch([row])
     ctx = FilterContext(tf=TransformBuffer())
 

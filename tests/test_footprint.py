@@ -9,7 +9,7 @@ import pytest
 from chain_run import run_cli_chain
 from recordings import Scan
 from tf_reference import f32, project_scan
-from tf_scans import buffers, build, make_batch, random_scan, scan_row
+from tf_scans import beams_at_zero, buffers, build, make_batch, random_scan, scan_row
 
 from scanbatch.errors import ScanbatchError
 from scanbatch.filters.base import FilterContext
@@ -64,17 +64,7 @@ def test_matches_the_cpp_loop(layout):
 def test_the_square_is_inclusive():
     buf = TransformBuffer()
     buf.set_transform(TransformRecord("base_link", "laser", 0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0)), static=True)
-    row = {
-        "ranges": [0.5, f32(0.50000006), 0.25],
-        "angle_min": 0.0,
-        "angle_increment": 0.0,
-        "time_increment": 0.0,
-        "range_min": 0.05,
-        "range_max": 10.0,
-        "sec": 1,
-        "nsec": 0,
-        "frame_id": "laser",
-    }
+    row = beams_at_zero([0.5, f32(0.50000006), 0.25])
     out = build(ROS1.format(params="inscribed_radius: 0.5")).update(make_batch([row]), FilterContext(tf=buf))
     assert np.isnan(out.ranges[0]).tolist() == [True, False, True]
 

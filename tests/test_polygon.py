@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 from tf_reference import f32, in_polygon, project_scan, rotate, wait_ok
-from tf_scans import buffers, build, make_batch, random_scan, scan_row
+from tf_scans import beams_at_zero, buffers, build, make_batch, moving_rows, random_scan, scan_row
 
 from scanbatch.errors import ScanbatchError
 from scanbatch.filters.base import FilterContext
@@ -106,9 +106,7 @@ def polygon_reference(row, frame, ref, polygon, invert):
 def test_polygon_filter_matches_the_cpp_loop(frame, invert):
     rng = np.random.default_rng(8)
     buf, ref = buffers(moving=True)
-    rows = [random_scan(rng, 240, nsec=k * 25_000_000, time_increment=1 / 40 / 240) for k in range(6)]
-    rows.append(random_scan(rng, 240, sec=101))
-    batch = make_batch(rows)
+    batch = make_batch(moving_rows(rng))
     filt = build(chain("LaserScanPolygonFilter", CONCAVE, frame, invert, padding=0.1))
     out = filt.update(batch, FilterContext(tf=buf))
     poly = vertices(CONCAVE, 0.1)
@@ -184,17 +182,7 @@ def test_static_polygon_waits_for_its_transform_and_keeps_one_per_frame():
 
 
 def test_static_polygon_ignores_range_limits():
-    row = {
-        "ranges": [math.inf, 0.01, 20.0, math.nan, 1.0],
-        "angle_min": 0.0,
-        "angle_increment": 0.0,
-        "time_increment": 0.0,
-        "range_min": 0.05,
-        "range_max": 10.0,
-        "sec": 1,
-        "nsec": 0,
-        "frame_id": "laser",
-    }
+    row = beams_at_zero([math.inf, 0.01, 20.0, math.nan, 1.0])
     poly = [[-1.0, -1.0], [30.0, -1.0], [30.0, 1.0], [-1.0, 1.0]]
     out = build(chain("StaticLaserScanPolygonFilter", poly, "laser")).update(make_batch([row]), FilterContext())
     assert np.isnan(out.ranges[0]).tolist() == [False, True, True, True, True]

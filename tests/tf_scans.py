@@ -46,6 +46,27 @@ def random_scan(rng, beams, sec=100, nsec=0, frame="laser", time_increment=1e-4,
     }
 
 
+def moving_rows(rng) -> list[dict]:
+    """Six scans inside the moving odom samples of ``buffers(moving=True)`` and one past them (fails in odom)."""
+    rows = [random_scan(rng, 240, nsec=k * 25_000_000, time_increment=1 / 40 / 240) for k in range(6)]
+    return [*rows, random_scan(rng, 240, sec=101)]
+
+
+def beams_at_zero(ranges: list[float]) -> dict:
+    """A laser-frame scan whose beams all point along x (angle 0): beam i lies at (ranges[i], 0, 0)."""
+    return {
+        "ranges": ranges,
+        "angle_min": 0.0,
+        "angle_increment": 0.0,
+        "time_increment": 0.0,
+        "range_min": 0.05,
+        "range_max": 10.0,
+        "sec": 1,
+        "nsec": 0,
+        "frame_id": "laser",
+    }
+
+
 def buffers(moving: bool):
     """The same transforms in a TransformBuffer and in the reference: laser on a base that drives in odom."""
     buf, ref = TransformBuffer(), RefBuffer()
