@@ -30,6 +30,20 @@ def configure(filter_type: str, params: dict[str, Any], flavour: str = "ros1") -
     return build_filter(config.filters[0], config.flavour)
 
 
+def bare_batch(ranges: Any, inc: float = 0.01) -> ScanBatch:
+    """A batch of float32 ``ranges`` with only angle_increment set (every other field zero)."""
+    ranges = np.atleast_2d(np.asarray(ranges, np.float32))
+    batch = ScanBatch.empty(*ranges.shape, 0)
+    batch.ranges[:] = ranges
+    batch.angle_increment[:] = np.float32(inc)
+    return batch
+
+
+def identical_bits(a: np.ndarray, b: np.ndarray) -> bool:
+    """Equal shape and identical float32 bits (NaN payloads and the sign of zero included)."""
+    return a.shape == b.shape and np.array_equal(a.view(np.uint32), b.view(np.uint32))
+
+
 def make_batch(ranges: Any, **fields: Any) -> ScanBatch:
     """A batch of float32 ``ranges`` (n, beams); per-scan fields given as scalars or length-n sequences."""
     ranges = np.array(ranges, np.float32, ndmin=2)

@@ -8,6 +8,8 @@ import math
 
 import numpy as np
 import pytest
+from chain_run import bare_batch as batch_of
+from chain_run import identical_bits as same_bits
 from parity import output_scans
 from recordings import Scan, write_recording
 
@@ -111,18 +113,6 @@ def shadows(flavour=ROS1, **params):
         flavour,
     )
     return build_filter(chain.filters[0], flavour)
-
-
-def batch_of(ranges, inc=0.01) -> ScanBatch:
-    ranges = np.atleast_2d(np.asarray(ranges, np.float32))
-    batch = ScanBatch.empty(*ranges.shape, 0)
-    batch.ranges[:] = ranges
-    batch.angle_increment[:] = np.float32(inc)
-    return batch
-
-
-def same_bits(a: np.ndarray, b: np.ndarray) -> bool:
-    return a.shape == b.shape and np.array_equal(a.view(np.uint32), b.view(np.uint32))
 
 
 def check_against_cpp(batch: ScanBatch, flavour=ROS1, **params) -> ScanBatch:
