@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import shutil
 import sqlite3
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -14,16 +13,16 @@ import apsw
 import yaml
 from rosbags.interfaces import MessageDefinitionFormat
 from rosbags.rosbag2 import Reader as Bag2Reader
-from rosbags.rosbag2 import ReaderError, StoragePlugin, WriterError
+from rosbags.rosbag2 import ReaderError, StoragePlugin
 from rosbags.rosbag2 import Writer as Bag2Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 from rosbags.rosbag2.metadata import dump_qos_v8, parse_qos
-from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
-from scanbatch.errors import DamagedInputError, OutputError, ScanbatchError
+from scanbatch.errors import DamagedInputError, ScanbatchError
 from scanbatch.io.recording import ROSBAG2, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo
+from scanbatch.io.sqlite_copy import FileAdoption, Spans, copy_table, read_only, same_schema, writing
 
 _SCHEMA_ENCODING = {MessageDefinitionFormat.MSG: "ros2msg", MessageDefinitionFormat.IDL: "ros2idl"}
 _READ_ERRORS = (ReaderError, AssertionError, KeyError, ValueError, TypeError, OSError, yaml.YAMLError, apsw.Error)
@@ -151,6 +150,7 @@ class SqliteTable:
     storage_ids: dict[int, int]  # our connection id -> topics.id in the database
     connections: dict[int, Connection]
     counts: dict[int, int]  # our connection id -> messages in the database (counted: metadata.yaml may be wrong)
+    spans: Spans
     family: str = ROSBAG2
     bounded: bool = False
 
@@ -174,12 +174,15 @@ class SqliteTable:
             return None
         db = Path(str(storage[0].path))
         try:
-            with contextlib.closing(sqlite3.connect(f"file:{db}?mode=ro&immutable=1", uri=True)) as conn:
-                per_topic = dict(conn.execute("SELECT topic_id, COUNT(*) FROM messages GROUP BY topic_id"))
+            with contextlib.closing(read_only(db)) as conn:
+                spans = conn.execute(
+                    "SELECT topic_id, COUNT(*), MIN(timestamp), MAX(timestamp) FROM messages GROUP BY topic_id"
+                ).fetchall()
         except sqlite3.Error:
             return None  # read message by message, which reports the damage
+        per_topic = {topic_id: count for topic_id, count, _, _ in spans}
         counts = {i: per_topic.get(storage_id, 0) for i, storage_id in storage_ids.items()}
-        return SqliteTable(bag, db, by_id, storage_ids, {c.id: c for c in mapping.values()}, counts)
+        return SqliteTable(bag, db, by_id, storage_ids, {c.id: c for c in mapping.values()}, counts, spans)
 
     @property
     def channel_ids(self) -> frozenset[int]:
@@ -193,14 +196,20 @@ class SqliteTable:
         return self.messages_of(self.by_id)
 
     def messages_of(self, connection_ids) -> Iterator[RawMessage]:
-        wanted = [self.by_id[i] for i in connection_ids if i in self.by_id]
-        if not wanted:
+        """The messages of these connections in timestamp order, as rosbags' reader gives them (read here
+        with one plain query: rosbags' reader costs more per row than sqlite does)."""
+        ours = {self.storage_ids[i]: self.connections[i] for i in connection_ids if i in self.storage_ids}
+        if not ours:
             return
-        ours = {c.id: self.connections[i] for i, c in self.by_id.items()}
         try:
-            for conn, timestamp, data in self.bag.messages(wanted):
-                yield RawMessage(ours[conn.id], timestamp, timestamp, data)
-        except _READ_ERRORS as err:
+            with contextlib.closing(read_only(self.db)) as conn:
+                rows = conn.execute(
+                    "SELECT topic_id, timestamp, data FROM messages "
+                    f"WHERE topic_id IN ({', '.join(str(int(i)) for i in ours)}) ORDER BY timestamp, id"
+                )
+                for topic_id, timestamp, data in rows:
+                    yield RawMessage(ours[topic_id], timestamp, timestamp, data)
+        except sqlite3.Error as err:
             raise DamagedInputError(f"{self.db}: {_explain(err)}") from None
 
 
@@ -232,15 +241,29 @@ def _connection(conn, connection_id: int) -> Connection:
     )
 
 
+@dataclass
+class _NewTopic:
+    """A topic the input does not have (filtered scans, clouds): created in the bag when first written (or
+    at close), after every copied topic, so that those keep the input's topic ids."""
+
+    topic: str
+    msgtype: str
+    msgdef: str
+    rihs01: str
+    qos: list
+    connection: Any = None
+
+
 class Rosbag2Writer:
     """Writes a ROS 2 bag directory with the input's compression, in ``storage`` (sqlite3 or mcap).
 
     Messages are stored in blocks (one executemany for an uncompressed sqlite3 bag). This writer works in
     the caller's thread: on a worker thread, sqlite's many short releases of the GIL made both threads
-    slower than one.
+    slower than one. The file copy of an adopted input database is the exception (see ``FileAdoption``).
     """
 
     BLOCK = 512
+    HOLD = 64 << 20  # bytes of rows held back while an adopted input database is still being copied
 
     def __init__(self, directory: Path, source: SourceInfo, storage: str) -> None:
         plugin = StoragePlugin.SQLITE3 if storage == "sqlite3" else StoragePlugin.MCAP
@@ -250,10 +273,13 @@ class Rosbag2Writer:
         for key, value in source.custom_data.items():
             self._bag.set_custom_data(str(key), str(value))
         self._bag.open()
-        self._pending: list[tuple[Any, int, bytes]] = []
+        self._pending: list[tuple[Any, int, Any]] = []
+        self._held = 0  # bytes in _pending
         self._store = _insert_rows if storage == "sqlite3" and not source.compression_mode else _write_rows
         self._table_copies = storage == "sqlite3" and not source.compression_mode
         self._mirrors: dict[int, Any] = {}  # input connection id -> output connection of the same topic
+        self._new_topics: list[_NewTopic] = []
+        self._adoption: FileAdoption | None = None
         self._messages = 0  # written so far
         self.lost: list[tuple[str, int]] = []  # nothing is copied unread here: always empty
 
@@ -275,74 +301,92 @@ class Rosbag2Writer:
                 qos = parse_qos(like.metadata.get("offered_qos_profiles") or [])
             except Exception:  # an MCAP channel's malformed QoS text: ROS 2 takes a topic without profiles
                 qos = []
+        if topic != like.topic:
+            self._new_topics.append(_NewTopic(topic, like.msgtype, msgdef, rihs01, qos))
+            return self._new_topics[-1]
         self._send()
-        connection = self._bag.add_connection(
-            topic, like.msgtype, msgdef=msgdef, rihs01=rihs01, offered_qos_profiles=qos
-        )
-        if topic == like.topic:
-            self._mirrors[like.id] = connection
+        connection = self._create(topic, like.msgtype, msgdef, rihs01, qos)
+        self._mirrors[like.id] = connection
         return connection
+
+    def _create(self, topic: str, msgtype: str, msgdef: str, rihs01: str, qos: list):
+        return self._bag.add_connection(topic, msgtype, msgdef=msgdef, rihs01=rihs01, offered_qos_profiles=qos)
+
+    def _connection(self, handle):
+        if isinstance(handle, _NewTopic):
+            if handle.connection is None:
+                handle.connection = self._create(handle.topic, handle.msgtype, handle.msgdef, handle.rihs01, handle.qos)
+            return handle.connection
+        return handle
 
     def write(self, handle, log_time: int, publish_time: int, data: bytes, sequence: int = 0) -> None:
         self._messages += 1
-        self._pending.append((handle, log_time, data))
+        self._held += len(data)
+        self._pending.append((self._connection(handle), log_time, data))
         if len(self._pending) >= self.BLOCK:
-            self._send()
+            self._send(force=False)
 
     def write_block(self, handle, like: list[RawMessage], payloads) -> None:
+        """Write one payload (a bytes-like row) per message of ``like``, at their log times."""
+        connection = self._connection(handle)
         self._messages += len(like)
-        self._pending.extend((handle, m.log_time, p.tobytes()) for m, p in zip(like, payloads, strict=True))
-        self._send()
+        self._held += sum(len(p) for p in payloads)
+        self._pending.extend((connection, m.log_time, p) for m, p in zip(like, payloads, strict=True))
+        self._send(force=False)
 
-    def _send(self) -> None:
+    def _send(self, force: bool = True) -> None:
+        """Store the pending rows; while the input database is still being copied, only once ``HOLD`` bytes
+        wait (or with ``force``)."""
+        if self._adoption is not None:
+            if not force and self._held < self.HOLD:
+                return
+            adoption, self._adoption = self._adoption, None
+            adoption.finish()
         if self._pending:
-            block, self._pending = self._pending, []
-            with _writing():
+            block, self._pending, self._held = self._pending, [], 0
+            with writing():
                 self._store(self._bag, block)
 
     def copy_extra(self, extra: Extra) -> None:
         """ROS 2 bags keep no attachments or metadata records."""
 
     def copy_chunk(self, chunk) -> bool:
-        """Copy a whole uncompressed sqlite3 bag's messages inside sqlite (or, when nothing was written yet and
-        the topic ids agree, as a file copy); False when that cannot be done: then the caller copies message by
-        message, which also reads around damage."""
+        """Copy a whole uncompressed sqlite3 bag's messages: as a file copy when nothing was written yet and
+        the topic ids agree, else inside sqlite; False when neither can be done: then the caller copies
+        message by message, which also reads around damage."""
         if not (self._table_copies and isinstance(chunk, SqliteTable) and chunk.channel_ids <= self._mirrors.keys()):
             return False
         targets = {chunk.storage_ids[i]: self._mirrors[i] for i in chunk.channel_ids}
         self._send()
-        adopt = self._messages == 0 and all(a == b.id for a, b in targets.items()) and _same_schema(chunk.db)
+        if self._messages == 0 and all(a == b.id for a, b in targets.items()) and same_schema(chunk.db):
+            self._adoption = FileAdoption(self._bag, chunk.db, chunk.spans, targets)
+            return True
         try:
-            return (_adopt_database if adopt else _copy_table)(self._bag, chunk.db, targets)
+            copy_table(self._bag, chunk.db, chunk.spans, targets)
         except (sqlite3.Error, OSError, AttributeError):
             return False
+        return True
 
     def close(self) -> None:
+        for topic in self._new_topics:
+            self._connection(topic)  # a topic nothing was written on is in the bag all the same
         self._send()
-        with _writing():
+        with writing():
             self._bag.close()
 
     def abort(self) -> None:
+        if self._adoption is not None:
+            self._adoption.cancel()
         with contextlib.suppress(Exception):
             self._bag.abort()
 
 
-@contextlib.contextmanager
-def _writing() -> Iterator[None]:
-    """sqlite's and rosbags' write failures (disk full: 'disk I/O error') as one clear OutputError."""
-    try:
-        yield
-    except (sqlite3.Error, WriterError, OSError) as err:
-        reason = err.strerror if isinstance(err, OSError) and err.strerror else str(err) or type(err).__name__
-        raise OutputError(f"writing the output failed: {reason}") from None
-
-
-def _write_rows(bag: Bag2Writer, rows: list[tuple[Any, int, bytes]]) -> None:
+def _write_rows(bag: Bag2Writer, rows: list[tuple[Any, int, Any]]) -> None:
     for connection, timestamp, data in rows:
-        bag.write(connection, timestamp, data)
+        bag.write(connection, timestamp, bytes(data))
 
 
-def _insert_rows(bag: Bag2Writer, rows: list[tuple[Any, int, bytes]]) -> None:
+def _insert_rows(bag: Bag2Writer, rows: list[tuple[Any, int, Any]]) -> None:
     """What Writer.write does for an uncompressed sqlite3 bag, as one executemany (rosbags
     spends more per row in Python than sqlite does storing it)."""
     bag.storage.cursor.executemany(
@@ -353,100 +397,6 @@ def _insert_rows(bag: Bag2Writer, rows: list[tuple[Any, int, bytes]]) -> None:
     times = [t for _, t, _ in rows]
     bag.min_timestamp = min(bag.min_timestamp, *times)
     bag.max_timestamp = max(bag.max_timestamp, *times)
-
-
-_TABLES = ("schema", "metadata", "topics", "message_definitions", "messages")
-
-
-def _same_schema(db: Path) -> bool:
-    """Whether ``db`` has the tables and columns of the sqlite3 bags rosbags writes (schema version 4)."""
-    try:
-        source = sqlite3.connect(f"file:{db}?mode=ro&immutable=1", uri=True)
-        fresh = sqlite3.connect(":memory:")
-        try:
-            fresh.executescript(Sqlite3Writer.SQLITE_SCHEMA)
-            return all(_columns(source, t) == _columns(fresh, t) for t in _TABLES)
-        finally:
-            source.close()
-            fresh.close()
-    except sqlite3.Error:
-        return False
-
-
-def _columns(conn: sqlite3.Connection, table: str) -> list[tuple]:
-    return [row[1:3] for row in conn.execute(f"PRAGMA table_info({table})")]
-
-
-def _adopt_database(bag: Bag2Writer, db: Path, targets: dict[int, Any]) -> bool:
-    """Make the output database a copy of the input one (a file copy: nothing is re-stored),
-    keeping the rows rosbags' writer has put in its own small tables (schema, topics, definitions).
-
-    Only when the input's topic ids are the ids rosbags gave the same topics and nothing was written yet,
-    so every copied message row already points at its topic. Replaces rosbags' Sqlite3Writer connection
-    (``storage.conn``/``cursor``); then accounts for the messages as ``_copy_table`` does.
-    """
-    storage = bag.storage
-    conn: sqlite3.Connection = storage.conn
-    conn.commit()
-    own = {
-        table: conn.execute(f"SELECT * FROM {table}").fetchall()
-        for table in ("schema", "topics", "message_definitions")
-    }
-    conn.close()
-    try:  # from here on there is no going back to rosbags' own database
-        shutil.copyfile(db, storage.path)
-    except OSError as err:
-        raise OutputError(f"writing the output failed: {err.strerror or err}") from None
-    with _writing():  # a failure now cannot fall back to copying rows: the copy is already there
-        conn = sqlite3.connect(f"file:{storage.path}", uri=True)
-        storage.conn, storage.cursor = conn, conn.cursor()
-        conn.execute("DELETE FROM metadata")  # rosbags writes its own at close
-        for table, rows in own.items():
-            conn.execute(f"DELETE FROM {table}")
-            if rows:
-                conn.executemany(f"INSERT INTO {table} VALUES ({', '.join('?' * len(rows[0]))})", rows)
-        spans = conn.execute(
-            "SELECT topic_id, COUNT(*), MIN(timestamp), MAX(timestamp) FROM messages GROUP BY topic_id"
-        )
-        _account(bag, spans.fetchall(), targets)
-    return True
-
-
-def _account(bag: Bag2Writer, spans: list[tuple[int, int, int, int]], targets: dict[int, Any]) -> None:
-    """What rosbags' Writer.write keeps per message, for messages stored behind its back."""
-    for topic_id, count, first, last in spans:
-        if topic_id in targets:
-            bag.counts[targets[topic_id].id] += count
-            bag.min_timestamp = min(bag.min_timestamp, first)
-            bag.max_timestamp = max(bag.max_timestamp, last)
-
-
-def _copy_table(bag: Bag2Writer, db: Path, targets: dict[int, Any]) -> bool:
-    """INSERT ... SELECT every message of ``db`` into the bag being written, renumbering
-    topics; then account for them as rosbags' Writer.write would (counts and time span for metadata.yaml).
-
-    Uses rosbags' Sqlite3Writer connection and Writer bookkeeping (``storage.conn``, ``counts``,
-    ``min_timestamp``, ``max_timestamp``); an AttributeError there makes the caller fall back.
-    """
-    conn: sqlite3.Connection = bag.storage.conn
-    conn.commit()  # ATTACH is refused inside a transaction
-    conn.execute("ATTACH DATABASE ? AS source", (f"file:{db}?mode=ro&immutable=1",))
-    try:
-        spans = conn.execute(
-            "SELECT topic_id, COUNT(*), MIN(timestamp), MAX(timestamp) FROM source.messages GROUP BY topic_id"
-        ).fetchall()
-        renumber = " ".join(f"WHEN {int(a)} THEN {int(b.id)}" for a, b in targets.items())
-        conn.execute(
-            f"INSERT INTO messages (topic_id, timestamp, data) SELECT CASE topic_id {renumber} END, timestamp, data "
-            f"FROM source.messages WHERE topic_id IN ({', '.join(str(int(a)) for a in targets)}) ORDER BY id"
-        )
-        conn.commit()
-    finally:
-        with contextlib.suppress(sqlite3.Error):
-            conn.commit()
-            conn.execute("DETACH DATABASE source")
-    _account(bag, spans, targets)
-    return True
 
 
 def _definition(like: Connection) -> tuple[str, str]:

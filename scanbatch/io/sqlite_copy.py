@@ -1,0 +1,164 @@
+"""Copying a sqlite3 bag's messages into the sqlite3 bag rosbags is writing, without a row passing through Python.
+
+Two ways: the output database becomes a file copy of the input one (``FileAdoption``, copied on a thread
+while the scans are filtered), or the rows are copied inside sqlite (``copy_table``). Both then account for
+the copied messages as rosbags' ``Writer.write`` would, for its metadata.yaml.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import os
+import shutil
+import sqlite3
+import threading
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from rosbags.rosbag2 import Writer as Bag2Writer
+from rosbags.rosbag2 import WriterError
+from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
+
+from scanbatch.errors import OutputError
+
+Spans = list[tuple[int, int, int, int]]  # per topics.id: messages, first and last timestamp
+
+_TABLES = ("schema", "metadata", "topics", "message_definitions", "messages")
+_OWN_TABLES = ("schema", "topics", "message_definitions")  # rosbags' writer fills these itself
+_STEP = 1 << 26  # bytes per sendfile call: the copy checks for cancellation between them
+
+
+@contextlib.contextmanager
+def writing() -> Iterator[None]:
+    """sqlite's and rosbags' write failures (disk full: 'disk I/O error') as one clear OutputError."""
+    try:
+        yield
+    except (sqlite3.Error, WriterError, OSError) as err:
+        reason = err.strerror if isinstance(err, OSError) and err.strerror else str(err) or type(err).__name__
+        raise OutputError(f"writing the output failed: {reason}") from None
+
+
+def read_only(db: Path) -> sqlite3.Connection:
+    return sqlite3.connect(f"file:{db}?mode=ro&immutable=1", uri=True)
+
+
+def same_schema(db: Path) -> bool:
+    """Whether ``db`` has the tables and columns of the sqlite3 bags rosbags writes (schema version 4)."""
+    try:
+        source = read_only(db)
+        fresh = sqlite3.connect(":memory:")
+        try:
+            fresh.executescript(Sqlite3Writer.SQLITE_SCHEMA)
+            return all(_columns(source, t) == _columns(fresh, t) for t in _TABLES)
+        finally:
+            source.close()
+            fresh.close()
+    except sqlite3.Error:
+        return False
+
+
+def _columns(conn: sqlite3.Connection, table: str) -> list[tuple]:
+    return [row[1:3] for row in conn.execute(f"PRAGMA table_info({table})")]
+
+
+class FileAdoption:
+    """The output database becoming a file copy of the input one (nothing is re-stored), copied on a thread
+    while the scans are filtered (sendfile holds no GIL).
+
+    Only when nothing was written yet and the input's topic ids are the ids rosbags gave the same topics,
+    so every copied row already points at its topic. Until ``finish``, rosbags' writer works on an
+    in-memory copy of its own database (new topics land there) and no rows may be inserted; ``finish``
+    waits for the copy, puts rosbags' rows of its own tables (schema, topics, definitions) into it, and
+    makes it the writer's database (``storage.conn``/``cursor``).
+    """
+
+    def __init__(self, bag: Bag2Writer, db: Path, spans: Spans, targets: dict[int, Any]) -> None:
+        storage = bag.storage
+        own: sqlite3.Connection = storage.conn
+        own.commit()
+        memory = sqlite3.connect(":memory:")
+        own.backup(memory)
+        own.close()
+        storage.conn, storage.cursor = memory, memory.cursor()
+        self._bag, self._spans, self._targets = bag, spans, targets
+        self._target = Path(storage.path)
+        self._cancelled = threading.Event()
+        self._error: OSError | None = None
+        self._thread = threading.Thread(target=self._copy, args=(db,), name="scanbatch-db-copy", daemon=True)
+        self._thread.start()
+
+    def _copy(self, source: Path) -> None:
+        try:
+            with open(source, "rb") as src, open(self._target, "wb") as dst:
+                offset, size = 0, os.fstat(src.fileno()).st_size
+                try:
+                    while offset < size and not self._cancelled.is_set():
+                        sent = os.sendfile(dst.fileno(), src.fileno(), offset, min(_STEP, size - offset))
+                        if sent == 0:
+                            break
+                        offset += sent
+                except OSError as err:
+                    if offset or err.errno not in {errno.EINVAL, errno.ENOSYS}:  # no sendfile between these files
+                        raise
+                    shutil.copyfileobj(src, dst, _STEP)
+        except OSError as err:
+            self._error = err
+
+    def finish(self) -> None:
+        """Wait for the copy, then make it the writer's database; a failure is an OutputError (the copy
+        cannot be undone into rosbags' own database)."""
+        self._thread.join()
+        if self._error is not None:
+            raise OutputError(f"writing the output failed: {self._error.strerror or self._error}")
+        storage = self._bag.storage
+        memory: sqlite3.Connection = storage.conn
+        own = {table: memory.execute(f"SELECT * FROM {table}").fetchall() for table in _OWN_TABLES}
+        memory.close()
+        with writing():
+            conn = sqlite3.connect(f"file:{self._target}", uri=True)
+            storage.conn, storage.cursor = conn, conn.cursor()
+            conn.execute("DELETE FROM metadata")  # rosbags writes its own at close
+            for table, rows in own.items():
+                conn.execute(f"DELETE FROM {table}")
+                if rows:
+                    conn.executemany(f"INSERT INTO {table} VALUES ({', '.join('?' * len(rows[0]))})", rows)
+        account(self._bag, self._spans, self._targets)
+
+    def cancel(self) -> None:
+        self._cancelled.set()
+        self._thread.join()
+
+
+def account(bag: Bag2Writer, spans: Spans, targets: dict[int, Any]) -> None:
+    """What rosbags' Writer.write keeps per message, for messages stored behind its back."""
+    for topic_id, count, first, last in spans:
+        if topic_id in targets:
+            bag.counts[targets[topic_id].id] += count
+            bag.min_timestamp = min(bag.min_timestamp, first)
+            bag.max_timestamp = max(bag.max_timestamp, last)
+
+
+def copy_table(bag: Bag2Writer, db: Path, spans: Spans, targets: dict[int, Any]) -> None:
+    """INSERT ... SELECT every message of ``db`` into the bag being written, renumbering topics, then
+    account for them.
+
+    Uses rosbags' Sqlite3Writer connection and Writer bookkeeping (``storage.conn``, ``counts``,
+    ``min_timestamp``, ``max_timestamp``); an AttributeError there makes the caller fall back.
+    """
+    conn: sqlite3.Connection = bag.storage.conn
+    conn.commit()  # ATTACH is refused inside a transaction
+    conn.execute("ATTACH DATABASE ? AS source", (f"file:{db}?mode=ro&immutable=1",))
+    try:
+        renumber = " ".join(f"WHEN {int(a)} THEN {int(b.id)}" for a, b in targets.items())
+        conn.execute(
+            f"INSERT INTO messages (topic_id, timestamp, data) SELECT CASE topic_id {renumber} END, timestamp, data "
+            f"FROM source.messages WHERE topic_id IN ({', '.join(str(int(a)) for a in targets)}) ORDER BY id"
+        )
+        conn.commit()
+    finally:
+        with contextlib.suppress(sqlite3.Error):
+            conn.commit()
+            conn.execute("DETACH DATABASE source")
+    account(bag, spans, targets)
