@@ -99,7 +99,7 @@ def message_dtype(layout: Layout) -> np.dtype:
 def decode_scans(payloads: Sequence[bytes], layouts: Sequence[Layout]) -> ScanBatch:
     """Decode payloads that share beam and intensities counts (their ``layout_of``) into one batch."""
     n = len(payloads)
-    batch = ScanBatch.empty(n, layouts[0].beams, layouts[0].n_intensities)
+    batch = ScanBatch.empty(n, layouts[0].beams, layouts[0].n_intensities, fill=False)  # every row is written
     groups: dict[Layout, list[int]] = {}
     for i, layout in enumerate(layouts):
         groups.setdefault(layout, []).append(i)
@@ -148,7 +148,10 @@ def _encode_group(batch: ScanBatch, rows: np.ndarray, frame: bytes, variant: str
     layout = Layout(variant, len(frame), batch.beams, batch.intensities.shape[1])
     dtype = message_dtype(layout)
     take = slice(None) if len(rows) == len(batch) else rows
-    records = np.zeros(len(rows), dtype)
+    records = np.empty(len(rows), dtype)  # every field is written below, and the padding zeroed
+    pad_from, pad_to = 16 + len(frame), dtype.fields["geometry"][1]  # CDR: frame_id's NUL, then alignment
+    if pad_to > pad_from:
+        records.view(np.uint8).reshape(len(rows), dtype.itemsize)[:, pad_from:pad_to] = 0
     if variant == ROS1:
         records["seq"] = batch.seq[take]
         records["frame_size"] = len(frame)

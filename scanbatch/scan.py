@@ -97,14 +97,16 @@ class ScanBatch:
         )
 
     @staticmethod
-    def empty(n: int, beams: int, n_intensities: int) -> ScanBatch:
-        """A zero-filled batch of n scans, to be filled in by a decoder or a simulator."""
+    def empty(n: int, beams: int, n_intensities: int, fill: bool = True) -> ScanBatch:
+        """A zero-filled batch of n scans, to be filled in by a decoder or a simulator; with ``fill=False``
+        ranges, intensities, geometry and stamps are left unset, for a decoder that writes them all."""
+        new = np.zeros if fill else np.empty
         return ScanBatch(
-            ranges=np.zeros((n, beams), np.float32),
-            intensities=np.zeros((n, n_intensities), np.float32),
-            **{name: np.zeros(n, np.float32) for name in GEOMETRY_FIELDS},
-            stamp_sec=np.zeros(n, np.int64),
-            stamp_nsec=np.zeros(n, np.int64),
+            ranges=new((n, beams), np.float32),
+            intensities=new((n, n_intensities), np.float32),
+            **{name: new(n, np.float32) for name in GEOMETRY_FIELDS},
+            stamp_sec=new(n, np.int64),
+            stamp_nsec=new(n, np.int64),
             frame_id=np.full(n, "", dtype=object),
             seq=np.zeros(n, np.uint32),
             index=np.arange(n, dtype=np.int64),
