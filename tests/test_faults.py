@@ -58,7 +58,9 @@ def _digest(path: Path) -> list[tuple[str, int, float]]:
     return [(p.name, p.stat().st_size, p.stat().st_mtime) for p in files if p.is_file()]
 
 
-@pytest.mark.parametrize("fmt,suffix", [("mcap", ".mcap"), ("rosbag1", ".bag"), ("rosbag2", "")])
+@pytest.mark.parametrize(
+    "fmt,suffix", [("mcap", ".mcap"), ("rosbag1", ".bag"), ("rosbag2", ""), ("rosbag2", "_sqlite")]
+)
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_mid_run_leaves_no_output(fmt, suffix, signum, big_inputs, tmp_path):
     source = big_inputs[fmt]
@@ -66,7 +68,8 @@ def test_a_signal_mid_run_leaves_no_output(fmt, suffix, signum, big_inputs, tmp_
     rng = random.Random(f"{fmt}{signum}")
     for attempt in range(2):
         output = tmp_path / f"out{attempt}{suffix}"
-        process = _start([source, output, "--chain", big_inputs["chain"], "--quiet"])
+        storage = ["--storage", "sqlite3"] if suffix == "_sqlite" else []  # sqlite3 to sqlite3: a file copy
+        process = _start([source, output, "--chain", big_inputs["chain"], "--quiet", *storage])
         time.sleep(0.35 + rng.random() * 0.3)  # well past start-up, somewhere in the run
         process.send_signal(signum)
         _, stderr = process.communicate(timeout=60)
@@ -93,13 +96,17 @@ def _limited(size: int):
     return limit
 
 
-@pytest.mark.parametrize("fmt,suffix", [("mcap", ".mcap"), ("rosbag1", ".bag"), ("rosbag2", ""), ("mcap", "_dir")])
+@pytest.mark.parametrize(
+    "fmt,suffix", [("mcap", ".mcap"), ("rosbag1", ".bag"), ("rosbag2", ""), ("mcap", "_dir"), ("rosbag2", "_sqlite")]
+)
 def test_a_full_disk_fails_cleanly(fmt, suffix, big_inputs, tmp_path):
     """RLIMIT_FSIZE makes every file larger than 2 MB fail to grow, like a disk that is full."""
     output = tmp_path / f"out{suffix}"
     args = [big_inputs[fmt], output, "--chain", big_inputs["chain"], "--quiet"]
     if suffix == "_dir":
         args += ["--format", "rosbag2", "--storage", "sqlite3"]
+    if suffix == "_sqlite":  # the input database copied as a file, on a thread
+        args += ["--storage", "sqlite3"]
     process = _start(args, preexec_fn=_limited(2_000_000))
     _, stderr = process.communicate(timeout=120)
     assert process.returncode == 1, stderr

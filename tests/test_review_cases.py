@@ -232,3 +232,48 @@ def test_info_reports_damage(tmp_path, run_cli):
     result = run_cli("info", cut)
     assert result.exit_code == 1 and "cut off or damaged" in result.stderr
     assert "/scan:" in result.stdout
+
+
+def _rows(db):
+    import sqlite3
+
+    with sqlite3.connect(f"file:{db}?mode=ro", uri=True) as conn:
+        topics = dict(conn.execute("SELECT id, name FROM topics"))
+        return topics, conn.execute("SELECT id, topic_id, timestamp, data FROM messages ORDER BY id").fetchall()
+
+
+def test_a_sqlite3_bag_is_adopted_whole_with_new_topics_after_its_own(tmp_path, chain, run_cli):
+    """sqlite3 to sqlite3: the output database starts as a file copy of the input (same rows, ids and topic
+    ids); the filtered topics are created after the input's, so they take new ids; rosbags reads it all."""
+    bag = write_recording(
+        tmp_path / "in", "rosbag2", "sqlite3", _scans(40), more_scans={"/scan_rear": _scans(40, seed=9)}
+    )
+    output = tmp_path / "out"
+    assert run_cli("filter", bag, output, "--chain", chain, "--storage", "sqlite3", "-q").exit_code == 0
+    topics_in, rows_in = _rows(next(bag.glob("*.db3")))
+    topics_out, rows_out = _rows(next(output.glob("*.db3")))
+    assert {i: topics_out[i] for i in topics_in} == topics_in
+    assert sorted(set(topics_out) - set(topics_in)) == [len(topics_in) + 1, len(topics_in) + 2]
+    assert {topics_out[i] for i in set(topics_out) - set(topics_in)} == {"/scan_filtered", "/scan_rear_filtered"}
+    assert rows_out[: len(rows_in)] == rows_in
+    assert len(rows_out) == len(rows_in) + 80
+    assert _originals(output) == _originals(bag)
+    filtered = [m for m in read_back(output) if m.topic.endswith("_filtered")]
+    assert len(filtered) == 80 and all(m.log_time > 0 for m in filtered)
+
+
+def test_an_adopted_bag_keeps_a_topic_nothing_was_written_on(tmp_path, run_cli):
+    """A chain that fails every scan still leaves its (empty) filtered topic in metadata.yaml and the db."""
+    never = tmp_path / "never.yaml"
+    never.write_text(
+        "scan_filter_chain:\n- {name: f, type: laser_filters/LaserScanBoxFilter, params: {box_frame: nowhere,"
+        " min_x: 0, max_x: 1, min_y: 0, max_y: 1, min_z: 0, max_z: 1}}\n"
+    )
+    bag = write_recording(tmp_path / "in", "rosbag2", "sqlite3", _scans(5))
+    output = tmp_path / "out"
+    result = run_cli("filter", bag, output, "--chain", never, "--storage", "sqlite3", "-q")
+    assert result.exit_code == 0, result.output
+    topics, _ = _rows(next(output.glob("*.db3")))
+    assert "/scan_filtered" in topics.values()
+    assert "/scan_filtered" in (output / "metadata.yaml").read_text()
+    assert _originals(output) == _originals(bag)
