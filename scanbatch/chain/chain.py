@@ -118,7 +118,7 @@ def _beams_changed(before: ScanBatch, after: ScanBatch) -> int:
     changed = _changed(before, after)
     if changed is None:
         return int(np.count_nonzero(ok)) * abs(before.beams - after.beams)
-    return int(np.count_nonzero(changed[ok]))
+    return int(np.count_nonzero(changed if ok.all() else changed[ok]))
 
 
 def changed_per_scan(before: ScanBatch, after: ScanBatch) -> np.ndarray:
@@ -134,7 +134,8 @@ def _changed(before: ScanBatch, after: ScanBatch) -> np.ndarray | None:
     if before.ranges.shape != after.ranges.shape:
         return None
     changed = _differs(before.ranges, after.ranges)
-    if before.intensities.shape == after.intensities.shape and before.intensities.shape[1] == before.beams:
+    same_shape = before.intensities.shape == after.intensities.shape
+    if same_shape and before.intensities.shape[1] == before.beams and before.intensities is not after.intensities:
         changed |= _differs(before.intensities, after.intensities)
     return changed
 
