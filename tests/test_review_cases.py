@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import shutil
 import struct
+from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
@@ -277,3 +278,30 @@ def test_an_adopted_bag_keeps_a_topic_nothing_was_written_on(tmp_path, run_cli):
     assert "/scan_filtered" in topics.values()
     assert "/scan_filtered" in (output / "metadata.yaml").read_text()
     assert _originals(output) == _originals(bag)
+
+
+def test_rows_still_in_a_write_ahead_log_are_not_missed(tmp_path, chain, run_cli):
+    """A recorder that left its database in WAL mode, log not yet checkpointed: its rows are copied too."""
+    import sqlite3
+
+    bag = write_recording(tmp_path / "in", "rosbag2", "sqlite3", _scans(10))
+    db = next(bag.glob("*.db3"))
+    recorder = sqlite3.connect(db)
+    try:
+        recorder.execute("PRAGMA journal_mode=WAL")
+        recorder.execute("PRAGMA wal_autocheckpoint=0")
+        row = recorder.execute("SELECT topic_id, timestamp, data FROM messages ORDER BY id DESC LIMIT 1").fetchone()
+        recorder.execute(
+            "INSERT INTO messages (topic_id, timestamp, data) VALUES (?, ?, ?)", (row[0], row[1] + 1, row[2])
+        )
+        recorder.commit()
+        assert Path(f"{db}-wal").stat().st_size > 0
+        output = tmp_path / "out"
+        result = run_cli("filter", bag, output, "--chain", chain, "--storage", "sqlite3", "-q")
+        assert result.exit_code == 0, result.output
+        with sqlite3.connect(db) as fresh:
+            count = fresh.execute("SELECT COUNT(*) FROM messages").fetchone()[0]
+        _, rows_out = _rows(next(output.glob("*.db3")))
+        assert len(rows_out) - len([m for m in read_back(output) if m.topic.endswith("_filtered")]) == count
+    finally:
+        recorder.close()

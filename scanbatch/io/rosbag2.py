@@ -22,7 +22,7 @@ from rosbags.typesys.store import Typestore
 
 from scanbatch.errors import DamagedInputError, ScanbatchError
 from scanbatch.io.recording import ROSBAG2, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo
-from scanbatch.io.sqlite_copy import FileAdoption, Spans, copy_table, read_only, same_schema, writing
+from scanbatch.io.sqlite_copy import FileAdoption, Spans, copy_table, has_log, read_only, same_schema, writing
 
 _SCHEMA_ENCODING = {MessageDefinitionFormat.MSG: "ros2msg", MessageDefinitionFormat.IDL: "ros2idl"}
 _READ_ERRORS = (ReaderError, AssertionError, KeyError, ValueError, TypeError, OSError, yaml.YAMLError, apsw.Error)
@@ -358,7 +358,8 @@ class Rosbag2Writer:
             return False
         targets = {chunk.storage_ids[i]: self._mirrors[i] for i in chunk.channel_ids}
         self._send()
-        if self._messages == 0 and all(a == b.id for a, b in targets.items()) and same_schema(chunk.db):
+        ids_agree = all(a == b.id for a, b in targets.items())
+        if self._messages == 0 and ids_agree and not has_log(chunk.db) and same_schema(chunk.db):
             self._adoption = FileAdoption(self._bag, chunk.db, chunk.spans, targets)
             return True
         try:

@@ -41,7 +41,17 @@ def writing() -> Iterator[None]:
 
 
 def read_only(db: Path) -> sqlite3.Connection:
-    return sqlite3.connect(f"file:{db}?mode=ro&immutable=1", uri=True)
+    return sqlite3.connect(read_only_uri(db), uri=True)
+
+
+def read_only_uri(db: Path) -> str:
+    """Read-only; immutable (no locking) unless a write-ahead log is beside it, whose rows that would skip."""
+    return f"file:{db}?mode=ro" + ("" if has_log(db) else "&immutable=1")
+
+
+def has_log(db: Path) -> bool:
+    """Whether ``db`` has a write-ahead log (a recorder still running, or one that stopped before checkpointing)."""
+    return Path(f"{db}-wal").exists()
 
 
 def same_schema(db: Path) -> bool:
@@ -67,8 +77,9 @@ class FileAdoption:
     """The output database becoming a file copy of the input one (nothing is re-stored), copied on a thread
     while the scans are filtered (sendfile holds no GIL).
 
-    Only when nothing was written yet and the input's topic ids are the ids rosbags gave the same topics,
-    so every copied row already points at its topic. Until ``finish``, rosbags' writer works on an
+    Only when nothing was written yet, the input has no write-ahead log (whose rows a file copy would
+    miss) and its topic ids are the ids rosbags gave the same topics, so every copied row already points
+    at its topic. Until ``finish``, rosbags' writer works on an
     in-memory copy of its own database (new topics land there) and no rows may be inserted; ``finish``
     waits for the copy, puts rosbags' rows of its own tables (schema, topics, definitions) into it, and
     makes it the writer's database (``storage.conn``/``cursor``).
@@ -149,7 +160,7 @@ def copy_table(bag: Bag2Writer, db: Path, spans: Spans, targets: dict[int, Any])
     """
     conn: sqlite3.Connection = bag.storage.conn
     conn.commit()  # ATTACH is refused inside a transaction
-    conn.execute("ATTACH DATABASE ? AS source", (f"file:{db}?mode=ro&immutable=1",))
+    conn.execute("ATTACH DATABASE ? AS source", (read_only_uri(db),))
     try:
         renumber = " ".join(f"WHEN {int(a)} THEN {int(b.id)}" for a, b in targets.items())
         conn.execute(
