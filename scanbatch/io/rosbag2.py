@@ -360,7 +360,8 @@ class Rosbag2Writer:
         self._send()
         ids_agree = all(a == b.id for a, b in targets.items())
         if self._messages == 0 and ids_agree and not has_log(chunk.db) and same_schema(chunk.db):
-            self._adoption = FileAdoption(self._bag, chunk.db, chunk.spans, targets)
+            with writing():
+                self._adoption = FileAdoption(self._bag, chunk.db, chunk.spans, targets)
             return True
         try:
             copy_table(self._bag, chunk.db, chunk.spans, targets)

@@ -79,10 +79,10 @@ class FileAdoption:
 
     Only when nothing was written yet, the input has no write-ahead log (whose rows a file copy would
     miss) and its topic ids are the ids rosbags gave the same topics, so every copied row already points
-    at its topic. Until ``finish``, rosbags' writer works on an
-    in-memory copy of its own database (new topics land there) and no rows may be inserted; ``finish``
-    waits for the copy, puts rosbags' rows of its own tables (schema, topics, definitions) into it, and
-    makes it the writer's database (``storage.conn``/``cursor``).
+    at its topic. Until ``finish``, rosbags' writer works on an in-memory copy of its own database (new
+    topics land there) and no rows may be inserted; ``finish`` waits for the copy, puts rosbags' rows of
+    its own tables (schema, topics, definitions) into it, and makes it the writer's database
+    (``storage.conn``/``cursor``).
     """
 
     def __init__(self, bag: Bag2Writer, db: Path, spans: Spans, targets: dict[int, Any]) -> None:
