@@ -305,3 +305,95 @@ def test_rows_still_in_a_write_ahead_log_are_not_missed(tmp_path, chain, run_cli
         assert len(rows_out) - len([m for m in read_back(output) if m.topic.endswith("_filtered")]) == count
     finally:
         recorder.close()
+
+
+def test_a_topic_metadata_yaml_forgets_is_read_from_the_database(tmp_path, chain, run_cli):
+    """A topic with messages in the .db3 but not in metadata.yaml: read from the database (it was dropped,
+    and with the file copy its rows were relabelled as the filtered topic)."""
+    import yaml
+
+    bag = write_recording(tmp_path / "in", "rosbag2", "sqlite3", _scans(20))  # topics: /scan, /tf, /chatter
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())
+    info = meta["rosbag2_bagfile_information"]
+    info["topics_with_message_count"] = [
+        t for t in info["topics_with_message_count"] if t["topic_metadata"]["name"] != "/chatter"
+    ]
+    (bag / "metadata.yaml").write_text(yaml.safe_dump(meta))
+    output = tmp_path / "out"
+    result = run_cli("filter", bag, output, "--chain", chain, "--storage", "sqlite3")
+    assert result.exit_code == 0, result.output
+    assert "metadata.yaml does not list /chatter" in result.stderr
+    messages = read_back(output)
+    assert sum(m.topic == "/scan_filtered" for m in messages) == 20
+    assert sum(m.topic == "/chatter" for m in messages) == 3
+    assert all(m.msgtype.endswith("LaserScan") for m in messages if m.topic == "/scan_filtered")
+
+
+def _bag_with_a_broken_overflow_page(path):
+    """/scan plus one 100 kB /chatter message whose overflow chain points past the end of the file."""
+    from recordings import _qos, serialize
+    from rosbags.rosbag2 import StoragePlugin
+    from rosbags.rosbag2 import Writer as Bag2Writer
+
+    string = "std_msgs/msg/String"
+    with Bag2Writer(path, version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
+        scan = writer.add_connection("/scan", SCAN, typestore=ROS2_STORE, offered_qos_profiles=[_qos(False)])
+        chatter = writer.add_connection("/chatter", string, typestore=ROS2_STORE, offered_qos_profiles=[_qos(False)])
+        for i, s in enumerate(_scans(20)):
+            stamp = s.sec * 10**9 + s.nsec
+            writer.write(scan, stamp, serialize(_scan_message(s, ROS2_STORE), SCAN, "cdr"))
+            if i == 10:
+                writer.write(chatter, stamp + 1, serialize(ROS2_STORE.types[string](data="x" * 100_000), string, "cdr"))
+    db = path / f"{path.name}.db3"
+    raw = bytearray(db.read_bytes())
+    size = int.from_bytes(raw[16:18], "big")
+    page = next(p for p in range(len(raw) // size) if raw[p * size + 4 : (p + 1) * size] == b"x" * (size - 4))
+    raw[page * size : page * size + 4] = (0x7FFFFF00).to_bytes(4, "big")
+    db.write_bytes(bytes(raw))
+    return path
+
+
+def test_a_damaged_database_is_not_copied_blind(tmp_path, chain, run_cli):
+    """The file copy is checked: a damaged input is copied row by row instead, what could not be read is
+    reported (exit 1), and the output passes sqlite's own check; --strict refuses it."""
+    import sqlite3
+
+    bag = _bag_with_a_broken_overflow_page(tmp_path / "in")
+    output = tmp_path / "out"
+    result = run_cli("filter", bag, output, "--chain", chain, "--storage", "sqlite3", "-q")
+    assert result.exit_code == 1, result.output
+    assert "the SQLite database is damaged" in result.stderr and "1 of its messages could not be read" in result.stderr
+    with sqlite3.connect(f"file:{next(output.glob('*.db3'))}?mode=ro", uri=True) as conn:
+        assert conn.execute("PRAGMA quick_check").fetchone()[0] == "ok"
+    messages = read_back(output)
+    assert sum(m.topic == "/scan" for m in messages) == 20 and sum(m.topic == "/scan_filtered" for m in messages) == 20
+    assert not any(m.topic == "/chatter" for m in messages)
+    refused = run_cli("filter", bag, tmp_path / "strict", "--chain", chain, "--storage", "sqlite3", "--strict")
+    assert refused.exit_code == 1 and "refused: --strict" in refused.stderr
+    assert not (tmp_path / "strict").exists()
+
+
+def test_clouds_into_a_ros2_bag_keep_the_input_topic_ids(tmp_path, chain, run_cli):
+    """A cloud topic is a new topic too: created after the input's, so the database is still adopted."""
+    bag = write_recording(tmp_path / "in", "rosbag2", "sqlite3", _scans(10))
+    output = tmp_path / "out"
+    result = run_cli(
+        "filter",
+        bag,
+        output,
+        "--chain",
+        chain,
+        "--storage",
+        "sqlite3",
+        "--cloud-topic",
+        "/cloud",
+        "--cloud-frame",
+        "laser",
+        "-q",
+    )
+    assert result.exit_code == 0, result.output
+    topics_in, rows_in = _rows(next(bag.glob("*.db3")))
+    topics_out, rows_out = _rows(next(output.glob("*.db3")))
+    assert {i: topics_out[i] for i in topics_in} == topics_in
+    assert rows_out[: len(rows_in)] == rows_in
+    assert sum(m.topic == "/cloud" for m in read_back(output)) == 10

@@ -64,7 +64,9 @@ class Rosbag2Reader:
                 try:
                     meta = bag_metadata(path)
                     self._bags = [self._open(path)]
+                    _check_listed(self._bags[0], path)
                 except DamagedInputError as err:
+                    self.close()
                     self._bags = self._without_metadata(path, err)
         except BaseException:
             self.close()
@@ -213,6 +215,20 @@ class SqliteTable:
             raise DamagedInputError(f"{self.db}: {_explain(err)}") from None
 
 
+def _check_listed(bag: Bag2Reader, directory: Path) -> None:
+    """Raise DamagedInputError when a storage file holds messages of a topic metadata.yaml does not list
+    (rosbags reads only the listed ones: the others would be lost)."""
+    listed = {(c.topic, c.msgtype) for c in bag.connections}
+    for storage in getattr(bag.storage, "storages", [bag.storage]):
+        unlisted = sorted(
+            c.topic for c in getattr(storage, "connections", ()) if c.msgcount and (c.topic, c.msgtype) not in listed
+        )
+        if unlisted:
+            raise DamagedInputError(
+                f"{directory}: metadata.yaml does not list {', '.join(unlisted)}, which have messages"
+            )
+
+
 def _first_file(path: Path, bags: list[Bag2Reader]) -> Path:
     files = [path] if path.is_file() else storage_files(path)
     return files[0] if files else Path(str(bags[0].path))
@@ -281,7 +297,7 @@ class Rosbag2Writer:
         self._new_topics: list[_NewTopic] = []
         self._adoption: FileAdoption | None = None
         self._messages = 0  # written so far
-        self.lost: list[tuple[str, int]] = []  # nothing is copied unread here: always empty
+        self.lost: list[tuple[str, int]] = []  # an adopted database found damaged: what could not be copied
 
     def add_connection(self, like: Connection, topic: str):
         if like.encoding != "cdr":
@@ -301,7 +317,7 @@ class Rosbag2Writer:
                 qos = parse_qos(like.metadata.get("offered_qos_profiles") or [])
             except Exception:  # an MCAP channel's malformed QoS text: ROS 2 takes a topic without profiles
                 qos = []
-        if topic != like.topic:
+        if topic != like.topic or like.id < 0:  # not a copy of an input topic (clouds have no input id)
             self._new_topics.append(_NewTopic(topic, like.msgtype, msgdef, rihs01, qos))
             return self._new_topics[-1]
         self._send()
@@ -341,7 +357,7 @@ class Rosbag2Writer:
             if not force and self._held < self.HOLD:
                 return
             adoption, self._adoption = self._adoption, None
-            adoption.finish()
+            self.lost += adoption.finish()
         if self._pending:
             block, self._pending, self._held = self._pending, [], 0
             with writing():
@@ -359,7 +375,9 @@ class Rosbag2Writer:
         targets = {chunk.storage_ids[i]: self._mirrors[i] for i in chunk.channel_ids}
         self._send()
         ids_agree = all(a == b.id for a, b in targets.items())
-        if self._messages == 0 and ids_agree and not has_log(chunk.db) and same_schema(chunk.db):
+        every_row_mirrored = {topic_id for topic_id, *_ in chunk.spans} <= targets.keys()  # none of unlisted topics
+        adopt = ids_agree and every_row_mirrored and not has_log(chunk.db) and same_schema(chunk.db)
+        if self._messages == 0 and adopt:
             with writing():
                 self._adoption = FileAdoption(self._bag, chunk.db, chunk.spans, targets)
             return True

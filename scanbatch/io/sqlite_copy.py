@@ -75,14 +75,15 @@ def _columns(conn: sqlite3.Connection, table: str) -> list[tuple]:
 
 class FileAdoption:
     """The output database becoming a file copy of the input one (nothing is re-stored), copied on a thread
-    while the scans are filtered (sendfile holds no GIL).
+    while the scans are filtered (sendfile holds no GIL), then checked there (``PRAGMA quick_check``).
 
     Only when nothing was written yet, the input has no write-ahead log (whose rows a file copy would
     miss) and its topic ids are the ids rosbags gave the same topics, so every copied row already points
     at its topic. Until ``finish``, rosbags' writer works on an in-memory copy of its own database (new
     topics land there) and no rows may be inserted; ``finish`` waits for the copy, puts rosbags' rows of
     its own tables (schema, topics, definitions) into it, and makes it the writer's database
-    (``storage.conn``/``cursor``).
+    (``storage.conn``/``cursor``). A copy that fails its check is replaced by rosbags' own database and
+    what can be read of the input, row by row (``salvage``).
     """
 
     def __init__(self, bag: Bag2Writer, db: Path, spans: Spans, targets: dict[int, Any]) -> None:
@@ -93,16 +94,17 @@ class FileAdoption:
         own.backup(memory)
         own.close()
         storage.conn, storage.cursor = memory, memory.cursor()
-        self._bag, self._spans, self._targets = bag, spans, targets
+        self._bag, self._db, self._spans, self._targets = bag, db, spans, targets
         self._target = Path(storage.path)
         self._cancelled = threading.Event()
         self._error: OSError | None = None
-        self._thread = threading.Thread(target=self._copy, args=(db,), name="scanbatch-db-copy", daemon=True)
+        self._damage: str | None = None  # what quick_check found wrong
+        self._thread = threading.Thread(target=self._copy, name="scanbatch-db-copy", daemon=True)
         self._thread.start()
 
-    def _copy(self, source: Path) -> None:
+    def _copy(self) -> None:
         try:
-            with open(source, "rb") as src, open(self._target, "wb") as dst:
+            with open(self._db, "rb") as src, open(self._target, "wb") as dst:
                 offset, size = 0, os.fstat(src.fileno()).st_size
                 try:
                     while offset < size and not self._cancelled.is_set():
@@ -116,18 +118,35 @@ class FileAdoption:
                     shutil.copyfileobj(src, dst, _STEP)
         except OSError as err:
             self._error = err
+            return
+        if not self._cancelled.is_set():
+            self._damage = _damage(self._target)
 
-    def finish(self) -> None:
+    def finish(self) -> list[tuple[str, int]]:
         """Wait for the copy, then make it the writer's database; a failure is an OutputError (the copy
-        cannot be undone into rosbags' own database)."""
+        cannot be undone into rosbags' own database). Returns what a damaged input lost: (note, messages)."""
         self._thread.join()
         if self._error is not None:
             raise OutputError(f"writing the output failed: {self._error.strerror or self._error}")
         storage = self._bag.storage
         memory: sqlite3.Connection = storage.conn
-        own = {table: memory.execute(f"SELECT * FROM {table}").fetchall() for table in _OWN_TABLES}
-        memory.close()
         with writing():
+            if self._damage is not None:  # start again from rosbags' own database
+                self._target.unlink()
+                conn = sqlite3.connect(f"file:{self._target}", uri=True)
+                memory.commit()  # a backup waits forever on its source's open transaction
+                memory.backup(conn)
+                memory.close()
+                storage.conn, storage.cursor = conn, conn.cursor()
+                copied, lost = salvage(conn, self._db, self._targets)
+                account(self._bag, copied, self._targets)
+                note = (
+                    f"{self._db}: the SQLite database is damaged ({self._damage}); {lost} of its messages could "
+                    "not be read (`sqlite3 FILE .recover` may rescue them)"
+                )
+                return [(note, lost)] if lost else []
+            own = {table: memory.execute(f"SELECT * FROM {table}").fetchall() for table in _OWN_TABLES}
+            memory.close()
             conn = sqlite3.connect(f"file:{self._target}", uri=True)
             storage.conn, storage.cursor = conn, conn.cursor()
             conn.execute("DELETE FROM metadata")  # rosbags writes its own at close
@@ -136,10 +155,53 @@ class FileAdoption:
                 if rows:
                     conn.executemany(f"INSERT INTO {table} VALUES ({', '.join('?' * len(rows[0]))})", rows)
         account(self._bag, self._spans, self._targets)
+        return []
 
     def cancel(self) -> None:
         self._cancelled.set()
         self._thread.join()
+
+
+def _damage(db: Path) -> str | None:
+    """What sqlite's quick_check finds wrong with a database (None: nothing)."""
+    try:
+        with contextlib.closing(read_only(db)) as conn:
+            first = conn.execute("PRAGMA quick_check(1)").fetchone()[0]
+    except sqlite3.DatabaseError as err:
+        return str(err)
+    return None if first == "ok" else " ".join(str(first).replace("*** in database main ***", "").split())
+
+
+def salvage(conn: sqlite3.Connection, db: Path, targets: dict[int, Any]) -> tuple[Spans, int]:
+    """Copy, row by row and in id order, the messages of a damaged database that can still be read;
+    return the spans of what was copied and how many rows of ``targets`` topics could not be."""
+    copied: dict[int, list[int]] = {}  # topics.id -> [count, first, last]
+    expected = 0
+    with contextlib.closing(read_only(db)) as source:
+        try:
+            ids = [row[0] for row in source.execute("SELECT id FROM messages ORDER BY id")]
+        except sqlite3.DatabaseError:
+            ids = []  # the table itself is unreadable
+        with contextlib.suppress(sqlite3.DatabaseError):
+            counted = source.execute("SELECT topic_id, COUNT(*) FROM messages GROUP BY topic_id").fetchall()
+            expected = sum(count for topic_id, count in counted if topic_id in targets)
+        for row_id in ids:
+            try:
+                topic_id, stamp, data = source.execute(
+                    "SELECT topic_id, timestamp, data FROM messages WHERE id = ?", (row_id,)
+                ).fetchone()
+            except sqlite3.DatabaseError:
+                continue
+            if topic_id in targets:
+                conn.execute(
+                    "INSERT INTO messages (topic_id, timestamp, data) VALUES (?, ?, ?)",
+                    (targets[topic_id].id, stamp, data),
+                )
+                span = copied.setdefault(topic_id, [0, stamp, stamp])
+                span[0] += 1
+                span[1], span[2] = min(span[1], stamp), max(span[2], stamp)
+    total = sum(count for count, _, _ in copied.values())
+    return [(topic_id, *span) for topic_id, span in copied.items()], max(expected - total, 0)
 
 
 def account(bag: Bag2Writer, spans: Spans, targets: dict[int, Any]) -> None:

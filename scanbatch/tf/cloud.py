@@ -27,7 +27,7 @@ def cloud_connection(like: Connection, topic: str) -> Connection:
     msgdef, digest = _definition(ros1)
     keep = ("callerid",) if ros1 else ("offered_qos_profiles",)
     return Connection(
-        id=-1,
+        id=-1,  # not an input connection: writers create it as a new topic
         topic=topic,
         msgtype="sensor_msgs/PointCloud2" if ros1 else POINTCLOUD2,
         encoding="ros1" if ros1 else "cdr",
