@@ -397,3 +397,34 @@ def test_clouds_into_a_ros2_bag_keep_the_input_topic_ids(tmp_path, chain, run_cl
     assert {i: topics_out[i] for i in topics_in} == topics_in
     assert rows_out[: len(rows_in)] == rows_in
     assert sum(m.topic == "/cloud" for m in read_back(output)) == 10
+
+
+def test_a_write_ahead_log_rosbags_must_read_is_reported(tmp_path, chain, run_cli):
+    """Where messages go through rosbags' reader (here: a bag of two storage files), a log's rows are
+    skipped: that is reported as data lost (exit 1), not passed over in silence."""
+    import sqlite3
+
+    import yaml
+
+    bag = write_recording(tmp_path / "in", "rosbag2", "sqlite3", _scans(5))
+    db = next(bag.glob("*.db3"))
+    second = db.with_name("in_1.db3")
+    shutil.copyfile(db, second)
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())
+    info = meta["rosbag2_bagfile_information"]
+    info["relative_file_paths"] = [db.name, second.name]
+    info["files"] = info["files"] + [dict(info["files"][0], path=second.name)]
+    (bag / "metadata.yaml").write_text(yaml.safe_dump(meta))
+    recorder = sqlite3.connect(second)
+    try:
+        recorder.execute("PRAGMA journal_mode=WAL")
+        recorder.execute("PRAGMA wal_autocheckpoint=0")
+        recorder.execute(
+            "INSERT INTO messages (topic_id, timestamp, data) SELECT topic_id, timestamp + 1, data FROM messages"
+        )
+        recorder.commit()
+        result = run_cli("filter", bag, tmp_path / "out", "--chain", chain)
+        assert result.exit_code == 1, result.output
+        assert "in_1.db3-wal: rows in this write-ahead log are not read" in result.stderr
+    finally:
+        recorder.close()

@@ -126,6 +126,14 @@ class Rosbag2Reader:
             yield table
             return
         for bag, mapping in zip(self._bags, per_bag, strict=True):
+            place = Path(str(bag.path))
+            for db in [place] if place.is_file() else sorted(place.glob("*.db3")):
+                if has_log(db):  # rosbags reads a database as immutable: its log's rows are skipped
+                    self.damage.note(
+                        f"{db}-wal: rows in this write-ahead log are not read (was the recorder killed?)",
+                        "open the database once with sqlite3 to fold them in, then run again",
+                        lost=True,
+                    )
             try:
                 for conn, timestamp, data in bag.messages():
                     yield RawMessage(mapping[conn.id], timestamp, timestamp, data)
