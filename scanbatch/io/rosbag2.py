@@ -383,7 +383,7 @@ class Rosbag2Writer:
         targets = {chunk.storage_ids[i]: self._mirrors[i] for i in chunk.channel_ids}
         self._send()
         ids_agree = all(a == b.id for a, b in targets.items())
-        every_row_mirrored = {topic_id for topic_id, *_ in chunk.spans} <= targets.keys()  # none of unlisted topics
+        every_row_mirrored = {topic_id for topic_id, *_ in chunk.spans} <= targets.keys()  # no rows of unlisted topics
         adopt = ids_agree and every_row_mirrored and not has_log(chunk.db) and same_schema(chunk.db)
         if self._messages == 0 and adopt:
             with writing():
