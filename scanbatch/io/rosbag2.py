@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 import apsw
+import numpy as np
 import yaml
 from rosbags.interfaces import MessageDefinitionFormat
 from rosbags.rosbag2 import Reader as Bag2Reader
@@ -150,13 +151,11 @@ class Rosbag2Reader:
 class SqliteTable:
     """Every message of a one-file, uncompressed sqlite3 bag, as one record.
 
-    A sqlite3 writer copies the whole messages table inside sqlite (no row passes through Python); the
+    A sqlite3 writer copies it whole (a file copy, or inside sqlite: no row passes through Python); the
     pipeline reads only the scan topics out of it. Any other writer reads it message by message.
     """
 
-    bag: Bag2Reader
     db: Path
-    by_id: dict[int, Any]  # our connection id -> rosbags connection
     storage_ids: dict[int, int]  # our connection id -> topics.id in the database
     connections: dict[int, Connection]
     counts: dict[int, int]  # our connection id -> messages in the database (counted: metadata.yaml may be wrong)
@@ -165,7 +164,7 @@ class SqliteTable:
     bounded: bool = False
 
     def validate(self) -> None:
-        """sqlite checks its pages as it reads them; a damaged table fails its copy (then rows are read one by one)."""
+        """sqlite checks its pages as it reads them, and the writer checks a file copy (see FileAdoption)."""
 
     @staticmethod
     def of(bags: list[Bag2Reader], mappings: list[dict], info: SourceInfo) -> SqliteTable | None:
@@ -177,7 +176,6 @@ class SqliteTable:
             return None
         ids = {(c.topic, c.msgtype): c.id for c in storage[0].connections}
         mapping = mappings[0]
-        by_id = {mapping[c.id].id: c for c in bag.connections}
         try:
             storage_ids = {mapping[c.id].id: ids[(c.topic, c.msgtype)] for c in bag.connections}
         except KeyError:
@@ -192,7 +190,7 @@ class SqliteTable:
             return None  # read message by message, which reports the damage
         per_topic = {topic_id: count for topic_id, count, _, _ in spans}
         counts = {i: per_topic.get(storage_id, 0) for i, storage_id in storage_ids.items()}
-        return SqliteTable(bag, db, by_id, storage_ids, {c.id: c for c in mapping.values()}, counts, spans)
+        return SqliteTable(db, storage_ids, {c.id: c for c in mapping.values()}, counts, spans)
 
     @property
     def channel_ids(self) -> frozenset[int]:
@@ -203,7 +201,7 @@ class SqliteTable:
         return sum(self.counts.values())
 
     def messages(self) -> Iterator[RawMessage]:
-        return self.messages_of(self.by_id)
+        return self.messages_of(self.storage_ids)
 
     def messages_of(self, connection_ids) -> Iterator[RawMessage]:
         """The messages of these connections in timestamp order, as rosbags' reader gives them (read here
@@ -350,11 +348,11 @@ class Rosbag2Writer:
         if len(self._pending) >= self.BLOCK:
             self._send(force=False)
 
-    def write_block(self, handle, like: list[RawMessage], payloads) -> None:
-        """Write one payload (a bytes-like row) per message of ``like``, at their log times."""
+    def write_block(self, handle, like: list[RawMessage], payloads: np.ndarray) -> None:
+        """Write one payload row (of a (messages, bytes) uint8 array) per message of ``like``, at their log times."""
         connection = self._connection(handle)
         self._messages += len(like)
-        self._held += sum(len(p) for p in payloads)
+        self._held += payloads.nbytes
         self._pending.extend((connection, m.log_time, p) for m, p in zip(like, payloads, strict=True))
         self._send(force=False)
 
