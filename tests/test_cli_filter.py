@@ -232,16 +232,17 @@ def test_existing_output_same_path_and_force(tmp_path, chain, run_cli):
 
 
 @pytest.mark.parametrize(
-    "setup, message",
+    "setup, message, code",
     [
-        ("missing", "no such file or directory"),
-        ("empty", "empty file"),
-        ("random", "not an MCAP file, ROS1 bag or ROS 2 bag"),
-        ("dir", "without metadata.yaml"),
-        ("v12", "is not supported; only ROS1 bag format 2.0"),
+        ("missing", "no such file or directory", 2),
+        ("empty", "empty file", 3),
+        ("random", "not an MCAP file, ROS1 bag or ROS 2 bag", 3),
+        ("dir", "without metadata.yaml", 3),
+        ("v12", "is not supported; only ROS1 bag format 2.0", 3),
     ],
 )
-def test_bad_inputs_fail_with_one_line(setup, message, tmp_path, chain, run_cli):
+def test_bad_inputs_fail_with_one_line(setup, message, code, tmp_path, chain, run_cli):
+    """A path that is not there is a usage mistake (2); content that is no recording is unreadable input (3)."""
     path = tmp_path / "input"
     if setup == "empty":
         path.write_bytes(b"")
@@ -252,7 +253,7 @@ def test_bad_inputs_fail_with_one_line(setup, message, tmp_path, chain, run_cli)
     elif setup == "v12":
         path.write_bytes(b"#ROSRECORD V1.2\n" + b"\0" * 100)
     result = run_cli("filter", path, tmp_path / "out.mcap", "--chain", chain)
-    assert result.exit_code == 2
+    assert result.exit_code == code
     assert message in result.stderr and result.stderr.count("\n") == 1
     assert not (tmp_path / "out.mcap").exists()
 

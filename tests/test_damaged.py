@@ -117,10 +117,10 @@ def test_truncated_or_corrupted_inputs_never_crash(family, detail, name, fractio
     chain.write_text(CHAIN)
     output = tmp_path / ("out" + source.suffix)
     result = run_cli("filter", broken, output, "--chain", chain)
-    assert result.exit_code in (0, 1, 2), result.output
+    assert result.exit_code in (0, 1, 2, 3), result.output
     assert "Traceback" not in result.output and "internal error" not in result.stderr, result.stderr
     assert _digest(broken) == before
-    if result.exit_code == 2 or not output.exists():
+    if result.exit_code in (2, 3) or not output.exists():
         assert result.stderr.strip()
         _clean_failure(result, output, tmp_path)
     elif not flips:
@@ -220,7 +220,7 @@ def test_directory_with_no_bag_and_a_dangling_path(tmp_path, chain, run_cli):
     empty = tmp_path / "nothing"
     empty.mkdir()
     result = run_cli("filter", empty, tmp_path / "o.mcap", "--chain", chain)
-    assert result.exit_code == 2 and "not a ROS 2 bag" in result.stderr
+    assert result.exit_code == 3 and "not a ROS 2 bag" in result.stderr
     link = tmp_path / "dangling.mcap"
     link.symlink_to(tmp_path / "gone.mcap")
     result = run_cli("filter", link, tmp_path / "o.mcap", "--chain", chain)

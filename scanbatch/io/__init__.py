@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from scanbatch.errors import ScanbatchError
+from scanbatch.errors import ScanbatchError, UnreadableInputError
 from scanbatch.io.recording import (
     FAMILIES,
     MCAP,
@@ -53,7 +53,7 @@ def detect_input(path: str) -> tuple[str, Path]:
 
         if (target / "metadata.yaml").is_file() or storage_files(target):
             return ROSBAG2, target
-        raise ScanbatchError(f"{path}: a directory without metadata.yaml or .db3/.mcap files is not a ROS 2 bag")
+        raise UnreadableInputError(f"{path}: a directory without metadata.yaml or .db3/.mcap files is not a ROS 2 bag")
     head = _head(target)
     if (target.parent / "metadata.yaml").is_file() and (head.startswith(_SQLITE_MAGIC) or _is_mcap(head)):
         return ROSBAG2, target.parent
@@ -63,12 +63,12 @@ def detect_input(path: str) -> tuple[str, Path]:
         return ROSBAG1, target
     if head.startswith(b"#ROSBAG V") or head.startswith(b"#ROSRECORD V"):
         version = head.split(b"\n", 1)[0].decode("ascii", "replace")
-        raise ScanbatchError(f"{path}: {version!r} is not supported; only ROS1 bag format 2.0 is")
+        raise UnreadableInputError(f"{path}: {version!r} is not supported; only ROS1 bag format 2.0 is")
     if head.startswith(_SQLITE_MAGIC):
         return ROSBAG2, target  # a .db3 without metadata.yaml beside it: that file is read on its own
     if not head:
-        raise ScanbatchError(f"{path}: empty file, not a recording")
-    raise ScanbatchError(f"{path}: not an MCAP file, ROS1 bag or ROS 2 bag")
+        raise UnreadableInputError(f"{path}: empty file, not a recording")
+    raise UnreadableInputError(f"{path}: not an MCAP file, ROS1 bag or ROS 2 bag")
 
 
 def _head(path: Path) -> bytes:

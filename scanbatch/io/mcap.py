@@ -23,7 +23,7 @@ from mcap.reader import make_reader
 from mcap.records import Attachment, Channel, Chunk, Header, Message, MessageIndex, Metadata, Schema
 from mcap.stream_reader import StreamReader, get_chunk_data_stream
 
-from scanbatch.errors import DamagedInputError, ScanbatchError
+from scanbatch.errors import DamagedInputError, UnreadableInputError
 from scanbatch.io.recording import MCAP, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -159,7 +159,9 @@ class McapReader:
             self._read_summary()
         size = self._size()  # no record is larger than the file
         if not stream.seekable() and not stream.peek(len(MAGIC))[: len(MAGIC)].startswith(MAGIC):
-            raise ScanbatchError(f"{path}: standard input must be an MCAP stream (bags can only be read from files)")
+            raise UnreadableInputError(
+                f"{path}: standard input must be an MCAP stream (bags can only be read from files)"
+            )
         self._reader = StreamReader(stream, emit_chunks=True, record_size_limit=size or 4 * 2**30)
         self._records = iter(self._reader.records)
         try:
@@ -167,7 +169,7 @@ class McapReader:
         except (StopIteration, *_READ_ERRORS):
             header = None
         if not isinstance(header, Header):
-            raise DamagedInputError(f"{path}: not a readable MCAP file (no header record after the magic)")
+            raise UnreadableInputError(f"{path}: not a readable MCAP file (no header record after the magic)")
         self.info.profile = header.profile
 
     def _read_summary(self) -> None:
