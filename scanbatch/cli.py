@@ -124,6 +124,27 @@ def _parse_tf_options(
     }
 
 
+def _max_chunk_option(command: Callable) -> Callable:
+    """``--max-chunk-size SIZE``: the most a chunk (or compressed message) may decompress to; larger is damage."""
+    from scanbatch.io.inflate import DEFAULT_MAX_CHUNK, format_size, parse_size
+
+    def parse(_ctx: click.Context, _param: click.Parameter, value: Any) -> int:
+        try:
+            return parse_size(value) if isinstance(value, str) else value
+        except ScanbatchError as err:
+            raise click.BadParameter(str(err).split(": ", 1)[1]) from None
+
+    return click.option(
+        "--max-chunk-size",
+        "max_chunk",
+        metavar="SIZE",
+        default=format_size(DEFAULT_MAX_CHUNK),
+        show_default=True,
+        callback=parse,
+        help="The most a chunk or compressed message may decompress to (memory); a larger one is damage.",
+    )(command)
+
+
 @cli.command("filter")
 @click.argument("input_path", metavar="INPUT")
 @click.argument("output_path", metavar="OUTPUT")
@@ -159,6 +180,7 @@ def _parse_tf_options(
 )
 @click.option("--disable", "disabled", multiple=True, metavar="NAME", help="Skip the filter of this name. Repeatable.")
 @click.option("--batch-size", type=click.IntRange(1), default=256, show_default=True, help="Scans per batch.")
+@_max_chunk_option
 @click.option(
     "--tf-topic",
     "tf_topics",
@@ -219,6 +241,7 @@ def filter_command(
     compat: str | None,
     disabled: tuple[str, ...],
     batch_size: int,
+    max_chunk: int,
     tf_topics: tuple[str, ...],
     tf_static_topics: tuple[str, ...],
     static_transforms: tuple[tuple, ...],
@@ -263,7 +286,7 @@ def filter_command(
 
         check_report(report_path)
         options.recorders = {}
-    reader = open_reader(input_path, strict)
+    reader = open_reader(input_path, strict, max_chunk)
     try:
         with _progress(reader.info.message_count, quiet) as progress:
             summary = _filter_into(reader, output_path, family, storage, options, progress)
@@ -346,14 +369,15 @@ def _progress(total: int | None, quiet: bool) -> Iterator[Callable[[int], None] 
 @cli.command("info")
 @click.argument("input_path", metavar="INPUT")
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+@_max_chunk_option
 @handles_errors
-def info_command(input_path: str, as_json: bool) -> None:
+def info_command(input_path: str, as_json: bool, max_chunk: int) -> None:
     """Show INPUT's format, time span and topics (for scan topics: beams per scan and rate)."""
     import dataclasses
 
     from scanbatch.info import inspect_recording
 
-    reader = open_reader(input_path)
+    reader = open_reader(input_path, max_chunk=max_chunk)
     try:
         info = inspect_recording(reader)
     finally:

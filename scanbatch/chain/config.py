@@ -15,8 +15,10 @@ from typing import Any
 
 import yaml
 
+from scanbatch.bounded_yaml import BoundedLoader, read_text
 from scanbatch.errors import ScanbatchError
 
+MAX_CHAIN_BYTES = 1 << 20  # a laser_filters chain is a few kilobytes; PyYAML takes ~15 s and 110 MB per MiB
 ROS1, ROS2 = "ros1", "ros2"
 FLAVOURS = (ROS1, ROS2)
 ROS1_CHAIN_KEYS = ("scan_filter_chain", "cloud_filter_chain")
@@ -50,8 +52,9 @@ class MarkedList(list):
     line = 0
 
 
-class _Loader(yaml.SafeLoader):
-    """SafeLoader that marks lines, refuses duplicate keys and reads ``1e-3`` as a float (YAML 1.2)."""
+class _Loader(BoundedLoader):
+    """SafeLoader (within scanbatch.bounded_yaml's bounds) that marks lines, refuses duplicate keys and reads
+    ``1e-3`` as a float (YAML 1.2)."""
 
 
 def _construct_mapping(loader: _Loader, node: yaml.MappingNode) -> MarkedDict:
@@ -123,10 +126,10 @@ def load_chain(path: str | Path, flavour: str | None = None) -> ChainConfig:
     """Read a chain file; ``flavour`` overrides the one its layout implies."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_text(path, MAX_CHAIN_BYTES)
     except FileNotFoundError:
         raise ScanbatchError(f"{path}: chain file not found") from None
-    except (OSError, UnicodeDecodeError) as err:
+    except (OSError, ValueError) as err:
         raise ScanbatchError(f"{path}: cannot read chain file: {err}") from None
     return parse_chain(text, str(path), flavour)
 

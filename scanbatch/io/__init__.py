@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from scanbatch.errors import ScanbatchError, UnreadableInputError
+from scanbatch.io.inflate import DEFAULT_MAX_CHUNK
 from scanbatch.io.recording import (
     FAMILIES,
     MCAP,
@@ -85,22 +86,23 @@ def _is_mcap(head: bytes) -> bool:
     return head.startswith(MAGIC)
 
 
-def open_reader(path: str, strict: bool = False) -> Reader:
-    """Open the recording at ``path`` (``-`` reads an MCAP stream from stdin); ``strict``: damage is an error."""
+def open_reader(path: str, strict: bool = False, max_chunk: int = DEFAULT_MAX_CHUNK) -> Reader:
+    """Open the recording at ``path`` (``-`` reads an MCAP stream from stdin); ``strict``: damage is an error;
+    ``max_chunk``: the most a chunk (or compressed message) may decompress to (see scanbatch.io.inflate)."""
     family, target = detect_input(path)
     try:
         if family == MCAP:
             from scanbatch.io.mcap import McapReader
 
             stream = sys.stdin.buffer if path == STDIO else target.open("rb")
-            return McapReader(stream, path, strict)
+            return McapReader(stream, path, strict, max_chunk)
         if family == ROSBAG1:
             from scanbatch.io.rosbag1 import Rosbag1Reader
 
-            return Rosbag1Reader(target, strict)
+            return Rosbag1Reader(target, strict, max_chunk)
         from scanbatch.io.rosbag2 import Rosbag2Reader
 
-        return Rosbag2Reader(target, strict)
+        return Rosbag2Reader(target, strict, max_chunk)
     except PermissionError as err:
         raise ScanbatchError(f"{err.filename or path}: permission denied") from None
 

@@ -109,6 +109,8 @@ def op_of(fields: dict[str, bytes]) -> int:
 def record_at(content: bytes, offset: int) -> tuple[dict[str, bytes], int, int]:
     """(fields, data start, data size) of the record at ``offset`` of decompressed chunk content."""
     (header_size,) = _U32.unpack_from(content, offset)
+    if header_size == 0:  # every record has an op field: zeros where a record should start
+        raise ValueError(f"zeros at byte {offset} of the chunk, where a record should start")
     fields = parse_header(memoryview(content)[offset + 4 : offset + 4 + header_size])
     (size,) = _U32.unpack_from(content, offset + 4 + header_size)
     data_start = offset + 8 + header_size
@@ -124,16 +126,6 @@ def records_in(content: bytes) -> Iterator[tuple[dict[str, bytes], int, int, int
         fields, data_start, size = record_at(content, pos)
         yield fields, data_start, size, pos
         pos = data_start + size
-
-
-def decompress(compression: str, data: bytes) -> bytes:
-    if compression == "none":
-        return data
-    if compression == "bz2":
-        return bz2.decompress(data)
-    if compression == "lz4":
-        return lz4.frame.decompress(data)
-    raise DamagedInputError(f"unknown ROS1 bag chunk compression {compression!r}")
 
 
 def ros_lz4_compress(data: bytes) -> bytes:

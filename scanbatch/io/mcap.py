@@ -16,14 +16,14 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import IO, Any
 
-import lz4.frame
 import zstandard
 from mcap.exceptions import EndOfFile, McapError
 from mcap.reader import make_reader
 from mcap.records import Attachment, Channel, Chunk, Header, Message, MessageIndex, Metadata, Schema
-from mcap.stream_reader import StreamReader, get_chunk_data_stream
 
 from scanbatch.errors import DamagedInputError, UnreadableInputError
+from scanbatch.io.inflate import DEFAULT_MAX_CHUNK, format_size, inflate, inflate_prefix, stored_limit
+from scanbatch.io.mcap_stream import McapRecords, Oversized, ZeroFilled
 from scanbatch.io.recording import MCAP, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -43,7 +43,6 @@ _READ_ERRORS = (
     OverflowError,
     zstandard.ZstdError,
 )
-_MAX_EXPANSION = 1 << 30  # a chunk's stated uncompressed size beyond its compressed size (zstd peaks near 10**4x)
 
 
 @dataclass
@@ -56,6 +55,7 @@ class McapChunk:
     connections: dict[int, Connection]  # the reader's, by channel id
     family: str = MCAP
     bounded: bool = True
+    max_chunk: int = DEFAULT_MAX_CHUNK  # --max-chunk-size: the most a chunk may decompress to
     _content: bytes | None = field(default=None, repr=False)
 
     @property
@@ -66,17 +66,21 @@ class McapChunk:
     def message_count(self) -> int:
         return sum(len(index.records) for index in self.indexes)
 
+    @property
+    def size(self) -> int:
+        """Bytes this chunk holds in memory (its record, and its content once decompressed)."""
+        return len(self.record.data) + (len(self._content) if self._content is not None else 0)
+
     def content(self) -> bytes:
-        """The decompressed records, checked against the chunk's CRC."""
+        """The decompressed records, checked against the chunk's stated size and CRC (within --max-chunk-size)."""
         if self._content is None:
             record = self.record
-            if record.compression and record.uncompressed_size > len(record.data) * 10**4 + _MAX_EXPANSION:
-                raise DamagedInputError(f"{self.path}: a chunk states an impossible uncompressed size")
-            try:
-                stream, _ = get_chunk_data_stream(record, validate_crc=True)
-            except _READ_ERRORS as err:
-                raise DamagedInputError(f"{self.path}: damaged MCAP chunk: {err}") from None
-            self._content = stream.read(self.record.uncompressed_size) if self.record.uncompressed_size else b""
+            content = inflate(
+                f"{self.path}: an MCAP chunk", record.compression, record.data, self.max_chunk, record.uncompressed_size
+            )
+            if record.uncompressed_crc and zlib.crc32(content) != record.uncompressed_crc:
+                raise DamagedInputError(f"{self.path}: damaged MCAP chunk: its CRC does not match its content")
+            self._content = content
         return self._content
 
     def validate(self) -> None:
@@ -94,12 +98,11 @@ class McapChunk:
         if not entries:
             return []
         content = self.content()
+        if entries[-1] > len(content) - _MESSAGE_HEADER.size:
+            raise DamagedInputError(f"{self.path}: message index points past the end of its chunk")
         out = []
         for offset in entries:
-            try:
-                opcode, length, channel, sequence, log_time, publish_time = _MESSAGE_HEADER.unpack_from(content, offset)
-            except struct.error:
-                raise DamagedInputError(f"{self.path}: message index points past the end of its chunk") from None
+            opcode, length, channel, sequence, log_time, publish_time = _MESSAGE_HEADER.unpack_from(content, offset)
             if opcode != _MESSAGE_OPCODE or channel not in connections or offset + 9 + length > len(content):
                 raise DamagedInputError(f"{self.path}: message index points at no message of channel {channel}")
             data = content[offset + _MESSAGE_HEADER.size : offset + 9 + length]
@@ -133,6 +136,8 @@ def _records_in(content: bytes) -> Iterator[tuple[Any, int]]:
         length = stream.read8()
         if offset + 9 + length > len(content):
             raise EndOfFile()  # a record cut off at the end (salvaged chunks)
+        if opcode == 0:
+            raise ValueError(f"zeros at byte {offset} of its content, where a record should start")
         if opcode == _MESSAGE_OPCODE:
             yield Message.read(stream, length), offset
         elif opcode == 0x03:
@@ -146,9 +151,10 @@ def _records_in(content: bytes) -> Iterator[tuple[Any, int]]:
 class McapReader:
     """Reads every record of an MCAP file or stream in file order; chunks come whole."""
 
-    def __init__(self, stream: IO[bytes], path: str, strict: bool = False) -> None:
+    def __init__(self, stream: IO[bytes], path: str, strict: bool = False, max_chunk: int = DEFAULT_MAX_CHUNK) -> None:
         self._stream = stream
         self.path = path
+        self.max_chunk = max_chunk
         self.damage = DamageLog(path, strict)
         self.info = SourceInfo(family=MCAP, path=path, compression="zstd")
         self.schemas: dict[int, Schema] = {}
@@ -162,11 +168,10 @@ class McapReader:
             raise UnreadableInputError(
                 f"{path}: standard input must be an MCAP stream (bags can only be read from files)"
             )
-        self._reader = StreamReader(stream, emit_chunks=True, record_size_limit=size or 4 * 2**30)
-        self._records = iter(self._reader.records)
         try:
-            header = next(self._records)
-        except (StopIteration, *_READ_ERRORS):
+            self._records = McapRecords(stream, size or 4 * 2**30, stored_limit(max_chunk))
+            header = self._records.next()
+        except _READ_ERRORS:
             header = None
         if not isinstance(header, Header):
             raise UnreadableInputError(f"{path}: not a readable MCAP file (no header record after the magic)")
@@ -202,10 +207,18 @@ class McapReader:
 
     def _next(self) -> Any:
         """The next record; at a cut-off or unreadable tail, a damage note and None (the end)."""
-        good = self._reader._stream.count  # bytes consumed by the records read so far
+        good = self._records.offset  # bytes consumed by the records read so far
         try:
-            return next(self._records)
-        except StopIteration:
+            return self._records.next()
+        except Oversized as err:
+            self.damage.note(
+                f"{err} is larger than --max-chunk-size {format_size(self.max_chunk)}",
+                "its messages could not be read (raise --max-chunk-size to read it)",
+                lost=True,
+            )
+            return self._next()
+        except ZeroFilled:
+            self._zero_tail(good)
             return None
         except _READ_ERRORS as err:
             reason = (
@@ -221,8 +234,39 @@ class McapReader:
             self.damage.note(f"MCAP cut off or damaged after byte {good} ({reason})", remedy, lost=True)
             return None
 
+    def _zero_tail(self, start: int) -> None:
+        """Zeros where a record should start: a tail the file system zero-filled (power lost while recording),
+        checked in blocks to the end of the file, never walked record by record."""
+        size = self._size()
+        if size is None:
+            self.damage.note(
+                f"MCAP holds zeros from byte {start}, where a record should start",
+                "everything after them could not be read",
+                lost=True,
+            )
+            return
+        self._stream.seek(start)
+        position = start
+        while block := self._stream.read(1 << 20):
+            if block.count(0) != len(block):
+                position += len(block) - len(block.lstrip(b"\0"))
+                self.damage.note(
+                    f"MCAP holds {position - start} zero bytes from byte {start}, where a record should start",
+                    f"the last {size - start} bytes could not be read",
+                    lost=True,
+                )
+                return
+            position += len(block)
+        self.damage.note(
+            f"MCAP ends in {size - start} zero bytes from byte {start} (blocks never written: did the recorder "
+            "lose power?)",
+            "every record before them was read",
+            lost=True,
+        )
+
     def _salvage(self, offset: int) -> list[Schema | Channel | Message]:
-        """The whole records at the start of a chunk the file cuts off (decompressing what is there)."""
+        """The whole records at the start of a chunk the file cuts off (decompressing what is there, at most
+        the chunk's stated size and --max-chunk-size)."""
         if not self._stream.seekable():
             return []
         try:
@@ -231,15 +275,11 @@ class McapReader:
             if head[:1] != bytes([0x06]):  # not a chunk
                 return []
             raw = head + self._stream.read(struct.unpack_from("<Q", head, 1)[0])  # at most the chunk, never the file
+            stated = struct.unpack_from("<Q", raw, 25)[0]
             compression_size = struct.unpack_from("<I", raw, 37)[0]
             compression = raw[41 : 41 + compression_size].decode()
-            data = raw[41 + compression_size + 8 :]
-            if compression == "zstd":
-                content = zstandard.ZstdDecompressor().decompressobj().decompress(data)
-            elif compression == "lz4":
-                content = lz4.frame.LZ4FrameDecompressor().decompress(data)
-            else:
-                content = data
+            data = memoryview(raw)[41 + compression_size + 8 :]
+            content = inflate_prefix(compression, data, min(stated, self.max_chunk))
         except Exception:  # whatever is left is beyond repair
             return []
         saved = []
@@ -294,9 +334,20 @@ class McapReader:
                 )
 
     def _chunk(self, record: Chunk, indexes: list[MessageIndex]) -> Iterator[Record]:
-        chunk = McapChunk(record, indexes, self.path, self.connections)
+        chunk = McapChunk(record, indexes, self.path, self.connections, max_chunk=self.max_chunk)
         if not indexes or not chunk.channel_ids <= self.connections.keys():
-            found, definitions = _index_chunk(chunk.content())
+            try:
+                found, definitions = _index_chunk(chunk.content())
+            except DamagedInputError as err:  # a chunk without index that does not decompress: the others still can
+                self.damage.note(str(err), "its messages could not be read", lost=True)
+                return
+            except _READ_ERRORS as err:
+                self.damage.note(
+                    f"the records of an MCAP chunk are damaged ({err or type(err).__name__})",
+                    "its messages could not be read",
+                    lost=True,
+                )
+                return
             for item in definitions:
                 if isinstance(item, Schema):
                     self.schemas.setdefault(item.id, item)

@@ -262,7 +262,7 @@ class McapFileWriter:
         """Write an input chunk as it is; False when its channels were not all kept with their ids."""
         if not self._mirror or not chunk.channel_ids <= self._channels.keys() - self._new_channel_ids:
             return False
-        self._worker.submit(lambda: self._copy(chunk))
+        self._worker.submit(lambda: self._copy(chunk), chunk.size)
         return True
 
     def _copy(self, chunk: McapChunk) -> None:
@@ -312,7 +312,7 @@ class McapFileWriter:
             )
             self._write_chunk(record, indexes)
 
-        self._worker.submit(job)
+        self._worker.submit(job, 2 * len(content))
 
     def _write_chunk(self, record: Chunk, indexes: list) -> None:
         """Worker thread: a chunk record, its message indexes, and its entry for the summary.

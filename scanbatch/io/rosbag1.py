@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import os
 import struct
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
@@ -33,7 +34,6 @@ from scanbatch.io.bag1_format import (
     OP_MESSAGE,
     build_header,
     build_record,
-    decompress,
     op_of,
     parse_header,
     read_exactly,
@@ -48,6 +48,7 @@ from scanbatch.io.bag1_format import (
     u32,
     u64,
 )
+from scanbatch.io.inflate import DEFAULT_MAX_CHUNK, format_size, inflate, stored_limit
 from scanbatch.io.recording import ROSBAG1, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo
 from scanbatch.io.worker import WriteWorker
 
@@ -97,6 +98,7 @@ class Bag1Chunk:
     path: str
     family: str = ROSBAG1
     bounded: bool = True
+    max_chunk: int = DEFAULT_MAX_CHUNK  # --max-chunk-size: the most a chunk may decompress to
     _content: bytes | None = field(default=None, repr=False)
 
     @property
@@ -111,12 +113,22 @@ class Bag1Chunk:
     def message_count(self) -> int:
         return sum(len(entries) for entries in self.indexes.values())
 
+    @property
+    def size(self) -> int:
+        """Bytes this chunk holds in memory (its data, and its content once decompressed)."""
+        return len(self.data) + (len(self._content) if self._content is not None else 0)
+
     def content(self) -> bytes:
+        """The decompressed records, exactly the size the chunk states (within --max-chunk-size)."""
         if self._content is None:
-            try:
-                self._content = decompress(self.compression, self.data)
-            except (OSError, ValueError, RuntimeError) as err:
-                raise DamagedInputError(f"{self.path}: a {self.compression} chunk does not decompress: {err}") from None
+            stated = self.fields.get("size")
+            self._content = inflate(
+                f"{self.path}: a {self.compression} chunk",
+                self.compression,
+                self.data,
+                self.max_chunk,
+                read_u32(stated) if stated is not None and len(stated) == 4 else None,
+            )
         return self._content
 
     def validate(self) -> None:
@@ -172,8 +184,9 @@ def _index_content(content: bytes) -> tuple[dict[int, np.ndarray], list[Connecti
 class Rosbag1Reader:
     """Reads a ROS1 bag in file order: connections first (from the index when there is one), then chunks."""
 
-    def __init__(self, path: Path, strict: bool = False) -> None:
+    def __init__(self, path: Path, strict: bool = False, max_chunk: int = DEFAULT_MAX_CHUNK) -> None:
         self.path = str(path)
+        self.max_chunk = max_chunk
         self._file: BinaryIO = path.open("rb")
         self.damage = DamageLog(self.path, strict)
         self._chunk_positions: list[int] = []  # from the index: where to pick up after a damaged record
@@ -197,6 +210,7 @@ class Rosbag1Reader:
             raise DamagedInputError(f"{self.path}: the bag header is cut off") from None
         if op_of(fields) != OP_BAG_HEADER:
             raise DamagedInputError(f"{self.path}: the bag header record is missing")
+        self._size = os.fstat(self._file.fileno()).st_size
         self._data_start = self._file.tell() + size
         self._index_pos = int.from_bytes(fields.get("index_pos", b""), "little")
         self.info = SourceInfo(family=ROSBAG1, path=self.path)
@@ -292,6 +306,17 @@ class Rosbag1Reader:
             fields, size = read_head(stream, self.path)
             if op_of(fields) == OP_INDEX:
                 size = self._index_size(fields, size, start)
+            if size > self._size - stream.tell():
+                raise EOFError  # longer than what is left of the file
+            if op_of(fields) == OP_CHUNK and size > stored_limit(self.max_chunk):
+                self.damage.note(
+                    f"a chunk of {size} bytes at byte {start} is larger than --max-chunk-size "
+                    f"{format_size(self.max_chunk)}",
+                    "its messages could not be read (raise --max-chunk-size to read it)",
+                    lost=True,
+                )
+                stream.seek(size, 1)
+                return self._next_record()
             return fields, read_exactly(stream, size)
         except (EOFError, DamagedInputError) as err:
             later = [p for p in sorted(self._chunk_positions) if p > start]
@@ -304,7 +329,7 @@ class Rosbag1Reader:
                 )
                 stream.seek(later[0])
                 return self._next_record()
-            end = Path(self.path).stat().st_size
+            end = self._size
             if start < end:
                 self.damage.note(
                     f"the bag is cut off or damaged at byte {start}",
@@ -330,12 +355,17 @@ class Rosbag1Reader:
         return expected
 
     def _chunk(self, fields: dict[str, bytes], data: bytes, indexes: dict[int, np.ndarray]) -> Iterator[Record]:
-        chunk = Bag1Chunk(fields, data, indexes, self.connections, self.path)
+        chunk = Bag1Chunk(fields, data, indexes, self.connections, self.path, max_chunk=self.max_chunk)
         if not indexes or not chunk.channel_ids <= self.connections.keys():
             try:
                 found, records = _index_content(chunk.content())
-            except (ValueError, KeyError) as err:
-                self.damage.note(f"a chunk's records are damaged ({err})", "its messages could not be read", lost=True)
+            except DamagedInputError as err:  # does not decompress: the chunks after it still can
+                self.damage.note(str(err), "its messages could not be read", lost=True)
+                return
+            except _FIELD_ERRORS as err:
+                self.damage.note(
+                    f"a chunk's records are damaged ({_describe(err)})", "its messages could not be read", lost=True
+                )
                 return
             for record in records:
                 self._announce(record)
@@ -516,13 +546,13 @@ class Rosbag1Writer:
             fields = {"op": bytes([OP_CHUNK]), "compression": self._compression.encode(), "size": u32(len(content))}
             self._write_chunk((record_prefix(fields, len(data)), data), indexes, start, end)
 
-        self._worker.submit(job)
+        self._worker.submit(job, 2 * len(content))
 
     def copy_chunk(self, chunk) -> bool:
         if not (self._mirror and isinstance(chunk, Bag1Chunk) and chunk.channel_ids <= self._connections.keys()):
             return False
         self._in_chunks.update(chunk.channel_ids)
-        self._worker.submit(lambda: self._copy(chunk))
+        self._worker.submit(lambda: self._copy(chunk), chunk.size)
         return True
 
     def _copy(self, chunk: Bag1Chunk) -> None:

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import contextlib
+import os
 import sqlite3
+import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass
-from pathlib import Path
+from pathlib import Path, PurePath
 from typing import Any
 
 import apsw
@@ -21,22 +23,27 @@ from rosbags.rosbag2.metadata import dump_qos_v8, parse_qos
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
+from scanbatch import bounded_yaml
 from scanbatch.errors import DamagedInputError, ScanbatchError
+from scanbatch.io.inflate import DEFAULT_MAX_CHUNK, inflate, inflate_file
 from scanbatch.io.recording import ROSBAG2, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo
 from scanbatch.io.sqlite_copy import FileAdoption, Spans, copy_table, has_log, read_only, same_schema, writing
 
 _SCHEMA_ENCODING = {MessageDefinitionFormat.MSG: "ros2msg", MessageDefinitionFormat.IDL: "ros2idl"}
 _READ_ERRORS = (ReaderError, AssertionError, KeyError, ValueError, TypeError, OSError, yaml.YAMLError, apsw.Error)
 STORAGE_SUFFIXES = {".db3": "sqlite3", ".mcap": "mcap"}
+MAX_METADATA_BYTES = 4 << 20  # rosbag2 writes a few kilobytes; PyYAML reads about 70 KB a second
 
 
 def bag_metadata(directory: Path) -> dict:
-    """The ``rosbag2_bagfile_information`` of a bag directory's metadata.yaml."""
+    """The ``rosbag2_bagfile_information`` of a bag directory's metadata.yaml (read within the bounds of
+    scanbatch.bounded_yaml: a hostile one is refused, not expanded)."""
     path = directory / "metadata.yaml"
     try:
-        info = yaml.safe_load(path.read_text())["rosbag2_bagfile_information"]
-    except (OSError, yaml.YAMLError, TypeError, KeyError) as err:
-        raise DamagedInputError(f"{path}: not a readable rosbag2 metadata.yaml ({err})") from None
+        info = bounded_yaml.load(bounded_yaml.read_text(path, MAX_METADATA_BYTES))["rosbag2_bagfile_information"]
+    except (OSError, ValueError, yaml.YAMLError, TypeError, KeyError) as err:
+        reason = f"not UTF-8 text ({err.reason})" if isinstance(err, UnicodeDecodeError) else str(err)
+        raise DamagedInputError(f"{path}: not a readable rosbag2 metadata.yaml ({reason})") from None
     if not isinstance(info, dict):
         raise DamagedInputError(f"{path}: rosbag2_bagfile_information is not a mapping")
     return info
@@ -53,18 +60,22 @@ class Rosbag2Reader:
     on their own (rosbags reads a .db3 or .mcap without its metadata), with a damage note.
     """
 
-    def __init__(self, path: Path, strict: bool = False) -> None:
-        """``path``: a bag directory, or a lone .db3/.mcap storage file (read on its own, without metadata)."""
+    def __init__(self, path: Path, strict: bool = False, max_chunk: int = DEFAULT_MAX_CHUNK) -> None:
+        """``path``: a bag directory, or a lone .db3/.mcap storage file (read on its own, without metadata);
+        ``max_chunk``: the most a compressed message may decompress to."""
         self.damage = DamageLog(str(path), strict)
+        self.max_chunk = max_chunk
         meta: dict = {}
         self._bags: list[Bag2Reader] = []
+        self._unpacked: tempfile.TemporaryDirectory | None = None  # per-file compression: the files decompressed
         try:
             if path.is_file():
                 self._bags = [self._open(path)]
             else:
                 try:
                     meta = bag_metadata(path)
-                    self._bags = [self._open(path)]
+                    compressed_files = str(meta.get("compression_mode") or "").lower() == "file"
+                    self._bags = [self._open(self._unpack(path, meta) if compressed_files else path)]
                     _check_listed(self._bags[0], path)
                 except DamagedInputError as err:
                     self.close()
@@ -78,12 +89,43 @@ class Rosbag2Reader:
             family=ROSBAG2,
             path=str(path),
             storage=str(storage),
-            compression=bags[0].compression_format or "",
-            compression_mode=bags[0].compression_mode or "",
-            custom_data=dict(meta.get("custom_data") or {}),
+            compression=bags[0].compression_format or ("zstd" if self._unpacked else ""),
+            compression_mode=bags[0].compression_mode or ("file" if self._unpacked else ""),
+            custom_data=self._custom_data(meta),
             message_count=sum(b.message_count for b in bags),
             connections_first=True,
         )
+
+    def _custom_data(self, meta: dict) -> dict[str, str]:
+        """metadata.yaml's ``custom_data``: a mapping of strings; anything else is not carried, with a word."""
+        custom = meta.get("custom_data")
+        if custom is None or isinstance(custom, dict):
+            return {str(k): str(v) for k, v in (custom or {}).items()}
+        self.damage.note(
+            f"metadata.yaml: custom_data is a {type(custom).__name__}, not a mapping of strings",
+            "it is not carried into OUTPUT",
+            lost=False,
+        )
+        return {}
+
+    def _unpack(self, directory: Path, meta: dict) -> Path:
+        """Per-file compression: each storage file decompressed into a temporary bag folder (at most what its
+        size can plausibly hold: rosbags' own reader has no bound), with a metadata.yaml that says so."""
+        self._unpacked = tempfile.TemporaryDirectory(prefix="scanbatch-")
+        folder = Path(self._unpacked.name)
+        names = []
+        try:
+            for name in meta.get("relative_file_paths") or []:
+                source = directory / PurePath(str(name)).name
+                target = folder / source.stem  # bag_0.db3.zstd -> bag_0.db3, as rosbags names it
+                with source.open("rb") as packed, target.open("wb") as plain:
+                    inflate_file(packed, plain, os.fstat(packed.fileno()).st_size, f"{source}: a zstd file")
+                names.append(target.name)
+        except OSError as err:
+            raise DamagedInputError(f"{directory}: cannot decompress its storage files ({err})") from None
+        plain_meta = dict(meta, compression_mode="", compression_format="", relative_file_paths=names)
+        (folder / "metadata.yaml").write_text(yaml.safe_dump({"rosbag2_bagfile_information": plain_meta}))
+        return folder
 
     def _without_metadata(self, directory: Path, err: DamagedInputError) -> list[Bag2Reader]:
         """The storage files of a directory whose metadata.yaml is missing or wrong, each read on its own."""
@@ -135,16 +177,32 @@ class Rosbag2Reader:
                         "open the database once with sqlite3 to fold them in, then run again",
                         lost=True,
                     )
+            compressed = self.info.compression_mode == "message"
+            skipped: dict[str, list] = {}  # topic -> [count, first reason]: compressed messages that were refused
             try:
-                for conn, timestamp, data in bag.messages():
+                for conn, timestamp, data in _stored_messages(bag) if compressed else bag.messages():
+                    if compressed:
+                        try:
+                            data = inflate(f"a zstd message on {conn.topic}", "zstd", data, self.max_chunk)
+                        except DamagedInputError as err:
+                            skipped.setdefault(conn.topic, [0, str(err)])[0] += 1
+                            continue
                     yield RawMessage(mapping[conn.id], timestamp, timestamp, data)
             except _READ_ERRORS as err:
                 self.damage.note(f"{bag.path}: {_explain(err)}", "the messages before the damage were read", True)
+            for topic, (count, first) in skipped.items():
+                self.damage.note(
+                    f"{bag.path}: {count} messages on {topic} do not decompress within their allowance ({first})",
+                    "they were left out",
+                    lost=True,
+                )
 
     def close(self) -> None:
         for bag in self._bags:
             with contextlib.suppress(Exception):
                 bag.close()
+        if self._unpacked is not None:
+            self._unpacked.cleanup()
 
 
 @dataclass
@@ -219,6 +277,18 @@ class SqliteTable:
                     yield RawMessage(ours[topic_id], timestamp, timestamp, data)
         except sqlite3.Error as err:
             raise DamagedInputError(f"{self.db}: {_explain(err)}") from None
+
+
+def _stored_messages(bag: Bag2Reader) -> Iterator[tuple[Any, int, bytes]]:
+    """(connection, timestamp, data) of every message as stored: what rosbags' reader gives, without its
+    per-message decompression, which has no bound (scanbatch.io.inflate decompresses them instead)."""
+    ours = {(c.topic, c.msgtype): c for c in bag.connections}
+    for storage in getattr(bag.storage, "storages", [bag.storage]):
+        by_id = {c.id: ours[(c.topic, c.msgtype)] for c in storage.connections if (c.topic, c.msgtype) in ours}
+        wanted = [c for c in storage.connections if c.id in by_id]
+        if wanted:
+            for stored, timestamp, data in storage.messages(wanted, None, None):
+                yield by_id[stored.id], timestamp, data
 
 
 def _check_listed(bag: Bag2Reader, directory: Path) -> None:
