@@ -60,7 +60,7 @@ def layout_of(data: bytes, encoding: str) -> Layout:
     except struct.error:
         raise CodecError(f"LaserScan payload truncated ({len(data)} bytes)") from None
     layout = Layout(variant, frame_len, beams, n_intensities)
-    if len(data) != message_dtype(layout).itemsize:
+    if len(data) != base + 4 * (len(GEOMETRY_FIELDS) + 2 + beams + n_intensities):  # message_dtype's itemsize
         raise CodecError(
             f"LaserScan payload of {len(data)} bytes does not match its fields "
             f"({beams} ranges, {n_intensities} intensities)"

@@ -26,6 +26,7 @@ from recordings import ROS1_STORE, ROS2_STORE, SCAN, Scan, serialize_scan
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 MiB = 1 << 20
+GiB = 1 << 30
 
 
 # -- compression bombs ------------------------------------------------------------------------------
@@ -64,7 +65,8 @@ def lz4_zeros(size: int) -> bytes:
 # -- MCAP --------------------------------------------------------------------------------------------
 
 
-def _records(*records) -> bytes:
+def records_bytes(*records) -> bytes:
+    """MCAP records, serialised one after the other."""
     builder = RecordBuilder()
     for record in records:
         record.write(builder)
@@ -92,7 +94,7 @@ def message(data: bytes, log_time: int = 10**9, channel_id: int = 1) -> Message:
 
 def chunk_of(records: list, compression: str = "zstd", start: int = 10**9, end: int = 10**9) -> tuple[Chunk, bytes]:
     """An honest chunk holding ``records`` (and the uncompressed content, for message index offsets)."""
-    content = _records(*records)
+    content = records_bytes(*records)
     data = {"zstd": lambda c: __import__("zstandard").ZstdCompressor().compress(c), "lz4": lz4.frame.compress}.get(
         compression, lambda c: c
     )(content)
@@ -127,14 +129,14 @@ def message_indexes(chunk_records: list) -> list[MessageIndex]:
             indexes.setdefault(record.channel_id, MessageIndex(record.channel_id, [])).records.append(
                 (record.log_time, offset)
             )
-        offset += len(_records(record))
+        offset += len(records_bytes(record))
     return list(indexes.values())
 
 
 def mcap_bytes(*records, footer: bool = True) -> bytes:
     """An MCAP file of these records, without summary (read as a stream)."""
-    head = _records(Header(profile="ros2", library="hostile"), *records)
-    tail = _records(DataEnd(0), Footer(0, 0, 0)) + MCAP_MAGIC if footer else b""
+    head = records_bytes(Header(profile="ros2", library="hostile"), *records)
+    tail = records_bytes(DataEnd(0), Footer(0, 0, 0)) + MCAP_MAGIC if footer else b""
     return MCAP_MAGIC + head + tail
 
 

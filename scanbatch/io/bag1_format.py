@@ -21,6 +21,10 @@ _TIME = struct.Struct("<II")
 MAX_RECORD = 1 << 31
 
 
+class ZeroRecord(DamagedInputError):
+    """Zeros where a record should start (a tail the file system zero-filled)."""
+
+
 def parse_header(data: bytes | memoryview) -> dict[str, bytes]:
     """The fields of a record header."""
     fields = {}
@@ -82,6 +86,8 @@ def read_head(stream: BinaryIO, path: str) -> tuple[dict[str, bytes], int]:
     if len(head) < 4:
         raise EOFError
     (header_size,) = _U32.unpack(head)
+    if header_size == 0:  # every record has an op field
+        raise ZeroRecord(f"{path}: zeros at byte {start}, where a record should start")
     if header_size > MAX_RECORD:
         raise DamagedInputError(f"{path}: record at byte {start} has an impossible header length")
     header = stream.read(header_size)

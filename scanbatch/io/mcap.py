@@ -24,7 +24,7 @@ from mcap.records import Attachment, Channel, Chunk, Header, Message, MessageInd
 from scanbatch.errors import DamagedInputError, UnreadableInputError
 from scanbatch.io.inflate import DEFAULT_MAX_CHUNK, format_size, inflate, inflate_prefix, stored_limit
 from scanbatch.io.mcap_stream import McapRecords, Oversized, ZeroFilled
-from scanbatch.io.recording import MCAP, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo
+from scanbatch.io.recording import MCAP, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo, zeros_from
 
 MAGIC = b"\x89MCAP0\r\n"
 _MESSAGE_OPCODE = 0x05
@@ -216,7 +216,9 @@ class McapReader:
                 "its messages could not be read (raise --max-chunk-size to read it)",
                 lost=True,
             )
-            return self._next()
+            while isinstance(record := self._next(), MessageIndex):
+                pass  # the skipped chunk's own indexes
+            return record
         except ZeroFilled:
             self._zero_tail(good)
             return None
@@ -236,32 +238,16 @@ class McapReader:
 
     def _zero_tail(self, start: int) -> None:
         """Zeros where a record should start: a tail the file system zero-filled (power lost while recording),
-        checked in blocks to the end of the file, never walked record by record."""
+        measured in blocks, never walked record by record."""
         size = self._size()
-        if size is None:
-            self.damage.note(
-                f"MCAP holds zeros from byte {start}, where a record should start",
-                "everything after them could not be read",
-                lost=True,
-            )
+        zeros = zeros_from(self._stream, start) if size is not None else 0
+        if size is not None and start + zeros == size:
+            problem = f"MCAP ends in {zeros} zero bytes from byte {start} (never written: did the recorder lose power?)"
+            self.damage.note(problem, "every record before them was read", lost=True)
             return
-        self._stream.seek(start)
-        position = start
-        while block := self._stream.read(1 << 20):
-            if block.count(0) != len(block):
-                position += len(block) - len(block.lstrip(b"\0"))
-                self.damage.note(
-                    f"MCAP holds {position - start} zero bytes from byte {start}, where a record should start",
-                    f"the last {size - start} bytes could not be read",
-                    lost=True,
-                )
-                return
-            position += len(block)
+        tail = f"its last {size - start} bytes" if size is not None else "everything after them"
         self.damage.note(
-            f"MCAP ends in {size - start} zero bytes from byte {start} (blocks never written: did the recorder "
-            "lose power?)",
-            "every record before them was read",
-            lost=True,
+            f"MCAP holds zeros at byte {start}, where a record should start", f"{tail} could not be read", lost=True
         )
 
     def _salvage(self, offset: int) -> list[Schema | Channel | Message]:

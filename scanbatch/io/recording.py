@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
-from typing import Any, NamedTuple, Protocol
+from typing import Any, BinaryIO, NamedTuple, Protocol
 
 LASERSCAN_TYPES = frozenset({"sensor_msgs/LaserScan", "sensor_msgs/msg/LaserScan"})
 TF_TYPES = frozenset({"tf2_msgs/TFMessage", "tf2_msgs/msg/TFMessage", "tf/tfMessage", "tf/msg/tfMessage"})
@@ -103,6 +103,19 @@ class SourceInfo:
     channel_ids: frozenset[int] = frozenset()  # MCAP: every channel id the summary lists (new ids avoid them)
     schema_ids: frozenset[int] = frozenset()  # MCAP: likewise for schemas
     connections_first: bool = False  # every connection comes before the first other record (an index has them)
+
+
+def zeros_from(stream: BinaryIO, start: int) -> int:
+    """How many zero bytes a seekable stream holds from ``start`` on (read in blocks: a zero-filled tail, where
+    a recorder lost power, can be long)."""
+    stream.seek(start)
+    count = 0
+    while block := stream.read(1 << 20):
+        rest = block.lstrip(b"\0")
+        count += len(block) - len(rest)
+        if rest:
+            break
+    return count
 
 
 class DamageLog:

@@ -32,6 +32,7 @@ from scanbatch.io.bag1_format import (
     OP_CONNECTION,
     OP_INDEX,
     OP_MESSAGE,
+    ZeroRecord,
     build_header,
     build_record,
     op_of,
@@ -49,7 +50,7 @@ from scanbatch.io.bag1_format import (
     u64,
 )
 from scanbatch.io.inflate import DEFAULT_MAX_CHUNK, format_size, inflate, stored_limit
-from scanbatch.io.recording import ROSBAG1, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo
+from scanbatch.io.recording import ROSBAG1, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo, zeros_from
 from scanbatch.io.worker import WriteWorker
 
 CHUNK_THRESHOLD = 768 * 1024  # rosbag record's default chunk size
@@ -316,7 +317,10 @@ class Rosbag1Reader:
                     lost=True,
                 )
                 stream.seek(size, 1)
-                return self._next_record()
+                record = self._next_record()
+                while record is not None and op_of(record[0]) == OP_INDEX:
+                    record = self._next_record()  # the skipped chunk's own index data
+                return record
             return fields, read_exactly(stream, size)
         except (EOFError, DamagedInputError) as err:
             later = [p for p in sorted(self._chunk_positions) if p > start]
@@ -330,7 +334,14 @@ class Rosbag1Reader:
                 stream.seek(later[0])
                 return self._next_record()
             end = self._size
-            if start < end:
+            if isinstance(err, ZeroRecord) and start + zeros_from(stream, start) == end:
+                self.damage.note(
+                    f"the bag ends in {end - start} zero bytes from byte {start} (never written: did the recorder "
+                    "lose power?)",
+                    "every record before them was read",
+                    lost=True,
+                )
+            elif start < end:
                 self.damage.note(
                     f"the bag is cut off or damaged at byte {start}",
                     f"everything before it was read, its last {end - start} bytes could not be",
@@ -343,6 +354,11 @@ class Rosbag1Reader:
         if read_u32(fields.get("ver", u32(1))) != 1:
             raise DamagedInputError(f"{self.path}: index data version {read_u32(fields['ver'])} is not supported")
         expected = read_u32(fields["count"]) * INDEX_ENTRY.itemsize
+        if expected > self._size - self._file.tell():
+            raise DamagedInputError(
+                f"{self.path}: the index data record at byte {start} states {expected // INDEX_ENTRY.itemsize} "
+                "entries, more than the file holds"
+            )
         if size != expected:
             # A known defect (scan_tools' demo.bag of 2010, for one): the data length disagrees with the entry
             # count. The count is right, so read that many entries and go on after them.
