@@ -84,7 +84,7 @@ def message_dtype(layout: Layout) -> np.dtype:
         frame_at = 16
         base = 4 + ((12 + layout.frame_len + 1 + 3) & ~3)
     if layout.frame_len:
-        fields.append(("frame", f"S{layout.frame_len}", frame_at))
+        fields.append(("frame", f"V{layout.frame_len}", frame_at))  # raw bytes: 'S' would drop trailing NULs
     fields.append(("geometry", (f4, len(GEOMETRY_FIELDS)), base))
     ranges_at = base + 4 * len(GEOMETRY_FIELDS)
     fields += [("beams", u4, ranges_at), ("ranges", (f4, (layout.beams,)), ranges_at + 4)]
@@ -121,13 +121,19 @@ def decode_scans(payloads: Sequence[bytes], layouts: Sequence[Layout]) -> ScanBa
 
 
 def _frame_ids(records: np.ndarray, layout: Layout) -> np.ndarray | str:
+    """frame_id as text that holds its bytes exactly (most batches share one frame): bytes that are not UTF-8
+    decode as surrogates, and ``frame_bytes`` gives them back (ROS1 strings are bytes; the original keeps them)."""
     if not layout.frame_len:
         return ""
     raw = records["frame"]
-    # 'S' fields drop trailing NULs; a frame_id never has them, and most batches share one frame.
     if (raw == raw[0]).all():
-        return raw[0].decode("utf-8", "replace")
-    return np.array([f.decode("utf-8", "replace") for f in raw], dtype=object)
+        return raw[0].tobytes().decode("utf-8", "surrogateescape")
+    return np.array([f.tobytes().decode("utf-8", "surrogateescape") for f in raw], dtype=object)
+
+
+def frame_bytes(frame: str) -> bytes:
+    """The bytes of a frame_id as the recording holds them (see ``_frame_ids``)."""
+    return frame.encode("utf-8", "surrogateescape")
 
 
 def encode_groups(batch: ScanBatch, variant: str) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -135,11 +141,11 @@ def encode_groups(batch: ScanBatch, variant: str) -> list[tuple[np.ndarray, np.n
     ``(len(rows), size)`` uint8 array holding one serialised LaserScan per row."""
     frame_ids = batch.frame_id
     if len(batch) and (frame_ids == frame_ids[0]).all():  # the usual case: one frame for the whole batch
-        groups = {frame_ids[0].encode("utf-8"): np.arange(len(batch))}
+        groups = {frame_bytes(frame_ids[0]): np.arange(len(batch))}
     else:
         by_frame: dict[bytes, list[int]] = {}
         for i, frame in enumerate(frame_ids):
-            by_frame.setdefault(frame.encode("utf-8"), []).append(i)
+            by_frame.setdefault(frame_bytes(frame), []).append(i)
         groups = {frame: np.asarray(rows) for frame, rows in by_frame.items()}
     return [(rows, _encode_group(batch, rows, frame, variant)) for frame, rows in groups.items()]
 

@@ -19,6 +19,7 @@ from scanbatch.filters.base import FilterContext
 from scanbatch.io import Connection, Extra, RawMessage, Reader, Writer
 from scanbatch.io.recording import Chunk, DamageLog
 from scanbatch.scan import ScanBatch
+from scanbatch.scan_definition import DefinitionError, Transcoder, transcoder_for
 from scanbatch.tf.gate import DEFAULT_WAIT_NS, TfGate
 
 DEFAULT_BATCH_SIZE = 256
@@ -94,6 +95,7 @@ class _TopicRun:
         self.gate: TfGate | None = None  # holds scans back until the recording's transforms can answer
         self.context = FilterContext()
         self.cloud: tuple[str, Any] | None = None  # (cloud frame, cloud connection) with --cloud-topic
+        self.originals: dict[int, tuple[bytes, Transcoder]] = {}  # id of a transcoded pending scan -> its original
 
     def add(self, message: RawMessage, layout: Layout, emit: Emit) -> None:
         """Queue a scan; a scan of another beam count (or byte order) first flushes the run before it."""
@@ -142,10 +144,31 @@ class _TopicRun:
         for out in runs:
             clouds = self._clouds(out, messages[0].connection.encoding, context) if self.cloud else None
             for rows, payloads in encode_groups(out, layouts[0].variant):
-                emit([messages[i] for i in out.index[rows].tolist()], payloads)
+                chosen = [messages[i] for i in out.index[rows].tolist()]
+                emit(chosen, self._own_definitions(chosen, payloads) if self.originals else payloads)
             if clouds:  # tf: each scan's cloud, same log time, as scan_to_cloud_filter_chain
                 kept = [(messages[i], c) for i, c in zip(out.index.tolist(), clouds) if c is not None]
                 emit([m for m, _ in kept], [c for _, c in kept], self.cloud[1])
+        for message in messages if self.originals else ():
+            self.originals.pop(id(message), None)
+
+    def transcoded(self, message: RawMessage, transcoder: Transcoder) -> RawMessage | None:
+        """A scan of another LaserScan definition in the standard layout (None if it does not decode); its
+        original is kept until it is filtered, to be written back in its own definition."""
+        try:
+            standard = message._replace(data=transcoder.to_standard(message.data))
+        except ValueError:
+            return None
+        self.originals[id(standard)] = (message.data, transcoder)
+        return standard
+
+    def _own_definitions(self, messages: list[RawMessage], payloads: np.ndarray) -> list[bytes]:
+        """Filtered payloads (standard layout), those of transcoded scans back in their recording's definition."""
+        out = []
+        for message, payload in zip(messages, payloads, strict=True):
+            original = self.originals.get(id(message))
+            out.append(payload.tobytes() if original is None else original[1].from_standard(original[0], payload.tobytes()))
+        return out
 
     def _clouds(self, out: ScanBatch, encoding: str, context: FilterContext) -> list[bytes | None]:
         """tf: the filtered scans as PointCloud2 in the cloud frame (None where the transform is missing)."""
@@ -215,6 +238,7 @@ class _FilterJob:
         self.damage = damage  # the reader's: damage found while copying goes with what it found reading
         self.feed = _tf_feed(options)  # tf: None unless a chain or --cloud-topic needs transforms
         self.gated: list[_TopicRun] = []  # tf: the runs that hold scans back for their transforms
+        self.transcoders: dict[int, Transcoder] = {}  # scan connections of another LaserScan definition
 
     def connection(self, connection: Connection) -> None:
         if connection.topic in {r.summary.output_topic for r in self.runs.values() if r.output_handle is not None}:
@@ -239,6 +263,13 @@ class _FilterJob:
                 _attach_tf(run, connection, self.options, self.feed, self.writer, self.seen_topics, self.runs)
                 if run.gate is not None:
                     self.gated.append(run)
+            try:
+                transcoder = transcoder_for(connection)  # decided once per connection, never per scan
+            except DefinitionError as err:
+                self.damage.note(str(err), "its scans are copied, not filtered", lost=False)
+                return
+            if transcoder is not None:
+                self.transcoders[connection.id] = transcoder
             self.scan_runs[connection.id] = run
 
     def transforms(self, message: RawMessage) -> None:
@@ -267,7 +298,11 @@ class _FilterJob:
         if run is None:
             return False
         run.summary.scans_in += 1
+        if self.transcoders and (transcoder := self.transcoders.get(message.connection.id)) is not None:
+            message = run.transcoded(message, transcoder)  # another LaserScan definition: read from its own
         try:
+            if message is None:
+                raise CodecError("does not decode as its recorded definition")
             layout = layout_of(message.data, message.connection.encoding)
         except CodecError:
             run.summary.scans_undecodable += 1  # copied as it is, never filtered
@@ -309,6 +344,12 @@ class _FilterJob:
             self.summary.messages_written += len(messages)
             return
         handles = self.handles if self.options.replace else self.filtered
+        if isinstance(payloads, list):  # scans written back in their recording's own definition, one by one
+            for message, payload in zip(messages, payloads, strict=True):
+                handle = handles[message.connection.id]
+                self.writer.write(handle, message.log_time, message.publish_time, payload, message.sequence)
+            self.summary.messages_written += len(messages)
+            return
         start = 0
         for end in range(1, len(messages) + 1):  # one block per run of scans from one input connection
             if end == len(messages) or messages[end].connection.id != messages[start].connection.id:

@@ -79,7 +79,8 @@ def scan_payload(encoding: str = "cdr", beams: int = 30, **fields) -> bytes:
 
 def scan_schema(encoding: str = "cdr", definition: str | None = None) -> Schema:
     store = ROS1_STORE if encoding == "ros1" else ROS2_STORE
-    text = definition if definition is not None else store.generate_msgdef(SCAN, ros_version=2)[0]
+    version = 1 if encoding == "ros1" else 2
+    text = definition if definition is not None else store.generate_msgdef(SCAN, ros_version=version)[0]
     name = "sensor_msgs/LaserScan" if encoding == "ros1" else SCAN
     return Schema(id=1, name=name, encoding="ros1msg" if encoding == "ros1" else "ros2msg", data=text.encode())
 

@@ -111,7 +111,8 @@ def scan_figure(trace: ScanTrace, title: str, shapes: Sequence[Shape] = (), note
             gid=f"shape:{shape.name}",
             zorder=5,
         )
-    frame = str(trace.raw.frame_id[0]) or "laser"
+    # frame_id holds the recording's bytes (see codec.frame_bytes); bytes that are not UTF-8 show as U+FFFD
+    frame = str(trace.raw.frame_id[0]).encode("utf-8", "surrogateescape").decode("utf-8", "replace") or "laser"
     ax.plot([0], [0], marker="*", ms=12, color="black", ls="none", label=f"laser ({frame})", gid="origin", zorder=6)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel(f"x (m) in {frame}")
