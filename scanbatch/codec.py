@@ -127,8 +127,13 @@ def _frame_ids(records: np.ndarray, layout: Layout) -> np.ndarray | str:
         return ""
     raw = records["frame"]
     if (raw == raw[0]).all():
-        return raw[0].tobytes().decode("utf-8", "surrogateescape")
-    return np.array([f.tobytes().decode("utf-8", "surrogateescape") for f in raw], dtype=object)
+        return frame_text(raw[0].tobytes())
+    return np.array([frame_text(f.tobytes()) for f in raw], dtype=object)
+
+
+def frame_text(raw: bytes) -> str:
+    """A frame_id's bytes as text that ``frame_bytes`` turns back into the same bytes."""
+    return raw.decode("utf-8", "surrogateescape")
 
 
 def frame_bytes(frame: str) -> bytes:

@@ -23,6 +23,16 @@ from scanbatch.scan_definition import DefinitionError, Transcoder, transcoder_fo
 from scanbatch.tf.gate import DEFAULT_WAIT_NS, TfGate
 
 DEFAULT_BATCH_SIZE = 256
+# Memory (README, "Memory"): a batch's payloads and arrays stay near BATCH_BYTES whatever the beam count, and
+# the scans waiting in every topic's batch together under PENDING_BYTES however many topics there are.
+BATCH_BYTES = 16 << 20
+PENDING_BYTES = 64 << 20
+
+
+class _Held:
+    """Payload bytes of the scans waiting in the batches of every topic (those waiting for transforms aside)."""
+
+    bytes = 0
 
 
 @dataclass
@@ -85,9 +95,14 @@ Emit = Callable[..., None]
 class _TopicRun:
     """One scan topic: its chain, its output connection(s), and the run of scans waiting for a batch."""
 
-    def __init__(self, topic: str, output_topic: str, chain: FilterChain, chain_name: str, batch_size: int) -> None:
+    def __init__(
+        self, topic: str, output_topic: str, chain: FilterChain, chain_name: str, batch_size: int, held: _Held
+    ) -> None:
         self.chain = chain
         self.batch_size = batch_size
+        self.rows = batch_size  # scans in the batch being filled (fewer when they are large: see _rows)
+        self._rows_of: dict[tuple[int, int, int], int] = {}
+        self.held = held
         self.summary = TopicSummary(topic, output_topic, chain_name, filters=chain.stats)
         self.output_handle: Any = None  # the filtered topic's connection (not with --replace)
         self.pending: list[tuple[RawMessage, Layout]] = []
@@ -107,8 +122,21 @@ class _TopicRun:
         if self.pending and _batch_key(self.pending[-1][1]) != _batch_key(layout):
             self.flush(emit)
         self.pending.append((message, layout))
-        if len(self.pending) >= self.batch_size:
+        self.held.bytes += len(message.data)
+        if len(self.pending) == 1:
+            self.rows = self._rows(layout, len(message.data))
+        if len(self.pending) >= self.rows:
             self.flush(emit)
+
+    def _rows(self, layout: Layout, size: int) -> int:
+        """Scans per batch for this layout: --batch-size, or fewer so that the batch's payloads and the widest
+        arrays the chain makes of them (binning may widen a scan) stay within BATCH_BYTES."""
+        key = _batch_key(layout)
+        rows = self._rows_of.get(key)
+        if rows is None:
+            per_scan = size + 8 * self.chain.widest(layout.beams, layout.n_intensities)
+            rows = self._rows_of[key] = max(1, min(self.batch_size, BATCH_BYTES // per_scan))
+        return rows
 
     def release(self, now_ns: int, emit: Emit, final: bool = False) -> None:
         """tf: filter the oldest held scans the transforms can answer for (or that waited long enough)."""
@@ -126,7 +154,7 @@ class _TopicRun:
         for end in range(1, len(take) + 1):  # held (tf) scans may mix beam counts: one batch per run of equals
             if (
                 end == len(take)
-                or end - start == self.batch_size
+                or end - start == self._rows(take[start][1], len(take[start][0].data))
                 or _batch_key(take[end][1]) != _batch_key(take[start][1])
             ):
                 self._filter(take[start:end], emit, None if versions is None else versions[start:end])
@@ -135,7 +163,10 @@ class _TopicRun:
     def _filter(self, take: list[tuple[RawMessage, Layout]], emit: Emit, versions: np.ndarray | None = None) -> None:
         messages = [m for m, _ in take]
         layouts = [layout for _, layout in take]
-        batch = decode_scans([m.data for m in messages], layouts)
+        payloads = [m.data for m in messages]
+        if self.gate is None:
+            self.held.bytes -= sum(map(len, payloads))
+        batch = decode_scans(payloads, layouts)
         context = self.context if versions is None else dataclasses.replace(self.context, tf_as_of=versions)
         runs = self.chain.runs(batch, context)  # several when a filter changed beam counts unevenly
         passed = sum(len(out) for out in runs)
@@ -167,7 +198,8 @@ class _TopicRun:
         out = []
         for message, payload in zip(messages, payloads, strict=True):
             original = self.originals.get(id(message))
-            out.append(payload.tobytes() if original is None else original[1].from_standard(original[0], payload.tobytes()))
+            data = payload.tobytes()
+            out.append(data if original is None else original[1].from_standard(original[0], data))
         return out
 
     def _clouds(self, out: ScanBatch, encoding: str, context: FilterContext) -> list[bytes | None]:
@@ -239,6 +271,7 @@ class _FilterJob:
         self.feed = _tf_feed(options)  # tf: None unless a chain or --cloud-topic needs transforms
         self.gated: list[_TopicRun] = []  # tf: the runs that hold scans back for their transforms
         self.transcoders: dict[int, Transcoder] = {}  # scan connections of another LaserScan definition
+        self.held = _Held()  # payload bytes waiting in the batches of every topic
 
     def connection(self, connection: Connection) -> None:
         if connection.topic in {r.summary.output_topic for r in self.runs.values() if r.output_handle is not None}:
@@ -253,7 +286,7 @@ class _FilterJob:
             run = self.runs.get(connection.topic)
             new = run is None
             if new:
-                run = self.runs[connection.topic] = _new_run(connection, self.options)
+                run = self.runs[connection.topic] = _new_run(connection, self.options, self.held)
                 if not self.options.replace and run.summary.output_topic in self.seen_topics:
                     raise _taken(run.summary.output_topic)
             if not self.options.replace:  # like its source connection (the writer merges alike ones)
@@ -308,6 +341,10 @@ class _FilterJob:
             run.summary.scans_undecodable += 1  # copied as it is, never filtered
             return False
         run.add(message, layout, self.emit)
+        if self.held.bytes > PENDING_BYTES:  # many topics, each with a batch filling up: filter them now
+            for other in self.runs.values():
+                if other.gate is None and other.pending:
+                    other.flush(self.emit)
         return True
 
     def chunk(self, chunk: Chunk) -> None:
@@ -385,7 +422,7 @@ def _selected(connection: Connection, options: FilterOptions) -> bool:
     return connection.topic in per_topic or connection.topic in options.topics
 
 
-def _new_run(connection: Connection, options: FilterOptions) -> _TopicRun:
+def _new_run(connection: Connection, options: FilterOptions, held: _Held) -> _TopicRun:
     topic = connection.topic
     config = options.chains.get(topic) or options.chains.get(None)
     if config is None:
@@ -394,7 +431,7 @@ def _new_run(connection: Connection, options: FilterOptions) -> _TopicRun:
     chain = FilterChain(config, options.disabled, options.compat)
     if options.recorders is not None:  # plot/report: per-scan counts of each filter
         options.recorders[topic] = chain.record()
-    return _TopicRun(topic, output_topic, chain, config.source, options.batch_size)
+    return _TopicRun(topic, output_topic, chain, config.source, options.batch_size, held)
 
 
 def _tf_feed(options: FilterOptions) -> Any:

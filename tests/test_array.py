@@ -159,8 +159,9 @@ def test_a_disabled_nested_filter_is_skipped():
 BAD = [
     ({}, "needs range_filter_chain or intensity_filter_chain"),
     ({"range_filter_chain": [{"name": "m", "type": "filters/MultiChannelMedianFilterFloat"}]}, "needs parameter"),
-    ({"range_filter_chain": nested([(MEDIAN, 0)])}, "at least 1"),
-    ({"range_filter_chain": nested([(MEAN, -2)])}, "at least 1"),
+    ({"range_filter_chain": nested([(MEDIAN, 0)])}, "must be between 1 and 1000"),
+    ({"range_filter_chain": nested([(MEAN, -2)])}, "must be between 1 and 1000"),
+    ({"range_filter_chain": nested([(MEDIAN, 1001)])}, "must be between 1 and 1000, not 1001"),
     ({"range_filter_chain": [{"name": "m", "type": "filters/MultiChannelMedianFilterFloat",
                               "params": {"number_of_observations": 3.0}}]}, "integer"),
     ({"range_filter_chain": nested([("MultiChannelMedianFilterDouble", 3)])}, "not a multi-channel float filter"),

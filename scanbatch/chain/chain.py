@@ -46,6 +46,14 @@ class FilterChain:
         self.recorder = ChainRecorder([stats.name for _, stats in self.stages])
         return self.recorder
 
+    def widest(self, beams: int, n_intensities: int) -> int:
+        """The most beams (or intensities) a scan of this size has at any stage of the chain (memory per scan)."""
+        widest = max(beams, n_intensities)
+        for filt, _ in self.stages:
+            beams = filt.output_beams(beams)
+            widest = max(widest, beams)
+        return widest
+
     @property
     def stateful(self) -> bool:
         return any(f.stateful for f, _ in self.stages)

@@ -9,6 +9,10 @@ import numpy as np
 
 from scanbatch.scan import ScanBatch
 
+#: The most beams a filter's parameters may ask for (bins, windows): more than any laser gives, and a scan of
+#: them still fits the memory bound (README, "Memory"); the C++ would allocate them as well.
+MAX_BEAMS = 1 << 20
+
 
 @dataclass
 class FilterContext:
@@ -49,6 +53,11 @@ class ScanFilter:
 
     def update(self, batch: ScanBatch, context: FilterContext) -> ScanBatch | list[ScanBatch]:
         raise NotImplementedError
+
+    def output_beams(self, beams: int) -> int:
+        """The beam count of this filter's output for scans of ``beams`` beams, at most (for the memory a batch
+        needs; LaserScanBinningFilter's is num_bins)."""
+        return beams
 
     def tf_frames(self) -> tuple[str, ...]:
         """The frames this filter looks the scans' transforms up into; () for filters that need no tf.

@@ -15,13 +15,13 @@ import numpy as np
 
 from scanbatch.chain.params import REQUIRED, param
 from scanbatch.chain.registry import register
-from scanbatch.filters.base import FilterContext, ScanFilter
+from scanbatch.filters.base import MAX_BEAMS, FilterContext, ScanFilter
 from scanbatch.scan import ScanBatch
 
 
 @dataclass(frozen=True, kw_only=True)
 class BinningParams:
-    num_bins: int = param(REQUIRED, "beams in every output scan", minimum=1)
+    num_bins: int = param(REQUIRED, "beams in every output scan (at most 2^20)", minimum=1, maximum=MAX_BEAMS)
 
 
 @register
@@ -38,6 +38,9 @@ class LaserScanBinningFilter(ScanFilter):
         "beam whose bin index is negative, NaN or >= num_bins (typically the last beam, exactly at angle_max) is "
         "dropped, and bins of beams that have no intensity (short or empty intensities) keep a NaN intensity."
     )
+
+    def output_beams(self, beams: int) -> int:
+        return self.params.num_bins
 
     def update(self, batch: ScanBatch, context: FilterContext) -> ScanBatch:
         bins = self.params.num_bins

@@ -40,13 +40,25 @@ OTHER_PLUGINS = (
 )
 
 
+#: The window's limits: the C++ allocates its circular buffer whole, scanbatch holds what it has seen of it
+#: (README, "Memory"); a window of a few scans is what the filter is for.
+MAX_OBSERVATIONS = 1000
+HISTORY_BYTES = 64 << 20
+
+
 def _anything(value: Any) -> Any:
     return value
 
 
 @dataclass(frozen=True, kw_only=True)
 class WindowParams:
-    number_of_observations: int = param(REQUIRED, "scans in the window (the circular buffer's capacity)", minimum=1)
+    number_of_observations: int = param(
+        REQUIRED,
+        f"scans in the window (the circular buffer's capacity; at most {MAX_OBSERVATIONS}, and at most "
+        f"{HISTORY_BYTES >> 20} MB of scans held)",
+        minimum=1,
+        maximum=MAX_OBSERVATIONS,
+    )
     unused: object = param(
         None,
         "carried by the laser_filters examples (`unused: 10`); accepted and ignored, as the C++ never reads it",
@@ -76,6 +88,11 @@ class WindowFilter:
         size = self.size
         if size == 1:
             return self.combine([data])
+        if (size - 1) * channels * data.itemsize > HISTORY_BYTES:
+            raise ScanbatchError(
+                f"{self.name}: a window of {size} scans of {channels} values holds more than {HISTORY_BYTES >> 20} MB "
+                "(the memory bound); lower number_of_observations"
+            )
         history = self._history if self._history is not None else data[:0]
         if history.shape[1] != channels:
             raise ValueError(f"{self.name}: {channels} channels, history has {history.shape[1]}")

@@ -11,7 +11,7 @@ from scanbatch.chain.config import ROS1
 from scanbatch.chain.params import REQUIRED, param
 from scanbatch.chain.registry import register
 from scanbatch.filters import libm, pairs
-from scanbatch.filters.base import FilterContext, ScanFilter
+from scanbatch.filters.base import MAX_BEAMS, FilterContext, ScanFilter
 from scanbatch.scan import ScanBatch
 
 _PAIRWISE_NEIGHBORS = 6  # up to this many neighbours, pair by pair; beyond, one sliding minimum
@@ -29,7 +29,12 @@ class ShadowsParams:
     max_angle: float = param(
         REQUIRED, "degrees: ... or at more than this (180: almost never)", minimum=90.0, maximum=180.0
     )
-    window: int = param(REQUIRED, "neighbours either side that each beam is compared with", minimum=0)
+    window: int = param(
+        REQUIRED,
+        "neighbours either side that each beam is compared with (at most 2^20: Noetic's angle tables grow with it)",
+        minimum=0,
+        maximum=MAX_BEAMS,
+    )
     neighbors: int = param(
         0,
         "beams either side of a shadow start that become NaN when farther than it (Noetic's .cfg says 20, but "
@@ -151,7 +156,7 @@ class ScanShadowsFilter(ScanFilter):
             return batch
         n, beams = batch.ranges.shape
         r = batch.ranges.reshape(-1)
-        k = self.params.neighbors
+        k = min(self.params.neighbors, beams)  # neighbours past the scan's ends are none
         if k <= _PAIRWISE_NEIGHBORS:
             remove = starts.copy() if self.params.remove_shadow_start_point else np.zeros(r.size, bool)
             for y in range(-k, k + 1):  # start i, neighbour j = i + y: removed when r[i] < r[j]

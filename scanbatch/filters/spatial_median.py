@@ -50,16 +50,21 @@ class LaserScanMedianSpatialFilter(ScanFilter):
     def update(self, batch: ScanBatch, context: FilterContext) -> ScanBatch:
         ranges = batch.ranges
         n, beams = ranges.shape
-        half = self.half
+        half = min(self.half, beams)  # a window wider than the scan is cut to the scan at both ends anyway
         if beams == 0 or half == 0:  # a window of one beam: every value wins its own vote
             return batch
         out = ranges.copy()
         slow = np.ones((n, beams), bool)  # beams whose window is not all finite, or is cut by the scan's ends
         inner = beams - 2 * half
         if inner > 0:
-            # The common case: a whole window of finite values, whose plain median it is.
-            wires = [ranges[:, j : j + inner] for j in range(2 * half + 1)]
-            median = order_statistic(wires, half)
+            # The common case: a whole window of finite values, whose plain median it is. A wide window over
+            # wide scans goes a slice of beams at a time (the network keeps a scratch row per wire).
+            median = np.empty((n, inner), ranges.dtype)
+            step = max(1, _VOTE_VALUES // ((2 * half + 1) * n))
+            for first in range(0, inner, step):
+                last = min(first + step, inner)
+                wires = [ranges[:, j + first : j + last] for j in range(2 * half + 1)]
+                median[:, first:last] = order_statistic(wires, half)
             out[:, half : half + inner] = median
             other = ~np.isfinite(ranges)
             spoilt = other[:, :inner].copy()
@@ -70,9 +75,14 @@ class LaserScanMedianSpatialFilter(ScanFilter):
             if zero.any() and (np.signbit(ranges) & (ranges == 0)).any():
                 slow[:, half : half + inner] |= zero
         rows, cols = np.nonzero(slow)
-        if len(rows):
-            out[rows, cols] = _window_vote(ranges, rows, cols, half)
+        step = max(1, _VOTE_VALUES // (2 * half + 1))  # each beam's window is gathered: a wide one, a few at a time
+        for first in range(0, len(rows), step):
+            part = slice(first, first + step)
+            out[rows[part], cols[part]] = _window_vote(ranges, rows[part], cols[part], half)
         return batch.replace(ranges=out)
+
+
+_VOTE_VALUES = 1 << 20  # window values gathered at once by the slow path (about 30 bytes each in temporaries)
 
 
 def _window_vote(ranges: np.ndarray, rows: np.ndarray, cols: np.ndarray, half: int) -> np.ndarray:

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from scanbatch.codec import Layout, message_dtype
+from scanbatch.codec import Layout, frame_text, message_dtype
 from scanbatch.scan import NS
 
 if TYPE_CHECKING:  # the buffer (and scipy) load only when a chain needs transforms
@@ -43,7 +43,7 @@ def scan_need(data: bytes, layout: Layout, log_time: int, wait_ns: int) -> Need:
     stamp = int(record["sec"]) * NS + int(record["nsec"])
     span = float(record["geometry"][3]) * (layout.beams + 1)  # one increment beyond the box filter's wait time
     span_ns = int(np.ceil(span * 1e9)) if 0.0 < span < 1e6 else 0
-    frame = record["frame"].decode("utf-8", "replace") if layout.frame_len else ""
+    frame = frame_text(record["frame"].tobytes()) if layout.frame_len else ""
     return Need(frame, stamp + span_ns, stamp, log_time + wait_ns)
 
 
