@@ -15,7 +15,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import yaml
-from yaml.events import AliasEvent
+from yaml.events import AliasEvent, CollectionStartEvent
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
 MAX_ALIAS_NODES = 10_000
@@ -34,26 +34,33 @@ class BoundedLoader(yaml.SafeLoader):
         self._expanded = 0  # nodes the aliases of this document add
         self._depth = 0
         self._sizes: dict[int, int] = {}  # id(node) -> nodes in it, its aliases expanded
+        self._open: set[str] = set()  # anchors of the collections being composed
 
     def compose_node(self, parent: Node | None, index: object) -> Node:
-        if self.check_event(AliasEvent):
-            event = self.peek_event()
+        event = self.peek_event()
+        if isinstance(event, AliasEvent):
+            line = event.start_mark.line + 1
+            if event.anchor in self._open:
+                raise YamlBoundError(f"line {line}: an alias refers to a value that holds it (a recursive value)")
             anchored = self.anchors.get(event.anchor)
             if anchored is not None:
-                self._expanded += self._size(anchored, set(), event)
+                self._expanded += self._size(anchored)
                 if self._expanded > MAX_ALIAS_NODES:
                     raise YamlBoundError(
-                        f"line {event.start_mark.line + 1}: its aliases expand to more than {MAX_ALIAS_NODES} "
-                        "values (a 'billion laughs' file?); write the values out instead"
+                        f"line {line}: its aliases expand to more than {MAX_ALIAS_NODES} values (a 'billion "
+                        "laughs' file?); write the values out instead"
                     )
+        anchor = event.anchor if isinstance(event, CollectionStartEvent) else None
+        if anchor is not None:
+            self._open.add(anchor)  # its node is being composed: an alias to it now would be recursive
         self._depth += 1
         try:
             if self._depth > MAX_DEPTH:
-                mark = self.peek_event().start_mark
-                raise YamlBoundError(f"line {mark.line + 1}: nested more than {MAX_DEPTH} levels deep")
+                raise YamlBoundError(f"line {event.start_mark.line + 1}: nested more than {MAX_DEPTH} levels deep")
             node = super().compose_node(parent, index)
         finally:
             self._depth -= 1
+            self._open.discard(anchor)
         if isinstance(node, MappingNode):
             for key, _ in node.value:
                 if not isinstance(key, ScalarNode):
@@ -61,22 +68,17 @@ class BoundedLoader(yaml.SafeLoader):
                     raise YamlBoundError(f"line {key.start_mark.line + 1}: a {kind} used as a key")
         return node
 
-    def _size(self, node: Node, open_nodes: set[int], event: AliasEvent) -> int:
-        """Nodes in ``node`` with its aliases expanded (memoised); an alias inside its own anchor is refused."""
+    def _size(self, node: Node) -> int:
+        """Nodes in a complete ``node`` with its aliases expanded (memoised: each node is counted once)."""
         known = self._sizes.get(id(node))
         if known is not None:
             return known
-        if id(node) in open_nodes:
-            raise YamlBoundError(f"line {event.start_mark.line + 1}: an alias refers to a value that holds it")
-        open_nodes.add(id(node))
         size = 1
         if isinstance(node, SequenceNode):
-            size += sum(self._size(child, open_nodes, event) for child in node.value)
+            size += sum(self._size(child) for child in node.value)
         elif isinstance(node, MappingNode):
-            size += sum(self._size(k, open_nodes, event) + self._size(v, open_nodes, event) for k, v in node.value)
-        open_nodes.discard(id(node))
-        if size > MAX_ALIAS_NODES:  # no need to count further
-            size = MAX_ALIAS_NODES + 1
+            size += sum(self._size(k) + self._size(v) for k, v in node.value)
+        size = min(size, MAX_ALIAS_NODES + 1)  # no need to count further
         self._sizes[id(node)] = size
         return size
 

@@ -118,10 +118,25 @@ def _parse_tf_options(
         "tf_static_topics": tf_static_topics or ("/tf_static",),
         "tf_required": tf_topics + tf_static_topics,
         "static_transforms": tuple(records),
-        "tf_wait_ns": round(tf_wait * 1e9),
+        "tf_wait_ns": _wait_ns(tf_wait),
         "cloud_topics": clouds,
         "cloud_frame": cloud_frame or None,
     }
+
+
+def _wait_ns(seconds: float) -> int:
+    """--tf-wait in nanoseconds: ``inf`` (or any wait longer than a recording) waits until the end of the input."""
+    import math
+
+    if math.isnan(seconds):
+        raise ScanbatchError("--tf-wait nan: give a number of seconds (inf waits until the end of the input)")
+    return min(round(seconds * 1e9) if math.isfinite(seconds) else 1 << 62, 1 << 62)
+
+
+def _stdout_open(what: str) -> None:
+    """Refuse to start when standard output is closed (``>&-``) and ``what`` would go there."""
+    if sys.stdout is None:
+        raise ScanbatchError(f"standard output is closed; {what} would be lost (redirect it to a file or /dev/null)")
 
 
 def _max_chunk_option(command: Callable) -> Callable:
@@ -278,6 +293,8 @@ def filter_command(
     check_disabled(options.chains.values(), disabled)
     for config in options.chains.values():
         FilterChain(config, disabled, compat)  # every parameter checked before any output exists
+    if output_path == STDIO or as_json:
+        _stdout_open("the output recording" if output_path == STDIO else "the --json summary")
     family = output_family(output_path, fmt)
     if output_path != STDIO:
         check_output(Path(output_path), detect_input(input_path)[1], force)
@@ -377,6 +394,7 @@ def info_command(input_path: str, as_json: bool, max_chunk: int) -> None:
 
     from scanbatch.info import inspect_recording
 
+    _stdout_open("the description")
     reader = open_reader(input_path, max_chunk=max_chunk)
     try:
         info = inspect_recording(reader)
@@ -413,6 +431,7 @@ def filters_command(as_json: bool) -> None:
     """Document every filter type: purpose, parameters, defaults, and differences from the C++."""
     from scanbatch.catalog import catalog, catalog_text
 
+    _stdout_open("the list of filters")
     entries = catalog()
     click.echo(json.dumps(entries, indent=2) if as_json else catalog_text(entries))
 
@@ -425,6 +444,7 @@ def check_command(chain_path: str, compat: str | None) -> None:
     """Validate a chain file without a recording."""
     from scanbatch.chain.chain import FilterChain
 
+    _stdout_open("the verdict")
     chain = FilterChain(load_chain(chain_path, compat))
     click.echo(f"{chain_path}: ok, {len(chain.stats)} filters, read as {chain.flavour}")
     for stats in chain.stats:
@@ -468,6 +488,7 @@ def plot_command(
 
     if at is not None and index is not None:
         raise ScanbatchError("--at and --index exclude each other")
+    _stdout_open("what the plot shows")
     if chain_path is None and (disabled or compat):
         raise ScanbatchError("--disable and --compat need --chain")
     chain = load_chain(chain_path, compat) if chain_path else None

@@ -57,6 +57,7 @@ class McapChunk:
     bounded: bool = True
     max_chunk: int = DEFAULT_MAX_CHUNK  # --max-chunk-size: the most a chunk may decompress to
     _content: bytes | None = field(default=None, repr=False)
+    _checked: bool = False  # its content decompressed and checked out (it may have been released since)
 
     @property
     def channel_ids(self) -> frozenset[int]:
@@ -80,11 +81,16 @@ class McapChunk:
             )
             if record.uncompressed_crc and zlib.crc32(content) != record.uncompressed_crc:
                 raise DamagedInputError(f"{self.path}: damaged MCAP chunk: its CRC does not match its content")
-            self._content = content
+            self._content, self._checked = content, True
         return self._content
 
     def validate(self) -> None:
-        self.content()
+        if not self._checked:
+            self.content()
+
+    def release(self) -> None:
+        """Forget the decompressed content (a chunk queued to be copied needs only its record)."""
+        self._content = None
 
     def messages(self) -> list[RawMessage]:
         """Every message of the chunk, in file order."""

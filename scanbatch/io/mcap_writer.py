@@ -132,7 +132,10 @@ class _NewChunk:
         self.parts.append(records)
         self.size += records.nbytes
 
-    def content(self) -> bytes:
+    def content(self) -> bytes | memoryview:
+        """The chunk's records, joined (a chunk of one block of new scans, a wide scan's: a view, not a copy)."""
+        if len(self.parts) == 1 and isinstance(self.parts[0], np.ndarray):
+            return memoryview(self.parts[0].view(np.uint8))
         return b"".join(self.parts)
 
 
@@ -262,6 +265,7 @@ class McapFileWriter:
         """Write an input chunk as it is; False when its channels were not all kept with their ids."""
         if not self._mirror or not chunk.channel_ids <= self._channels.keys() - self._new_channel_ids:
             return False
+        chunk.release()  # its content, if it was read, is not needed to copy it
         self._worker.submit(lambda: self._copy(chunk), chunk.size)
         return True
 

@@ -101,6 +101,7 @@ class Bag1Chunk:
     bounded: bool = True
     max_chunk: int = DEFAULT_MAX_CHUNK  # --max-chunk-size: the most a chunk may decompress to
     _content: bytes | None = field(default=None, repr=False)
+    _checked: bool = False  # its content decompressed (it may have been released since)
 
     @property
     def compression(self) -> str:
@@ -130,10 +131,20 @@ class Bag1Chunk:
                 self.max_chunk,
                 read_u32(stated) if stated is not None and len(stated) == 4 else None,
             )
+            self._checked = True
         return self._content
 
     def validate(self) -> None:
-        self.content()
+        if not self._checked:
+            self.content()
+
+    def release(self) -> None:
+        """Forget the decompressed content, unless copying needs it (lz4 frames ROS1 cannot read)."""
+        if not self._needs_recompression():
+            self._content = None
+
+    def _needs_recompression(self) -> bool:
+        return self.compression == "lz4" and self.data[4:5] != b"\x64"
 
     def messages(self) -> list[RawMessage]:
         return self.messages_of(self.channel_ids)
@@ -161,7 +172,7 @@ class Bag1Chunk:
         rosbags writes lz4's defaults. The content (every message byte) is unchanged either way.
         """
         data = self.data
-        if self.compression == "lz4" and data[4:5] != b"\x64":
+        if self._needs_recompression():
             data = ros_lz4_compress(self.content())
         return record_prefix(self.fields, len(data)), data
 
@@ -568,6 +579,7 @@ class Rosbag1Writer:
         if not (self._mirror and isinstance(chunk, Bag1Chunk) and chunk.channel_ids <= self._connections.keys()):
             return False
         self._in_chunks.update(chunk.channel_ids)
+        chunk.release()  # its content, if it was read, is not needed to copy it
         self._worker.submit(lambda: self._copy(chunk), chunk.size)
         return True
 

@@ -355,6 +355,7 @@ class Rosbag2Writer:
     """
 
     BLOCK = 512
+    BLOCK_BYTES = 16 << 20  # a block is stored once it holds this many bytes, however few messages (large ones)
     HOLD = 64 << 20  # bytes of rows held back while an adopted input database is still being copied
 
     def __init__(self, directory: Path, source: SourceInfo, storage: str) -> None:
@@ -415,7 +416,7 @@ class Rosbag2Writer:
         self._messages += 1
         self._held += len(data)
         self._pending.append((self._connection(handle), log_time, data))
-        if len(self._pending) >= self.BLOCK:
+        if len(self._pending) >= self.BLOCK or self._held >= self.BLOCK_BYTES:
             self._send(force=False)
 
     def write_block(self, handle, like: list[RawMessage], payloads: np.ndarray) -> None:
