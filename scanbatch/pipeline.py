@@ -25,7 +25,7 @@ from scanbatch.tf.gate import DEFAULT_WAIT_NS, TfGate
 DEFAULT_BATCH_SIZE = 256
 # Memory (README, "Memory"): a batch's payloads and arrays stay near BATCH_BYTES whatever the beam count, and
 # the scans waiting in every topic's batch together under PENDING_BYTES however many topics there are.
-BATCH_BYTES = 16 << 20
+BATCH_BYTES = 8 << 20
 PENDING_BYTES = 64 << 20
 
 
@@ -360,7 +360,9 @@ class _FilterJob:
             taken = list(chunk.messages_of(wanted)) if wanted and chunk.bounded else None
             copied = not (self.options.replace and wanted & self.scan_runs.keys()) and self.writer.copy_chunk(chunk)
             if not copied:
-                for message in chunk.messages():
+                messages = chunk.messages()
+                chunk.release()  # the messages are copies: the decompressed content can go
+                for message in messages:
                     self.message(message)
                 return
             self.summary.messages_in += chunk.message_count

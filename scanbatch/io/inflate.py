@@ -21,7 +21,7 @@ import zstandard
 
 from scanbatch.errors import DamagedInputError, ScanbatchError
 
-DEFAULT_MAX_CHUNK = 64 << 20
+DEFAULT_MAX_CHUNK = 32 << 20
 PLAUSIBLE_RATIO = 64
 PLAUSIBLE_FLOOR = 1 << 30
 _PIECE = 1 << 20

@@ -28,6 +28,7 @@ from scanbatch.io.recording import MCAP, Connection, DamageLog, Extra, RawMessag
 
 MAGIC = b"\x89MCAP0\r\n"
 _MESSAGE_OPCODE = 0x05
+_INDEX_OPCODE = 0x07
 _MESSAGE_HEADER = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log time, publish time
 _RECORD_HEADER = struct.Struct("<BQ")
 # MemoryError too: a damaged length field can ask for terabytes.
@@ -167,6 +168,7 @@ class McapReader:
         self.connections: dict[int, Connection] = {}
         self._announced: list[Connection] = []
         self._salvaged: list[Schema | Channel | Message] = []  # whole records from a chunk the file cuts off
+        self._ended = False  # the last record was read (or the rest could not be)
         if stream.seekable():
             self._read_summary()
         size = self._size()  # no record is larger than the file
@@ -212,10 +214,14 @@ class McapReader:
             self._announced.append(connection)
 
     def _next(self) -> Any:
-        """The next record; at a cut-off or unreadable tail, a damage note and None (the end)."""
+        """The next record; at a cut-off or unreadable tail, a damage note and None (the end, from then on)."""
+        if self._ended:
+            return None
         good = self._records.offset  # bytes consumed by the records read so far
         try:
-            return self._records.next()
+            record = self._records.next()
+            self._ended = record is None
+            return record
         except Oversized as err:
             self.damage.note(
                 f"{err} is larger than --max-chunk-size {format_size(self.max_chunk)}",
@@ -226,9 +232,11 @@ class McapReader:
                 pass  # the skipped chunk's own indexes
             return record
         except ZeroFilled:
+            self._ended = True
             self._zero_tail(good)
             return None
         except _READ_ERRORS as err:
+            self._ended = True
             reason = (
                 "it ends in the middle of a record" if isinstance(err, EndOfFile) else str(err or type(err).__name__)
             )
@@ -293,8 +301,12 @@ class McapReader:
             following = None
             if isinstance(record, Chunk):
                 indexes = []
-                while isinstance(following := self._next(), MessageIndex):
-                    indexes.append(following)
+                while self._records.peek_opcode() == _INDEX_OPCODE:  # its indexes; the next chunk is not read yet
+                    index = self._next()
+                    if not isinstance(index, MessageIndex):
+                        following = index
+                        break
+                    indexes.append(index)
                 yield from self._chunk(record, indexes)
             elif isinstance(record, Schema):
                 self.schemas.setdefault(record.id, record)

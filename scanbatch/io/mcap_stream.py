@@ -81,19 +81,31 @@ class McapRecords:
         self._chunk_limit = chunk_limit
         self._done = False
         self._skipped = 0  # bytes passed over by seeking, which the data stream did not count
+        self._opcode: bytes | None = None  # the next record's opcode, read ahead by peek_opcode
         if self._data.read(len(MAGIC)) != MAGIC:
             raise McapError("not an MCAP file (no magic)")
 
     @property
     def offset(self) -> int:
         """Bytes consumed so far: the offset of the next record."""
-        return self._data.count + self._skipped
+        return self._data.count + self._skipped - (self._opcode is not None)
+
+    def peek_opcode(self) -> int | None:
+        """The next record's opcode, without reading the record (None at the end, or where the file ends)."""
+        if self._done:
+            return None
+        if self._opcode is None:
+            try:
+                self._opcode = self._data.read(1)
+            except EndOfFile:
+                return None
+        return self._opcode[0]
 
     def next(self) -> Any:
         """The next record (unknown opcodes are skipped); None at the end; EndOfFile when cut off."""
         while not self._done:
             start = self.offset
-            head = self._data.read(1)
+            head, self._opcode = self._opcode or self._data.read(1), None
             if head == b"\x00":
                 raise ZeroFilled(f"zeros at byte {start}")
             opcode = head[0]

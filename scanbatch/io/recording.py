@@ -84,6 +84,10 @@ class Chunk(Protocol):
         """Raise DamagedInputError if the chunk does not decompress (or fails its checksum)."""
         ...
 
+    def release(self) -> None:
+        """Forget the decompressed content, if kept (the messages taken out of it are copies)."""
+        ...
+
 
 Record = Connection | RawMessage | Extra | Chunk
 

@@ -224,6 +224,9 @@ class SqliteTable:
     def validate(self) -> None:
         """sqlite checks its pages as it reads them, and the writer checks a file copy (see FileAdoption)."""
 
+    def release(self) -> None:
+        """Nothing is held: rows are read as they are needed."""
+
     @staticmethod
     def of(bags: list[Bag2Reader], mappings: list[dict], info: SourceInfo) -> SqliteTable | None:
         if len(bags) != 1 or info.storage != "sqlite3" or info.compression_mode:
