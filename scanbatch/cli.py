@@ -56,19 +56,51 @@ def cli() -> None:
     """Clean the LaserScans in MCAP, ROS1 bag and ROS 2 bag recordings with laser_filters chains."""
 
 
-def _parse_chains(values: tuple[str, ...], compat: str | None) -> dict[str | None, ChainConfig]:
-    """``--chain FILE`` (all topics) and ``--chain TOPIC=FILE`` (one topic)."""
-    chains: dict[str | None, ChainConfig] = {}
+def _parse_chains(
+    values: tuple[str, ...], compat: str | None, nodes: tuple[str, ...] = ()
+) -> dict[str | None, ChainConfig]:
+    """``--chain FILE`` (all topics) and ``--chain TOPIC=FILE`` (one topic), each read for its ``--node``.
+
+    ``--node TOPIC=NODE`` with a chain for all topics reads that file's NODE for TOPIC: one file may hold
+    the chains of several nodes (a front and a rear laser's).
+    """
+    node_of: dict[str | None, str] = {}
+    for value in nodes:
+        topic, sep, node = value.rpartition("=")
+        if (sep and not topic) or not node:
+            raise ScanbatchError(f"--node {value!r}: write NODE or TOPIC=NODE, e.g. /scan_rear=rear_filter")
+        node_of[topic or None] = node
+    paths: dict[str | None, str] = {}
     for value in values:
         topic: str | None = None
         path = value
         if not Path(value).exists() and "=" in value:
             topic, path = value.split("=", 1)
-        if topic in chains:
+        if topic in paths:
             what = f"topic {topic}" if topic else "all topics"
             raise ScanbatchError(f"--chain given twice for {what}")
-        chains[topic] = load_chain(path, compat)
-    return chains
+        paths[topic] = path
+    for topic in node_of:
+        if topic is not None and topic not in paths:
+            if None not in paths:
+                raise ScanbatchError(f"--node {topic}={node_of[topic]}: no --chain for topic {topic}")
+            paths[topic] = paths[None]
+    return {topic: load_chain(path, compat, node_of.get(topic, node_of.get(None))) for topic, path in paths.items()}
+
+
+def _chain_warnings(chains: list[Any], strict: bool) -> list[str]:
+    """Print each warning of the chains once (or, with --strict, refuse the first); returns them all."""
+    notes = list(dict.fromkeys(note for chain in chains for note in chain.warnings))
+    if strict and notes:
+        more = len(notes) - 1
+        more = f"; {more} more warning{'s' if more > 1 else ''}" if more else ""
+        raise ScanbatchError(f"{notes[0]} (refused: --strict{more})")
+    for note in notes:
+        click.echo(f"scanbatch: warning: {note}", err=True)
+    return notes
+
+
+_NODE_HELP = "The node whose chain to read, in a file with chains for several nodes."
 
 
 def _parse_renames(values: tuple[str, ...]) -> dict[str, str]:
@@ -135,6 +167,7 @@ def _parse_tf_options(
     metavar="[TOPIC=]FILE",
     help="laser_filters chain YAML, for every scan topic or (TOPIC=FILE) for one. Repeatable.",
 )
+@click.option("--node", "nodes", multiple=True, metavar="[TOPIC=]NODE", help=f"{_NODE_HELP} Repeatable: one per topic.")
 @click.option(
     "--topic",
     "topics",
@@ -198,7 +231,11 @@ def _parse_tf_options(
 )
 @click.option("--cloud-frame", metavar="FRAME", help="The frame of the --cloud-topic clouds.")
 @click.option("--force", is_flag=True, help="Replace OUTPUT if it exists.")
-@click.option("--strict", is_flag=True, help="Any damage in INPUT is an error (default: recover what can be read).")
+@click.option(
+    "--strict",
+    is_flag=True,
+    help="Any damage in INPUT, or a chain ROS reads otherwise than it seems to say, is an error.",
+)
 @click.option(
     "--json", "as_json", is_flag=True, help="Print the summary as JSON (on stdout, or stderr when OUTPUT is -)."
 )
@@ -211,6 +248,7 @@ def filter_command(
     input_path: str,
     output_path: str,
     chains: tuple[str, ...],
+    nodes: tuple[str, ...],
     topics: tuple[str, ...],
     renames: tuple[str, ...],
     replace: bool,
@@ -241,7 +279,7 @@ def filter_command(
     from scanbatch.report import summary_dict, summary_text
 
     options = FilterOptions(
-        chains=_parse_chains(chains, compat),
+        chains=_parse_chains(chains, compat, nodes),
         topics=topics,
         output_topics=_parse_renames(renames),
         replace=replace,
@@ -253,8 +291,8 @@ def filter_command(
     if replace and renames:
         raise ScanbatchError("--replace and --output-topic exclude each other")
     check_disabled(options.chains.values(), disabled)
-    for config in options.chains.values():
-        FilterChain(config, disabled, compat)  # every parameter checked before any output exists
+    # every parameter checked before any output exists
+    notes = _chain_warnings([FilterChain(c, disabled, compat) for c in options.chains.values()], strict)
     family = output_family(output_path, fmt)
     if output_path != STDIO:
         check_output(Path(output_path), detect_input(input_path)[1], force)
@@ -269,6 +307,7 @@ def filter_command(
             summary = _filter_into(reader, output_path, family, storage, options, progress)
     finally:
         reader.close()
+    summary.chain_warnings = notes
     if as_json:
         click.echo(json.dumps(summary_dict(summary), indent=2), err=output_path == STDIO)
     elif not quiet:
@@ -383,28 +422,37 @@ def info_command(input_path: str, as_json: bool) -> None:
 
 
 @cli.command("filters")
-@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+@click.argument("name", required=False)
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output (every detail).")
 @handles_errors
-def filters_command(as_json: bool) -> None:
-    """Document every filter type: purpose, parameters, defaults, and differences from the C++."""
-    from scanbatch.catalog import catalog, catalog_text
+def filters_command(name: str | None, as_json: bool) -> None:
+    """List the filter types, or show NAME's (a type, or its start): parameters, defaults, differences from the C++."""
+    from scanbatch.catalog import catalog, catalog_text, find_entries, short_text
 
-    entries = catalog()
-    click.echo(json.dumps(entries, indent=2) if as_json else catalog_text(entries))
+    entries = catalog() if name is None else find_entries(catalog(), name)
+    if as_json:
+        click.echo(json.dumps(entries, indent=2))
+    else:
+        click.echo(short_text(entries) if name is None else catalog_text(entries))
 
 
 @cli.command("check")
 @click.argument("chain_path", metavar="CHAIN")
 @click.option("--compat", type=click.Choice(FLAVOURS), help="Read the chain as this laser_filters release.")
+@click.option("--node", metavar="NODE", help=_NODE_HELP)
+@click.option("--strict", is_flag=True, help="A chain ROS reads otherwise than it seems to say is an error.")
 @handles_errors
-def check_command(chain_path: str, compat: str | None) -> None:
-    """Validate a chain file without a recording."""
+def check_command(chain_path: str, compat: str | None, node: str | None, strict: bool) -> None:
+    """Validate a chain file without a recording; print every filter's parameters as it runs with them."""
+    from scanbatch.catalog import parameters_text
     from scanbatch.chain.chain import FilterChain
 
-    chain = FilterChain(load_chain(chain_path, compat))
-    click.echo(f"{chain_path}: ok, {len(chain.stats)} filters, read as {chain.flavour}")
-    for stats in chain.stats:
-        click.echo(f"  {stats.name}: {stats.type}{'' if stats.enabled else ' (disabled)'}")
+    chain = FilterChain(load_chain(chain_path, compat, node))
+    _chain_warnings([chain], strict)
+    where = f", node {chain.config.node}" if chain.config.node else ""
+    click.echo(f"{chain_path}: ok, {len(chain.stats)} filters, read as {chain.flavour}{where}")
+    if chain.stats:
+        click.echo(parameters_text(chain))
 
 
 # -- plot (issue 5): one scan before/after the chain, and the run over time ---------------------------
@@ -412,10 +460,13 @@ def check_command(chain_path: str, compat: str | None) -> None:
 
 @cli.command("plot")
 @click.argument("input_path", metavar="INPUT")
-@click.option("--topic", default="/scan", show_default=True, help="The LaserScan topic to plot.")
+@click.option("--topic", help="The LaserScan topic to plot (default: the recording's only one, else /scan).")
 @click.option("--chain", "chain_path", metavar="FILE", help="Run this chain (default: compare with TOPIC_filtered).")
+@click.option("--node", metavar="NODE", help=_NODE_HELP)
 @click.option("--filtered-topic", metavar="TOPIC", help="Without --chain: the filtered scans' topic.")
-@click.option("--at", type=float, metavar="SECONDS", help="The scan nearest this many seconds after the first.")
+@click.option(
+    "--at", type=click.FloatRange(0), metavar="SECONDS", help="The scan nearest this many seconds after the first."
+)
 @click.option("--index", type=click.IntRange(0), metavar="N", help="The N-th scan of the topic (0-based; default 0).")
 @click.option("--timeline", is_flag=True, help="Also draw every scan of the run over time (FILE_timeline.png).")
 @click.option("--compat", type=click.Choice(FLAVOURS), help="Behave as this laser_filters release.")
@@ -424,8 +475,9 @@ def check_command(chain_path: str, compat: str | None) -> None:
 @handles_errors
 def plot_command(
     input_path: str,
-    topic: str,
+    topic: str | None,
     chain_path: str | None,
+    node: str | None,
     filtered_topic: str | None,
     at: float | None,
     index: int | None,
@@ -439,16 +491,17 @@ def plot_command(
     With --chain the chain runs on that scan filter by filter; without, TOPIC is compared with the
     recording's TOPIC_filtered (a `scanbatch filter` output). Needs matplotlib (scanbatch[plot]).
     """
-    from scanbatch.chain.chain import check_disabled
+    from scanbatch.chain.chain import FilterChain, check_disabled
     from scanbatch.plot.command import PlotRequest, result_lines, run_plot
 
     if at is not None and index is not None:
         raise ScanbatchError("--at and --index exclude each other")
-    if chain_path is None and (disabled or compat):
-        raise ScanbatchError("--disable and --compat need --chain")
-    chain = load_chain(chain_path, compat) if chain_path else None
+    if chain_path is None and (disabled or compat or node):
+        raise ScanbatchError("--disable, --compat and --node need --chain")
+    chain = load_chain(chain_path, compat, node) if chain_path else None
     if chain is not None:
         check_disabled([chain], disabled)
+        _chain_warnings([FilterChain(chain, disabled, compat)], strict=False)
     request = PlotRequest(input_path, output_path, topic, chain, disabled, compat, filtered_topic, at, index, timeline)
     result = run_plot(request)
     click.echo("\n".join(result_lines(result)))

@@ -74,6 +74,7 @@ class RunSummary:
     damage: list[str] = field(default_factory=list)  # what was damaged in the input, and what became of it
     data_lost: bool = False  # some of the input could not be read
     transforms: dict[str, Any] = field(default_factory=dict)  # tf: TF messages read, refused, failed lookups
+    chain_warnings: list[str] = field(default_factory=list)  # where ROS reads a chain file otherwise (see notes)
 
 
 # Writes filtered scans: the input messages they replace and one payload row per message (tf: or, with a

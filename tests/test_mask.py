@@ -119,7 +119,7 @@ def test_masks_is_required_and_noetic_accepts_an_empty_map():
 
 def test_ros2_reads_numbers_truncated_to_int():
     """ROS 2 reads masks.<frame> as doubles and static_casts them to int (toward zero)."""
-    filt = configure(MASK, {"masks": {"laser": [1.0, 2.9, -0.5, -1.0, 4, [5.5, 6.0]]}}, "ros2")
+    filt = configure(MASK, {"masks": {"laser": [1.0, 2.9, -0.5, -1.0, 4.0, [5.5, 6]]}}, "ros2")
     assert filt.params.masks["laser"] == ((1, 1), (2, 2), (0, 0), (-1, -1), (4, 4), (5, 6))
     out = run(filt, make_batch([[1, 2, 3, 4, 5, 6, 7, 8]]))
     assert same_bits(out, [[math.nan, math.nan, math.nan, 4, math.nan, math.nan, math.nan, 8]])
@@ -127,7 +127,12 @@ def test_ros2_reads_numbers_truncated_to_int():
 
 @pytest.mark.parametrize(
     "masks, message",
-    [({}, "fails to configure without a mask"), ([1.0], "must map each frame_id"), ({"a": [math.nan]}, "finite")],
+    [
+        ({}, "fails to configure without a mask"),
+        ([1.0], "must map each frame_id"),
+        ({"a": [math.nan]}, "finite"),
+        ({"laser": [100, 101]}, "holds the integer 100: ROS 2 reads mask indices as doubles (write 100.0"),
+    ],
 )
 def test_ros2_refuses(masks, message):
     with pytest.raises(ScanbatchError, match="parameter 'masks'") as err:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import subprocess
 import sys
 from pathlib import Path
 from types import SimpleNamespace
@@ -388,7 +389,7 @@ def test_cli_plot_with_a_chain(run_cli, recording, chain_file, tmp_path):
     assert result.exit_code == 0, result.output
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert Path(timeline_path(str(out))).read_bytes()[:4] == b"\x89PNG"
-    assert result.output.splitlines()[0].startswith("scan 7 at 0.700 s: 90 beams")
+    assert result.output.splitlines()[0].startswith("/scan: scan 7 at 0.700 s: 90 beams")
     assert f"wrote {out}" in result.output
 
 
@@ -418,11 +419,26 @@ def test_plot_with_a_chain_matches_the_chain_run(chain_file, tmp_path, family, d
     assert Path(tmp_path / "s_timeline.svg").exists()
 
 
-@pytest.mark.parametrize(("at", "number"), [("0.26", 3), ("0.24", 2), ("0", 0), ("99", 19)])
+@pytest.mark.parametrize(("at", "number"), [("0.26", 3), ("0.24", 2), ("0", 0), ("1.9", 19), ("1.949", 19)])
 def test_at_picks_the_nearest_scan(run_cli, recording, chain_file, tmp_path, at, number):
     result = run_cli("plot", recording, "--chain", chain_file, "--at", at, "-o", tmp_path / "a.png")
     assert result.exit_code == 0, result.output
-    assert result.output.startswith(f"scan {number} at ")
+    assert result.output.startswith(f"/scan: scan {number} at ")
+
+
+@pytest.mark.parametrize("chain", [True, False])
+def test_at_past_the_recording_is_refused_with_its_span(run_cli, recording, chain_file, tmp_path, chain):
+    """20 scans 0.1 s apart: --at up to half a period past the last picks it; further is refused, naming the span."""
+    source = recording
+    if not chain:
+        source = tmp_path / "out.mcap"
+        assert run_cli("filter", recording, source, "--chain", chain_file, "-q").exit_code == 0
+    args = ("--chain", chain_file) if chain else ()
+    result = run_cli("plot", source, *args, "--at", "1.96", "-o", tmp_path / "a.png")
+    assert result.exit_code == 2 and not (tmp_path / "a.png").exists()
+    assert (
+        result.stderr == "scanbatch: error: --at 1.96: topic /scan spans 0 .. 1.900 s after its first scan (20 scans)\n"
+    )
 
 
 def _pair_recording(tmp_path: Path, family: str = "mcap", detail: str = "cdr") -> Path:
@@ -529,3 +545,39 @@ def test_plot_a_frame_aware_chain_with_the_recording_transforms(tmp_path):
     line = by_gid(result.figures[0], "shape:foot")
     assert np.allclose(line.get_xdata(), foot.x)
     assert result.timeline.changed[:, 0].tolist() == [3, 3, 3] and not result.timeline.dropped.any()
+
+
+@pytest.mark.parametrize(("family", "name"), [("mcap", "in.mcap"), ("rosbag1", "in.bag")])
+def test_the_lone_laserscan_topic_is_plotted_without_topic(run_cli, chain_file, tmp_path, family, name):
+    """No --topic: the recording's only LaserScan topic, whatever its name; in a filter output, the raw one."""
+    scans = scans_from_batch(simulate_scans(6, beams=90, fov=4.7, seed=2, rate=10.0))
+    detail = "cdr" if family == "mcap" else "none"
+    source = write_recording(tmp_path / name, family, detail, scans, topic="/laser_scanner/scan")
+    result = run_cli("plot", source, "--chain", chain_file, "--index", "2", "-o", tmp_path / "a.png")
+    assert result.exit_code == 0, result.output
+    assert result.output.startswith("/laser_scanner/scan: scan 2 at 0.200 s")
+    output = tmp_path / f"out{Path(name).suffix}"
+    assert run_cli("filter", source, output, "--chain", chain_file, "-q").exit_code == 0
+    result = run_cli("plot", output, "--index", "2", "-o", tmp_path / "b.png")
+    assert result.exit_code == 0, result.output
+    assert result.output.startswith("/laser_scanner/scan: scan 2 at 0.200 s")
+    if family == "mcap":  # from a pipe (no summary to read): the topics met before the first scan decide
+        result = subprocess.run(
+            [sys.executable, "-m", "scanbatch", "plot", "-", "--index", "2", "-o", str(tmp_path / "c.png")],
+            input=output.read_bytes(),
+            capture_output=True,
+        )
+        assert result.returncode == 0, result.stderr
+        assert result.stdout.startswith(b"/laser_scanner/scan: scan 2 at 0.200 s")
+
+
+def test_several_laserscan_topics_without_scan_are_named(run_cli, chain_file, tmp_path):
+    scans = scans_from_batch(simulate_scans(3, beams=90, fov=4.7, seed=2, rate=10.0))
+    source = write_recording(tmp_path / "in.mcap", "mcap", "cdr", scans, topic="/front", more_scans={"/rear": scans})
+    result = run_cli("plot", source, "--chain", chain_file, "-o", tmp_path / "a.png")
+    assert result.exit_code == 2
+    assert result.stderr == (
+        "scanbatch: error: the recording has several LaserScan topics (/front, /rear); choose one with --topic\n"
+    )
+    result = run_cli("plot", source, "--chain", chain_file, "--topic", "/rear", "-o", tmp_path / "a.png")
+    assert result.exit_code == 0 and result.output.startswith("/rear: scan 0 ")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import json
 import math
 
 import numpy as np
@@ -13,7 +14,9 @@ from chain_run import identical_bits as same_bits
 from parity import output_scans
 from recordings import Scan, write_recording
 
+from scanbatch.chain.chain import FilterChain
 from scanbatch.chain.config import ROS1, ROS2, parse_chain
+from scanbatch.chain.notes import collected
 from scanbatch.chain.registry import build_filter
 from scanbatch.errors import ScanbatchError
 from scanbatch.scan import ScanBatch
@@ -106,6 +109,8 @@ def ros2_shadows(ranges, inc, min_angle, max_angle, window, neighbors=0, remove_
 
 
 def shadows(flavour=ROS1, **params):
+    if flavour == ROS2:  # ROS 2 declares the angles as doubles and refuses an integer
+        params = {k: float(v) if k.endswith("_angle") and isinstance(v, int) else v for k, v in params.items()}
     body = ", ".join(f"{k}: {v}" for k, v in params.items())
     chain = parse_chain(
         f"scan_filter_chain:\n- {{name: sh, type: laser_filters/ScanShadowsFilter, params: {{{body}}}}}\n",
@@ -424,13 +429,7 @@ def test_defaults():
         ({"min_angle": 10, "window": 1}, "needs parameter 'max_angle'"),
         ({"min_angle": 10, "max_angle": 170}, "needs parameter 'window'"),
         ({"min_angle": 10, "max_angle": 170, "window": 1.0}, "'window' must be an integer"),
-        ({"min_angle": -1, "max_angle": 170, "window": 1}, "'min_angle' must be between 0.0 and 90.0"),
-        ({"min_angle": 91, "max_angle": 170, "window": 1}, "'min_angle' must be between 0.0 and 90.0"),
-        ({"min_angle": 10, "max_angle": 89.5, "window": 1}, "'max_angle' must be between 90.0 and 180.0"),
-        ({"min_angle": 10, "max_angle": 181, "window": 1}, "'max_angle' must be between 90.0 and 180.0"),
         ({"min_angle": ".nan", "max_angle": 170, "window": 1}, "'min_angle' must be between"),
-        ({"min_angle": 10, "max_angle": 170, "window": -1}, "'window' must be at least 0"),
-        ({"min_angle": 10, "max_angle": 170, "window": 1, "neighbors": -2}, "'neighbors' must be at least 0"),
         ({"min_angle": 10, "max_angle": 170, "window": 1, "neighbors": 2.0}, "'neighbors' must be an integer"),
         ({"min_angle": 10, "max_angle": 170, "window": 1, "remove_shadow_start_point": 1}, "true or false"),
     ],
@@ -439,6 +438,46 @@ def test_bad_parameters_are_refused(flavour, params, message):
     with pytest.raises(ScanbatchError, match=message) as err:
         shadows(flavour, **params)
     assert "chain.yaml:2" in str(err.value) and "'sh'" in str(err.value)
+
+
+@pytest.mark.parametrize("flavour", [ROS1, ROS2])
+@pytest.mark.parametrize(
+    "given, taken",
+    [
+        ({"min_angle": -5, "max_angle": 200}, {"min_angle": 0.0, "max_angle": 180.0}),
+        ({"min_angle": 91.5, "max_angle": 89}, {"min_angle": 90.0, "max_angle": 90.0}),
+        ({"min_angle": "-.inf", "max_angle": ".inf"}, {"min_angle": 0.0, "max_angle": 180.0}),
+        ({"window": -3, "neighbors": -2}, {"window": 0, "neighbors": 0}),
+    ],
+)
+def test_values_the_cpp_clamps_are_clamped_with_a_warning(flavour, given, taken):
+    """ScanShadowsFilter::configure forces min_angle into [0, 90] and max_angle into [90, 180] and runs; a
+    negative window or neighbors compares or removes nothing, as 0 does. Each is taken so, with a warning."""
+    params = {"min_angle": 10.0, "max_angle": 170.0, "window": 2, "neighbors": 2} | given
+    with collected() as notes:
+        filt = shadows(flavour, remove_shadow_start_point="true", **params)
+    assert {k: getattr(filt.params, k) for k in taken} == taken
+    assert len(notes) == len(given)
+    for name in given:
+        assert any(f"filter 'sh': {name} " in n and f"is taken as {taken[name]!r}" in n for n in notes), notes
+    # the transcribed C++ loops, given the clamped angles (configure's) and the window and neighbors as written
+    batch = batch_of(random_ranges(np.random.default_rng(5), 4, 40), math.radians(2))
+    out = filt.update(batch, None)
+    oracle = noetic_shadows if flavour == ROS1 else ros2_shadows
+    args = (filt.params.min_angle, filt.params.max_angle, params["window"], params["neighbors"], True)
+    for i in range(len(batch)):
+        assert same_bits(out.ranges[i], oracle(batch.ranges[i], batch.angle_increment[i], *args))
+    assert filt.params.window == 0 or not same_bits(out.ranges, batch.ranges)
+
+
+def test_an_integer_angle_is_refused_in_a_ros2_chain():
+    text = (
+        "n:\n  ros__parameters:\n    filter1:\n      name: sh\n      type: laser_filters/ScanShadowsFilter\n"
+        "      params: {min_angle: 10, max_angle: 170.0, window: 1}\n"
+    )
+    with pytest.raises(ScanbatchError, match=r"c.yaml:6: .*'min_angle' must be a double .* \(write 10.0"):
+        FilterChain(parse_chain(text, "c.yaml"))
+    assert FilterChain(parse_chain(text.replace("10,", "10.0,"), "c.yaml")).stages[0][0].params.min_angle == 10.0
 
 
 # --- through the CLI ---
@@ -469,6 +508,44 @@ def test_cli_chain_with_speckle(tmp_path, run_cli, family, detail):
     for (_, scan), r in zip(got, ranges):
         want = noetic_shadows(cpp_speckle(r, np.float32(inc), 0, 4.0, 0.2, 2), inc, 10, 170, 3, 2, True)
         assert same_bits(np.asarray(scan.ranges, np.float32), want)
+
+
+def test_cli_clamped_angles_run_as_noetic_with_a_warning_and_strict_refuses(tmp_path, run_cli):
+    """The issue's case: Noetic clamps min_angle -5 to 0 and max_angle 200 to 180 and runs."""
+    rng = np.random.default_rng(8)
+    ranges = random_ranges(rng, 4, 60)
+    inc = float(np.float32(math.radians(1.0)))
+    scans = [Scan(ranges=r.tolist(), angle_increment=inc, sec=100 + i) for i, r in enumerate(ranges)]
+    source = write_recording(tmp_path / "in.mcap", "mcap", "cdr", scans)
+    chain = tmp_path / "chain.yaml"
+    chain.write_text(
+        "scan_filter_chain:\n- {name: shadows, type: laser_filters/ScanShadowsFilter, params: {min_angle: -5, "
+        "max_angle: 200, window: 2, neighbors: 3}}\n"
+    )
+    output = tmp_path / "out.mcap"
+    result = run_cli("filter", source, output, "--chain", chain, "--json")
+    assert result.exit_code == 0, result.output
+    warnings = [line for line in result.stderr.splitlines() if line.startswith("scanbatch: warning:")]
+    assert warnings == [
+        f"scanbatch: warning: {chain}:2: filter 'shadows': min_angle -5 is taken as 0.0: the C++ clamps min_angle "
+        "into [0, 90]",
+        f"scanbatch: warning: {chain}:2: filter 'shadows': max_angle 200 is taken as 180.0: the C++ clamps "
+        "max_angle into [90, 180]",
+    ]
+    assert json.loads(result.stdout)["chain_warnings"] == [w.removeprefix("scanbatch: warning: ") for w in warnings]
+    got = output_scans(output, "mcap", "cdr")
+    assert len(got) == 4
+    for (_, scan), r in zip(got, ranges):
+        assert same_bits(np.asarray(scan.ranges, np.float32), noetic_shadows(r, inc, 0.0, 180.0, 2, 3))
+    result = run_cli("filter", source, tmp_path / "strict.mcap", "--chain", chain, "--strict")
+    assert result.exit_code == 2 and not (tmp_path / "strict.mcap").exists()
+    assert result.stderr.strip().splitlines() == [
+        f"scanbatch: error: {chain}:2: filter 'shadows': min_angle -5 is taken as 0.0: the C++ clamps min_angle "
+        "into [0, 90] (refused: --strict; 1 more warning)"
+    ]
+    assert run_cli("check", chain, "--strict").exit_code == 2
+    checked = run_cli("check", chain)
+    assert checked.exit_code == 0 and "min_angle: 0.0\n" in checked.stdout and "max_angle: 180.0\n" in checked.stdout
 
 
 def test_cli_window_as_double_exits_2(tmp_path, run_cli):

@@ -480,11 +480,10 @@ def test_cli_small_scans_get_no_output_and_bad_window_exits_2(tmp_path, run_cli)
 
 
 def test_catalog_states_the_departure(run_cli):
-    result = run_cli("filters")
+    result = run_cli("filters", "LaserScanSpeckleFilter")
     assert result.exit_code == 0
-    text = result.output
-    entry = text[text.index("laser_filters/LaserScanSpeckleFilter") :]
-    assert "filter_type is honoured as written" in entry.split("\nlaser_filters/")[0]
+    assert result.output.startswith("laser_filters/LaserScanSpeckleFilter\n")
+    assert "filter_type is honoured as written" in result.output
 
 
 @pytest.mark.parametrize("filter_type", [0, 1])

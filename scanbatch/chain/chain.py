@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from scanbatch.chain.config import ChainConfig
+from scanbatch.chain.notes import collected
 from scanbatch.chain.record import ChainRecorder
 from scanbatch.chain.registry import build_filter
 from scanbatch.errors import ScanbatchError
@@ -35,8 +36,10 @@ class FilterChain:
         self.flavour = flavour or config.flavour
         self.stats = [FilterStats(s.name, s.type, s.enabled and s.name not in disabled) for s in config.filters]
         self.stages: list[tuple[ScanFilter, FilterStats]] = []
-        for spec, stats in zip(config.filters, self.stats):
-            filt = build_filter(spec, self.flavour)  # disabled filters are still validated
+        with collected() as notes:
+            self.filters = [build_filter(spec, self.flavour) for spec in config.filters]  # disabled ones too
+        self.warnings = list(dict.fromkeys([*config.warnings, *notes]))  # where ROS reads the file otherwise
+        for filt, stats in zip(self.filters, self.stats):
             if stats.enabled:
                 self.stages.append((filt, stats))
         self.recorder: ChainRecorder | None = None  # per-scan counts (plots, reports); off by default

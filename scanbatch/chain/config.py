@@ -1,9 +1,11 @@
 """laser_filters chain YAML (ROS1 and ROS 2 layouts) -> FilterSpecs, with file:line for every error.
 
 ROS1: ``scan_filter_chain:`` (or any single top-level key, or a bare list) holding ``[{name, type,
-params}]``. ROS 2: ``<node>: {ros__parameters: {filter1: {name, type, params}, filter2: ...}}``,
-ordered by the number. The layout fixes the flavour (``ros1`` behaves as Noetic, ``ros2`` as the
-newest ROS 2 release) unless the caller overrides it.
+params}]``. ROS 2: ``<node>: {ros__parameters: {filter1: {name, type, params}, filter2: ...}}``, read
+as ROS 2 reads it: filter1, filter2, ... up to the first missing number. Where the chain sits (node
+names, namespaces, wildcards, ``--node``) is ``layout``'s job. The layout fixes the flavour (``ros1``
+behaves as Noetic, ``ros2`` as the newest ROS 2 release) unless the caller overrides it. Where ROS
+reads the file otherwise than it seems to say, a warning is kept on the ChainConfig (see ``notes``).
 """
 
 from __future__ import annotations
@@ -15,33 +17,12 @@ from typing import Any
 
 import yaml
 
+from scanbatch.chain.layout import FILTER_KEY, ROS1, ROS2, MarkedDict, line_of, locate
+from scanbatch.chain.notes import collected, warn
 from scanbatch.errors import ScanbatchError
 
-ROS1, ROS2 = "ros1", "ros2"
 FLAVOURS = (ROS1, ROS2)
-ROS1_CHAIN_KEYS = ("scan_filter_chain", "cloud_filter_chain")
-# Parameters of the laser_filters nodes themselves that chain files carry beside the chain.
-NODE_PARAMETERS = frozenset(
-    {
-        "tf_message_filter_target_frame",
-        "tf_message_filter_tolerance",
-        "target_frame",
-        "high_fidelity",
-        "incident_angle_correction",
-        "use_sim_time",
-    }
-)
-_FILTER_KEY = re.compile(r"^filter(\d+)$")
 _ENTRY_KEYS = ("name", "type", "params", "enabled")
-
-
-class MarkedDict(dict):
-    """A YAML mapping that remembers its line and the line of each key."""
-
-    def __init__(self, items: Any = (), line: int = 0, key_lines: dict[Any, int] | None = None) -> None:
-        super().__init__(items)
-        self.line = line
-        self.key_lines = key_lines if key_lines is not None else {}
 
 
 class MarkedList(list):
@@ -103,6 +84,8 @@ class ChainConfig:
     source: str
     flavour: str
     filters: tuple[FilterSpec, ...]
+    warnings: tuple[str, ...] = ()  # where ROS reads the file otherwise than it seems to say (see notes)
+    node: str | None = None  # the node whose chain this is ('/robot1/laser_filter'), None for a bare chain
 
 
 def load_yaml(text: str, source: str) -> Any:
@@ -119,8 +102,8 @@ def load_yaml(text: str, source: str) -> Any:
         raise ScanbatchError(f"{source}:{str(err).removeprefix('line ')}") from None
 
 
-def load_chain(path: str | Path, flavour: str | None = None) -> ChainConfig:
-    """Read a chain file; ``flavour`` overrides the one its layout implies."""
+def load_chain(path: str | Path, flavour: str | None = None, node: str | None = None) -> ChainConfig:
+    """Read a chain file; ``flavour`` overrides the one its layout implies, ``node`` picks a node's chain."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -128,16 +111,17 @@ def load_chain(path: str | Path, flavour: str | None = None) -> ChainConfig:
         raise ScanbatchError(f"{path}: chain file not found") from None
     except (OSError, UnicodeDecodeError) as err:
         raise ScanbatchError(f"{path}: cannot read chain file: {err}") from None
-    return parse_chain(text, str(path), flavour)
+    return parse_chain(text, str(path), flavour, node)
 
 
-def parse_chain(text: str, source: str, flavour: str | None = None) -> ChainConfig:
-    document = load_yaml(text, source)
-    detected, filters = _chain_of(document, source)
-    chosen = flavour or detected
-    specs = parse_filter_list(filters, source, "chain")
-    _refuse_duplicate_names(specs)
-    return ChainConfig(source, chosen, specs)
+def parse_chain(text: str, source: str, flavour: str | None = None, node: str | None = None) -> ChainConfig:
+    with collected() as notes:
+        located = locate(load_yaml(text, source), source, node)
+        specs = parse_filter_list(located.filters, source, "chain")
+        _refuse_duplicate_names(specs)
+        if not specs:
+            warn(f"{source}: the chain holds no filter: every scan would be written unchanged")
+    return ChainConfig(source, flavour or located.flavour, specs, tuple(notes), located.node)
 
 
 def _refuse_duplicate_names(specs: tuple[FilterSpec, ...]) -> None:
@@ -152,76 +136,50 @@ def _refuse_duplicate_names(specs: tuple[FilterSpec, ...]) -> None:
         seen[spec.name] = spec
 
 
-def _chain_of(document: Any, source: str) -> tuple[str, Any]:
-    """Find the chain in a document: (flavour, list or filterN mapping)."""
-    if document is None:
-        return ROS1, []
-    if isinstance(document, list):
-        return ROS1, document
-    if not isinstance(document, dict):
-        raise ScanbatchError(f"{source}: a chain file holds a mapping or a list, not {type(document).__name__}")
-    nodes = {k: v for k, v in document.items() if isinstance(v, dict) and "ros__parameters" in v}
-    nodes = MarkedDict(nodes, getattr(document, "line", 0), getattr(document, "key_lines", {}))
-    if nodes:
-        return ROS2, _ros2_chain(nodes, source)
-    for key in ROS1_CHAIN_KEYS:
-        if key in document:
-            return ROS1, document[key]
-    candidates = [k for k in document if k not in NODE_PARAMETERS]
-    if len(candidates) == 1:
-        return ROS1, document[candidates[0]]
-    raise ScanbatchError(
-        f"{source}: cannot tell which key holds the chain ({', '.join(map(repr, candidates))}); "
-        "name it scan_filter_chain"
-    )
-
-
-def _ros2_chain(nodes: dict, source: str) -> dict:
-    chains = {}
-    for node, body in nodes.items():
-        params = body["ros__parameters"]
-        if params is None:
-            params = MarkedDict()
-        if not isinstance(params, dict):
-            raise ScanbatchError(f"{source}:{_line_of(nodes, node)}: ros__parameters of {node} is not a mapping")
-        if any(_FILTER_KEY.match(str(k)) for k in params) or len(nodes) == 1:
-            chains[node] = params
-    if len(chains) > 1:
-        raise ScanbatchError(
-            f"{source}: several nodes hold filter chains ({', '.join(map(repr, chains))}); keep one per file"
-        )
-    if not chains:
-        raise ScanbatchError(
-            f"{source}: no node's ros__parameters holds filter1, filter2, ... ({', '.join(map(repr, nodes))})"
-        )
-    params = next(iter(chains.values()))
-    for key in params:
-        if not _FILTER_KEY.match(str(key)) and key not in NODE_PARAMETERS:
-            line = _line_of(params, key)
-            raise ScanbatchError(
-                f"{source}:{line}: unexpected key {key!r} in ros__parameters (want filter1, filter2, ...)"
-            )
-    chain = {k: v for k, v in params.items() if _FILTER_KEY.match(str(k))}
-    return MarkedDict(chain, params.line, params.key_lines)
-
-
 def parse_filter_list(filters: Any, source: str, what: str) -> tuple[FilterSpec, ...]:
-    """A chain as a ROS1 list of entries or a ROS 2 ``{filterN: entry}`` mapping (ordered by N)."""
+    """A chain as a ROS1 list of entries or a ROS 2 ``{filterN: entry}`` mapping (read as ROS 2 reads it)."""
     if filters is None:
         return ()
     if isinstance(filters, dict):
-        for key in filters:
-            if not _FILTER_KEY.match(str(key)):
-                line = _line_of(filters, key)
-                raise ScanbatchError(f"{source}:{line}: {what}: unexpected key {key!r} (want filter1, filter2, ...)")
-        ordered = sorted(filters, key=lambda k: int(_FILTER_KEY.match(str(k)).group(1)))
-        entries = [filters[k] for k in ordered]
+        entries = [filters[key] for key in _numbered(filters, source, what)]
     elif isinstance(filters, list):
         entries = filters
     else:
         line = getattr(filters, "line", 0)
         raise ScanbatchError(f"{source}:{line}: {what} must be a list of filters, not {type(filters).__name__}")
     return tuple(_filter_spec(entry, source, what) for entry in entries)
+
+
+def _numbered(filters: dict, source: str, what: str) -> list[Any]:
+    """The keys ROS 2's load_chain_config reads: filter1, filter2, ... up to the first missing number.
+
+    Every other filterN is ignored by ROS 2 (filter0, filter01, any after a gap): each gets a warning.
+    """
+    for key in filters:
+        if not FILTER_KEY.match(str(key)):
+            where = _where(source, line_of(filters, key))
+            raise ScanbatchError(f"{where}: {what}: unexpected key {key!r} (want filter1, filter2, ...)")
+    read = []
+    while f"filter{len(read) + 1}" in filters:
+        read.append(f"filter{len(read) + 1}")
+    missing = f"filter{len(read) + 1}"
+    for key in sorted(set(filters) - set(read), key=lambda k: (int(FILTER_KEY.match(str(k)).group(1)), str(k))):
+        number = int(FILTER_KEY.match(str(key)).group(1))
+        if number == 0:
+            why = "ROS 2 numbers the filters from filter1"
+        elif str(key) != f"filter{number}":
+            why = f"ROS 2 reads filter{number}, not {key}"
+        else:
+            why = f"ROS 2 reads filter1, filter2, ... up to the first missing number, here {missing}"
+        entry = filters[key]
+        name = f" ({entry['name']})" if isinstance(entry, dict) and isinstance(entry.get("name"), str) else ""
+        warn(f"{_where(source, line_of(filters, key))}: {key}{name} is ignored: {why}")
+    return read
+
+
+def _where(source: str, line: int) -> str:
+    """file:line, or 'line N' inside a nested chain (whose file its filter names)."""
+    return f"{source}:{line}" if source else f"line {line}"
 
 
 def _filter_spec(entry: Any, source: str, what: str) -> FilterSpec:
@@ -231,7 +189,7 @@ def _filter_spec(entry: Any, source: str, what: str) -> FilterSpec:
     for key in entry:
         if key not in _ENTRY_KEYS:
             raise ScanbatchError(
-                f"{source}:{_line_of(entry, key)}: unexpected key {key!r} in a filter "
+                f"{source}:{line_of(entry, key)}: unexpected key {key!r} in a filter "
                 f"(a filter has {', '.join(_ENTRY_KEYS)})"
             )
     for key in ("name", "type"):
@@ -241,10 +199,10 @@ def _filter_spec(entry: Any, source: str, what: str) -> FilterSpec:
     if params is None:
         params = MarkedDict(line=line)
     if not isinstance(params, dict):
-        raise ScanbatchError(f"{source}:{_line_of(entry, 'params')}: params of {entry['name']} must be a mapping")
+        raise ScanbatchError(f"{source}:{line_of(entry, 'params')}: params of {entry['name']} must be a mapping")
     enabled = entry.get("enabled", True)
     if not isinstance(enabled, bool):
-        raise ScanbatchError(f"{source}:{_line_of(entry, 'enabled')}: enabled must be true or false")
+        raise ScanbatchError(f"{source}:{line_of(entry, 'enabled')}: enabled must be true or false")
     return FilterSpec(
         name=entry["name"],
         type=entry["type"],
@@ -254,8 +212,3 @@ def _filter_spec(entry: Any, source: str, what: str) -> FilterSpec:
         line=line,
         param_lines=dict(getattr(params, "key_lines", {})),
     )
-
-
-def _line_of(mapping: Any, key: Any) -> int:
-    """The line of ``key`` in a marked mapping (or of the mapping itself)."""
-    return getattr(mapping, "key_lines", {}).get(key, getattr(mapping, "line", 0))

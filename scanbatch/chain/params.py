@@ -1,8 +1,11 @@
 """Filter parameters: declared as dataclass fields, validated once when a chain is configured.
 
-Types follow ros/filters' ``FilterBase::getParam``: a float parameter takes a YAML int or float, an
-int parameter only an int, a bool only true/false. Where the C++ keeps its default silently on a
-wrong type, scanbatch refuses the chain with the filter, the parameter and the line.
+Types follow ros/filters' ``FilterBase::getParam``: in ROS1 a float parameter takes a YAML int or float;
+in ROS 2 it takes only a float (getParam declares each parameter with the type of its default, and
+rclcpp refuses an override of another type, so the node fails to configure). An int parameter takes
+only an int, a bool only true/false. Where the C++ keeps its default silently on a wrong type,
+scanbatch refuses the chain with the filter, the parameter and the line. A value the C++ clamps into
+its range (``param(clamp=...)``) is clamped likewise, with a warning.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from collections.abc import Callable
 from typing import Any
 
 from scanbatch.chain.config import FLAVOURS, ROS1, ROS2, FilterSpec
+from scanbatch.chain.notes import collected, warn
 from scanbatch.errors import ScanbatchError
 
 REQUIRED: Any = object()
@@ -30,12 +34,14 @@ def param(
     maximum: float | None = None,
     flavours: tuple[str, ...] = FLAVOURS,
     convert: Callable[[Any], Any] | dict[str, Callable[[Any], Any]] | None = None,
+    clamp: str = "",
 ) -> Any:
     """A filter parameter: its ROS1 default (``ros2=`` when ROS 2's differs), limits and documentation.
 
     ``convert`` takes the raw YAML value and returns the parameter's value or raises ValueError with
     the reason; it replaces the type check (a dict of them gives each flavour its own). ``flavours``
-    lists the releases that have the parameter.
+    lists the releases that have the parameter. A value outside ``minimum``..``maximum`` is refused,
+    unless ``clamp`` says why the C++ clamps it (then it is clamped, with a warning; NaN is refused).
     """
     metadata = {
         "defaults": {ROS1: default, ROS2: default if ros2 is _SAME else ros2},
@@ -44,6 +50,7 @@ def param(
         "maximum": maximum,
         "flavours": flavours,
         "convert": convert,
+        "clamp": clamp,
     }
     if default is REQUIRED:
         return dataclasses.field(default=None, metadata=metadata)
@@ -85,10 +92,17 @@ def build_params(params_class: type, spec: FilterSpec, flavour: str) -> Any:
                     f"{spec.where(name)}: filter {spec.name!r}: {name!r} exists only in the {other} "
                     f"{spec.type.split('/')[-1]}; this chain is read as {flavour} (see --compat)"
                 )
+            raw = spec.params[name]
             try:
-                values[name] = _check(spec.params[name], hints[name], meta, flavour)
+                with collected() as notes:  # from a nested chain: said again with its filter and parameter
+                    values[name] = _check(raw, hints[name], meta, flavour)
             except ValueError as err:
                 raise ScanbatchError(f"{spec.where(name)}: filter {spec.name!r}: parameter {name!r} {err}") from None
+            for note in notes:
+                warn(f"{spec.where(name)}: filter {spec.name!r}: parameter {name!r}: {note}")
+            if meta["clamp"] and values[name] != raw:
+                taken = f"{name} {raw!r} is taken as {values[name]!r}"
+                warn(f"{spec.where(name)}: filter {spec.name!r}: {taken}: {meta['clamp']}")
         else:
             default = default_of(field, flavour)
             if default is REQUIRED:
@@ -117,6 +131,11 @@ def _check(value: Any, kind: Any, meta: dict, flavour: str) -> Any:
     elif kind is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ValueError(f"must be a number, not {value!r}")
+        if flavour == ROS2 and isinstance(value, int):
+            raise ValueError(
+                f"must be a double in a ROS 2 chain, not the integer {value} (write {value}.0: ROS 2 declares "
+                "it a double and its node fails to configure on an integer)"
+            )
         try:
             value = float(value)
         except OverflowError:
@@ -124,6 +143,10 @@ def _check(value: Any, kind: Any, meta: dict, flavour: str) -> Any:
     elif kind is str and not isinstance(value, str):
         raise ValueError(f"must be a string, not {value!r}")
     lo, hi = meta["minimum"], meta["maximum"]
+    if meta["clamp"] and not math.isnan(value):
+        if lo is not None and value < lo:
+            return type(value)(lo)
+        return type(value)(hi) if hi is not None and value > hi else value
     if (lo is not None and not value >= lo) or (hi is not None and not value <= hi):
         span = (
             f"between {lo} and {hi}"

@@ -19,11 +19,19 @@ from scanbatch.scan import ScanBatch
 Spans = tuple[tuple[int, int], ...]
 
 
-def _index(item: Any, flavour: str) -> int:
-    """One mask index as the C++ reads it: an int in Noetic (XmlRpc), a double cast to int in ROS 2."""
+def _index(item: Any, flavour: str, extension: bool = False) -> int:
+    """One mask index as the C++ reads it: an int in Noetic (XmlRpc), a double cast to int in ROS 2.
+
+    ``extension``: a bound of an index range (scanbatch's own), which takes an int in either flavour.
+    """
     if isinstance(item, bool) or not isinstance(item, int | float):
         raise ValueError(f"holds {item!r}; an index is a number")
     if isinstance(item, int):
+        if flavour == ROS2 and not extension:
+            raise ValueError(
+                f"holds the integer {item}: ROS 2 reads mask indices as doubles (write {item}.0: its node fails "
+                "to configure on an integer list)"
+            )
         return item
     if flavour == ROS1:
         hint = f" (write {int(item)})" if item.is_integer() else ""
@@ -42,7 +50,7 @@ def _spans(items: Any, frame: str, flavour: str) -> Spans:
             if isinstance(item, list):  # extension: [first, last], inclusive
                 if len(item) != 2:
                     raise ValueError(f"holds {item!r}; a range of indices is [first, last]")
-                first, last = (_index(i, flavour) for i in item)
+                first, last = (_index(i, flavour, extension=True) for i in item)
                 if first > last:
                     raise ValueError(f"holds the range {item!r}, whose first index is after its last")
                 spans.append((first, last))
@@ -72,8 +80,8 @@ def _masks(value: Any, flavour: str) -> dict[str, Spans]:
 class MaskParams:
     masks: Mapping[str, Spans] = param(
         doc="{frame_id: [index, ...]}: the beams to blank in scans of that frame. An entry may be an inclusive "
-        "range [first, last] (scanbatch extension). Noetic wants integer indices; ROS 2 reads numbers and "
-        "truncates them to integers (its C++ needs doubles such as 100.). Indices outside the scan are ignored.",
+        "range [first, last] (scanbatch extension). Noetic wants integer indices; ROS 2 wants doubles (100.0) "
+        "and truncates them to integers. Indices outside the scan are ignored.",
         convert={ROS1: lambda v: _masks(v, ROS1), ROS2: lambda v: _masks(v, ROS2)},
     )
     replacement_value: float = param(math.nan, "value written at the masked beams (scanbatch extension)")
@@ -96,8 +104,9 @@ class LaserScanMaskFilter(ScanFilter):
         "Extensions: an inclusive range [first, last] may stand among the indices (negative and out-of-scan parts "
         "are ignored, like single indices), and replacement_value (default NaN) sets the value written. "
         "Noetic: masks must be a map (a list fails configure) and indices must be integers; an entry that is not "
-        "a list, which the C++ silently ignores, is refused. ROS 2: indices are numbers truncated to integers (the "
-        "C++ reads masks.<frame_id> as double arrays, so it needs 100. where scanbatch also takes 100), and a chain "
+        "a list, which the C++ silently ignores, is refused. ROS 2: indices are doubles truncated to integers (the "
+        "C++ reads masks.<frame_id> as a double array and fails on integers, so 100 is refused with the hint to "
+        "write 100.0; the bounds of a range may be integers), and a chain "
         "without any mask fails configure, as in the C++. Scans of a frame without a mask pass unchanged and "
         "silently (the C++ logs a warning for each)."
     )

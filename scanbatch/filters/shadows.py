@@ -25,16 +25,27 @@ class ShadowsParams:
         "this (0: never)",
         minimum=0.0,
         maximum=90.0,
+        clamp="the C++ clamps min_angle into [0, 90]",
     )
     max_angle: float = param(
-        REQUIRED, "degrees: ... or at more than this (180: almost never)", minimum=90.0, maximum=180.0
+        REQUIRED,
+        "degrees: ... or at more than this (180: almost never)",
+        minimum=90.0,
+        maximum=180.0,
+        clamp="the C++ clamps max_angle into [90, 180]",
     )
-    window: int = param(REQUIRED, "neighbours either side that each beam is compared with", minimum=0)
+    window: int = param(
+        REQUIRED,
+        "neighbours either side that each beam is compared with",
+        minimum=0,
+        clamp="with a negative window the C++ compares no neighbours, as with 0",
+    )
     neighbors: int = param(
         0,
         "beams either side of a shadow start that become NaN when farther than it (Noetic's .cfg says 20, but "
         "configure() makes the default 0)",
         minimum=0,
+        clamp="with negative neighbors the C++ removes no neighbour, as with 0",
     )
     remove_shadow_start_point: bool = param(False, "remove the shadow start point itself as well")
 
@@ -53,10 +64,12 @@ class ScanShadowsFilter(ScanFilter):
     type_names = ("laser_filters/ScanShadowsFilter",)
     Params = ShadowsParams
     differences = (
-        "min_angle outside 0..90 and max_angle outside 90..180 are refused (the C++ logs an error and clamps them). "
-        "window, neighbors and the bool must have their YAML types: `window: 1.0` fails configure in the C++ too, "
-        "while a bool given as 1 (or neighbors as 2.0) is silently ignored by Noetic and refused here; negative window "
-        "or neighbors are refused (the C++ then does nothing). Noetic takes sin/cos from a table built by float32 "
+        "min_angle outside 0..90 and max_angle outside 90..180 are clamped into them with a warning, as the C++ "
+        'clamps them (its configure() logs "Forcing min_angle = 0"); --strict refuses them, and a NaN angle is '
+        "refused. A negative window or neighbors is taken as 0 with a warning (the C++ then compares or removes "
+        "nothing, as with 0). window, neighbors and the bool must have their YAML types: `window: 1.0` fails "
+        "configure in the C++ too, while a bool given as 1 (or neighbors as 2.0) is silently ignored by Noetic and "
+        "refused here. Noetic takes sin/cos from a table built by float32 "
         "accumulation (a = -window*inc; a += inc); ROS 2 computes sinf/cosf(y*inc) per pair: the two can differ by "
         "one ulp for window >= 3, and each flavour reproduces its own. remove_shadow_start_point exists in ROS 2 "
         "since 2.0.9. Noetic reads an empty table (crash) when the first scan's angle_increment is 0; scanbatch uses "

@@ -61,9 +61,10 @@ class LaserScanSpeckleFilter(ScanFilter):
         "missing parameters and silently keeps them for a wrongly typed one (filter_window: 2.0); ROS 2 needs all "
         "four; scanbatch refuses a wrong type, filter_type outside 0..1, a negative max_range or max_range_difference "
         "and filter_window < 1 (with 0 the C++ reads, and Noetic writes, one past its arrays; Noetic then keeps "
-        "every range, ROS 2 sets every range to NaN). The RadiusOutlier C++ reads ranges[i + y] before its bounds "
-        "check (outside the array, value unused); scanbatch reads only inside the scan, same results. Scans of at "
-        "most filter_window + 1 beams fail in both flavours (ROS 2 since 2.0.9; older ROS 2 releases had no such "
+        "every range, ROS 2 sets every range to NaN). Neither release clamps them: Noetic's .cfg limits apply "
+        "only to a dynamic_reconfigure call, not to the YAML. The RadiusOutlier C++ reads ranges[i + y] before its "
+        "bounds check (outside the array, value unused); scanbatch reads only inside the scan, same results. Scans "
+        "of at most filter_window + 1 beams fail in both flavours (ROS 2 since 2.0.9; older ROS 2 releases had no such "
         "guard and underflowed size_t for scans shorter than filter_window - 1)."
     )
 

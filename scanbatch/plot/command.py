@@ -13,7 +13,16 @@ from scanbatch.errors import ScanbatchError
 from scanbatch.filters.base import FilterContext
 from scanbatch.io import Connection, open_reader
 from scanbatch.plot.shapes import Shape, chain_shapes
-from scanbatch.plot.source import NS, Picked, ScanPicker, TopicMessages, as_arrays, decode_one, pair_counts
+from scanbatch.plot.source import (
+    NS,
+    Picked,
+    ScanPicker,
+    TopicMessages,
+    as_arrays,
+    decode_one,
+    default_scan_topic,
+    pair_counts,
+)
 from scanbatch.plot.timeline import Timeline
 from scanbatch.plot.trace import ScanTrace, trace_chain, trace_pair
 from scanbatch.scan import ScanBatch
@@ -27,7 +36,7 @@ _NEAR = 512  # filtered scans kept while looking for the picked raw scan's twin
 class PlotRequest:
     input: str
     output: str
-    topic: str = "/scan"
+    topic: str | None = None  # None: the recording's only LaserScan topic, else /scan (set once read)
     chain: ChainConfig | None = None
     disabled: tuple[str, ...] = ()
     compat: str | None = None
@@ -43,6 +52,7 @@ class PlotResult:
     trace: ScanTrace
     shapes: list[Shape]
     timeline: Timeline | None = None
+    topic: str = ""
     written: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
     figures: list[Any] = field(default_factory=list)  # the matplotlib Figures saved (scan, then timeline)
@@ -52,7 +62,7 @@ def result_lines(result: PlotResult) -> list[str]:
     """What the plot shows, as text: the scan, per filter what it did to it, the files written."""
     picked, trace = result.picked, result.trace
     lines = [
-        f"scan {picked.number} at {picked.seconds:.3f} s: {picked.scan.beams} beams, "
+        f"{result.topic}: scan {picked.number} at {picked.seconds:.3f} s: {picked.scan.beams} beams, "
         f"{int(trace.raw_points.sum())} raw points, {int(trace.final_points.sum())} filtered"
     ]
     removed, moved = trace.removed, trace.moved
@@ -95,7 +105,8 @@ def run_plot(request: PlotRequest) -> PlotResult:
         title = f"{request.topic} through {Path(request.chain.source).name}"
     else:
         result = _with_output(request)
-        title = f"{request.topic} against {request.filtered_topic or request.topic + '_filtered'}"
+        title = f"{request.topic} against {_filtered_topic(request)}"
+    result.topic = request.topic
     from scanbatch.plot.figures import save, scan_figure, timeline_figure
 
     result.figures.append(scan_figure(result.trace, _scan_title(request, result), result.shapes, result.notes))
@@ -114,7 +125,7 @@ def run_plot(request: PlotRequest) -> PlotResult:
 def _scan_title(request: PlotRequest, result: PlotResult) -> str:
     picked, trace = result.picked, result.trace
     scan = picked.scan
-    source = Path(request.chain.source).name if request.chain else request.filtered_topic or request.topic + "_filtered"
+    source = Path(request.chain.source).name if request.chain else _filtered_topic(request)
     kept = int(trace.final_points.sum())
     return (
         f"{request.topic}, scan {picked.number} at {picked.seconds:.3f} s "
@@ -133,7 +144,9 @@ def _with_chain(request: PlotRequest) -> PlotResult:
     history = _History(chain, context) if chain.stateful else None
     reader = open_reader(request.input)
     try:
-        messages = TopicMessages(reader, lambda c: c.topic == request.topic or (feed is not None and c.is_tf))
+        messages = TopicMessages(
+            reader, lambda c: c.topic == request.topic or (feed is not None and c.is_tf), _topic_chooser(request)
+        )
         if feed is not None:
             messages.on_connection = feed.watch
         picker = ScanPicker(request.index, request.at)
@@ -168,6 +181,21 @@ def _with_chain(request: PlotRequest) -> PlotResult:
     frame = str(picked.scan.frame_id[0])
     shapes = chain_shapes(chain, frame, _stamp(picked.scan), context.tf)
     return PlotResult(picked, trace, shapes, notes=notes)
+
+
+def _topic_chooser(request: PlotRequest, outputs: bool = False) -> Any:
+    """Without --topic: set ``request.topic`` from the recording's connections, once they are known."""
+    if request.topic is not None:
+        return None
+
+    def choose(seen: dict[str, Connection]) -> None:
+        request.topic = default_scan_topic(seen, outputs, request.filtered_topic)
+
+    return choose
+
+
+def _filtered_topic(request: PlotRequest) -> str:
+    return request.filtered_topic or f"{request.topic}_filtered"
 
 
 class _History:
@@ -256,10 +284,11 @@ class _NoOutput:
 
 
 def _with_output(request: PlotRequest) -> PlotResult:
-    filtered_topic = request.filtered_topic or f"{request.topic}_filtered"
     reader = open_reader(request.input)
     try:
-        messages = TopicMessages(reader, lambda c: c.topic in (request.topic, filtered_topic))
+        messages = TopicMessages(
+            reader, lambda c: c.topic in (request.topic, _filtered_topic(request)), _topic_chooser(request, True)
+        )
         picker = ScanPicker(request.index, request.at)
         near: dict[tuple[str, int], ScanBatch] = {}  # recent filtered scans by log time and by stamp
         twin: ScanBatch | None = None
@@ -267,7 +296,7 @@ def _with_output(request: PlotRequest) -> PlotResult:
             scan = decode_one(message)
             if scan is None:
                 continue
-            if message.connection.topic == filtered_topic:
+            if message.connection.topic == _filtered_topic(request):
                 keys = (("log", message.log_time), ("stamp", _stamp(scan)))
                 if picker.picked is not None:
                     if keys[0] == _log_key(picker.picked) or keys[1] == _stamp_key(picker.picked):
@@ -286,6 +315,7 @@ def _with_output(request: PlotRequest) -> PlotResult:
                         break
         if picker.picked is None or twin is None:
             messages.check_scan_topic(request.topic)
+        filtered_topic = _filtered_topic(request)
         if twin is None and filtered_topic not in messages.seen:
             raise ScanbatchError(
                 f"topic {filtered_topic} is not in the recording: give --chain to run a chain, "
@@ -308,7 +338,7 @@ def _stamp_key(picked: Picked) -> tuple[str, int]:
 
 
 def _pair_timeline(request: PlotRequest) -> Timeline:
-    filtered_topic = request.filtered_topic or f"{request.topic}_filtered"
+    filtered_topic = _filtered_topic(request)
     reader = open_reader(request.input)
     try:
         messages = TopicMessages(reader, lambda c: c.topic in (request.topic, filtered_topic))

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -21,34 +22,64 @@ PENDING_LIMIT = 8192  # raw scans waiting for their filtered twin; older ones co
 
 
 class TopicMessages:
-    """The messages of the connections ``wanted`` accepts, in file order; ``seen`` keeps every topic met."""
+    """The messages of the connections ``wanted`` accepts, in file order; ``seen`` keeps every topic met.
 
-    def __init__(self, reader: Reader, wanted: Callable[[Connection], bool]) -> None:
+    With ``decide`` (the plot's topic is not chosen yet), LaserScan connections are put to ``wanted``
+    only once ``decide`` has run, with the connections met so far: before the first other record when
+    the recording lists every connection first (an index), else before the first scan's message.
+    """
+
+    def __init__(
+        self,
+        reader: Reader,
+        wanted: Callable[[Connection], bool],
+        decide: Callable[[dict[str, Connection]], None] | None = None,
+    ) -> None:
         self.reader = reader
         self.wanted = wanted
+        self.decide = decide
         self.seen: dict[str, Connection] = {}
         self.on_connection: Callable[[Connection], None] | None = None
         self.damaged_chunks = 0
 
     def __iter__(self) -> Iterator[RawMessage]:
         ids: set[int] = set()
+        undecided: list[Connection] = []  # LaserScan connections met before decide() ran
         for record in self.reader.records():
-            if isinstance(record, RawMessage):
-                if record.connection.id in ids:
-                    yield record
-            elif isinstance(record, Connection):
+            if isinstance(record, Connection):
                 self.seen.setdefault(record.topic, record)
                 if self.on_connection is not None:
                     self.on_connection(record)
-                if self.wanted(record):
+                if self.decide is not None and record.is_laserscan:
+                    undecided.append(record)
+                elif self.wanted(record):
                     ids.add(record.id)
-            elif not isinstance(record, Extra):
-                chosen = record.channel_ids & ids
-                if chosen:
-                    try:
-                        yield from record.messages_of(chosen)
-                    except DamagedInputError:
-                        self.damaged_chunks += 1
+                continue
+            if isinstance(record, Extra):
+                continue
+            if self.decide is not None and self._due(record, undecided):
+                self._decided(undecided, ids)
+            if isinstance(record, RawMessage):
+                if record.connection.id in ids:
+                    yield record
+            elif chosen := record.channel_ids & ids:
+                try:
+                    yield from record.messages_of(chosen)
+                except DamagedInputError:
+                    self.damaged_chunks += 1
+        if self.decide is not None:
+            self._decided(undecided, ids)
+
+    def _due(self, record: Any, undecided: list[Connection]) -> bool:
+        if self.reader.info.connections_first:
+            return True
+        scans = {c.id for c in undecided}
+        return record.connection.id in scans if isinstance(record, RawMessage) else bool(record.channel_ids & scans)
+
+    def _decided(self, undecided: list[Connection], ids: set[int]) -> None:
+        decide, self.decide = self.decide, None
+        decide(self.seen)
+        ids.update(c.id for c in undecided if self.wanted(c))
 
     def check_scan_topic(self, topic: str) -> None:
         """The topic must be in the recording and hold LaserScans (else a clear error, exit 2)."""
@@ -57,6 +88,24 @@ class TopicMessages:
             known = ", ".join(sorted(t for t, c in self.seen.items() if c.is_laserscan)) or "none"
             what = "is not in the recording" if connection is None else f"holds {connection.msgtype}"
             raise ScanbatchError(f"topic {topic} {what} (LaserScan topics: {known}); choose one with --topic")
+
+
+def default_scan_topic(seen: dict[str, Connection], outputs: bool, filtered_topic: str | None = None) -> str:
+    """The topic to plot without --topic: the recording's only LaserScan topic, else /scan.
+
+    ``outputs``: the recording is a ``scanbatch filter`` output, whose filtered topics (``T_filtered``
+    beside ``T``, or ``filtered_topic``) are not candidates.
+    """
+    scans = [topic for topic, connection in seen.items() if connection.is_laserscan]
+    if outputs:
+        names = set(scans)
+        scans = [t for t in scans if t != filtered_topic and not (t.endswith("_filtered") and t[:-9] in names)]
+    if len(scans) == 1:
+        return scans[0]
+    if not scans or "/scan" in scans:
+        return "/scan"  # (with none, the plot then says the recording has no /scan and which topics it has)
+    listed = ", ".join(sorted(scans))
+    raise ScanbatchError(f"the recording has several LaserScan topics ({listed}); choose one with --topic")
 
 
 def decode_one(message: RawMessage) -> ScanBatch | None:
@@ -118,8 +167,14 @@ class ScanPicker:
         return [before] if before is not None else []
 
     def finish(self, topic: str) -> Picked:
-        """The pick at the end of the topic: ``--at`` past the end takes the last scan."""
+        """The pick at the end of the topic: ``--at`` up to half a scan period past the last scan takes it."""
         if self.picked is None and self.at is not None and self.held is not None:
+            last = self.held.seconds
+            slack = last / (self.count - 1) / 2 if self.count > 1 else 0.0
+            if self.at > last + slack:
+                raise ScanbatchError(
+                    f"--at {self.at:g}: topic {topic} spans 0 .. {last:.3f} s after its first scan ({self.count} scans)"
+                )
             self.picked = self.held
         if self.picked is None:
             if self.count == 0:

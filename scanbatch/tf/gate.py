@@ -3,9 +3,10 @@
 Transforms arrive interleaved with the scans (a scan at t needs /tf samples after t to interpolate),
 so the pipeline holds such scans back. A held scan is released once the buffer can answer for it (the
 frames are connected and every dynamic transform between them has a sample at or after the scan's
-last lookup time), or once the recording's log time has moved ``wait`` past the scan's own log time
-(laser_filters' waitForTransform gives up after 1 s; the scan then fails for want of its transform),
-or at the end of the input. Released scans keep their order.
+last lookup time), or once the recording's log time has moved more than ``wait`` past the scan's own log time
+(laser_filters' waitForTransform gives up after 1 s, checking once more at its deadline: a transform
+logged exactly ``wait`` after the scan still counts; without it the scan fails), or at the end of the
+input. Released scans keep their order.
 
 Each released scan keeps the buffer version of its release: that is when a live node would have looked
 its transforms up, which matters for a scan stamped 0, whose lookups ask for "the latest" transforms
@@ -33,7 +34,7 @@ class Need(NamedTuple):
     frame: str
     time_ns: int  # the latest time a lookup for this scan asks for
     stamp_ns: int
-    deadline_ns: int  # log time after which the scan stops waiting
+    deadline_ns: int  # the last log time the scan waits for (a message logged then is still seen)
     version: int | None = None  # the buffer version when the scan was released
 
 
@@ -68,10 +69,10 @@ class TfGate:
         while self.ready < len(self.needs):
             need = self.needs[self.ready]
             blocked = self._blocked is not None and self._blocked[0] is need and self._blocked[1] == version
-            if blocked and now_ns < need.deadline_ns:
+            if blocked and now_ns <= need.deadline_ns:
                 break  # no new transform since this scan was found waiting
             if any(self.buffer.waiting(t, need.frame, need.time_ns) for t in self.targets):
-                if now_ns < need.deadline_ns:
+                if now_ns <= need.deadline_ns:
                     self._blocked = (need, version)
                     break
                 self.urgent = True

@@ -1,7 +1,7 @@
-# ROS 2 layout: <node>: ros__parameters: filterN, ordered by N (filter10 after filter2).
+# ROS 2 layout: <node>: ros__parameters: filter1, filter2, ..., ordered by the number, not by the file.
 scan_to_scan_filter_chain:
   ros__parameters:
-    filter10:
+    filter3:
       name: last
       type: laser_filters/LaserScanRangeFilter
       params: {lower_threshold: 0.1}
