@@ -1,7 +1,9 @@
 """Regenerate examples/office.mcap: 10 s of a simulated 720-beam lidar at 40 Hz in an office room.
 
-Scans come from scanbatch.simulate; /tf (odom -> base_link, 50 Hz) follows the laser's path and
-/tf_static holds base_link -> laser. Run: .venv/bin/python examples/make_example.py
+Scans come from scanbatch.simulate (noise, NaN dropouts, speckles, mixed pixels at depth edges), plus
+a matt black cabinet on the north wall that sends most beams no echo: those read +inf ("no return",
+REP 117), the gaps InterpolationFilter is for. /tf (odom -> base_link, 50 Hz) follows the laser's
+path and /tf_static holds base_link -> laser. Run: .venv/bin/python examples/make_example.py
 """
 
 from __future__ import annotations
@@ -36,11 +38,28 @@ def _transform(t: float, parent: str, child: str, x: float, y: float, z: float, 
 
 
 EXAMPLE = Path(__file__).with_name("office.mcap")
+CABINET = (-1.0, 0.5, 4.0)  # x from, x to, y: a matt black cabinet front on the north wall (ROOM's y max)
+NO_ECHO = 0.35  # the share of the beams on it that come back with no echo
+
+
+def _no_echo_from_the_cabinet(scans, times: np.ndarray) -> None:
+    """Beams that hit the cabinet read +inf (no return) with probability NO_ECHO, intensity 0."""
+    x, y, yaw = pose_at(times)
+    angles = yaw[:, None] + scans.angle_min[:, None] + scans.angle_increment[:, None] * np.arange(scans.beams)
+    with np.errstate(invalid="ignore"):
+        hit_x = x[:, None] + scans.ranges * np.cos(angles)
+        hit_y = y[:, None] + scans.ranges * np.sin(angles)
+        x0, x1, wall = CABINET
+        on_cabinet = (np.abs(hit_y - wall) < 0.05) & (hit_x > x0) & (hit_x < x1)
+    lost = on_cabinet & (np.random.default_rng(1).random(on_cabinet.shape) < NO_ECHO)
+    scans.ranges[lost] = np.inf
+    scans.intensities[lost] = 0.0
 
 
 def main(path: Path = EXAMPLE, seconds: float = 10.0) -> None:
     rate = 40.0
     scans = simulate_scans(int(seconds * rate), beams=720, rate=rate, start=START)
+    _no_echo_from_the_cabinet(scans, np.arange(len(scans)) / rate)
     payloads = encode_scans(scans, CDR_LE)
     with path.open("wb") as stream:
         writer = Writer(stream)

@@ -80,12 +80,22 @@ def _parse_chains(
             what = f"topic {topic}" if topic else "all topics"
             raise ScanbatchError(f"--chain given twice for {what}")
         paths[topic] = path
+    borrowed = False
     for topic in node_of:
         if topic is not None and topic not in paths:
             if None not in paths:
                 raise ScanbatchError(f"--node {topic}={node_of[topic]}: no --chain for topic {topic}")
             paths[topic] = paths[None]
-    return {topic: load_chain(path, compat, node_of.get(topic, node_of.get(None))) for topic, path in paths.items()}
+            borrowed = True
+    chains = {}
+    for topic, path in paths.items():
+        try:
+            chains[topic] = load_chain(path, compat, node_of.get(topic, node_of.get(None)))
+        except ScanbatchError:
+            if topic is not None or not borrowed or None in node_of:
+                raise
+            # FILE holds several nodes' chains and --node TOPIC=NODE took its nodes: it serves those topics only
+    return chains
 
 
 def _chain_warnings(chains: list[Any], strict: bool) -> list[str]:

@@ -182,3 +182,33 @@ def test_ros2_nodes_without_filters_duplicate_names_and_huge_numbers():
     huge = "- {name: a, type: laser_filters/LaserScanRangeFilter, params: {lower_threshold: " + "9" * 400 + "}}\n"
     with pytest.raises(ScanbatchError, match=r"'lower_threshold' is too large"):
         FilterChain(parse_chain(huge, "c.yaml"))
+
+
+def test_ros2_refuses_an_integer_for_a_double_parameter_as_rclcpp_does(tmp_path, run_cli):
+    """ROS 2's FilterBase declares lower_threshold a double: an integer override makes the node fail to configure."""
+    ros2 = (
+        "scan_to_scan_filter_chain:\n  ros__parameters:\n    filter1:\n      name: intensity\n"
+        "      type: laser_filters/LaserScanIntensityFilter\n      params: {lower_threshold: 8000, disp_histogram: 0}\n"
+    )
+    chain = tmp_path / "ros2.yaml"
+    chain.write_text(ros2)
+    result = run_cli("check", chain)
+    assert result.exit_code == 2
+    assert result.stderr == (
+        f"scanbatch: error: {chain}:6: filter 'intensity': parameter 'lower_threshold' must be a double in a ROS 2 "
+        "chain, not the integer 8000 (write 8000.0: ROS 2 declares it a double and its node fails to configure on "
+        "an integer)\n"
+    )
+    chain.write_text(ros2.replace("8000,", "8000.0,"))
+    assert run_cli("check", chain).exit_code == 0
+    ros1 = tmp_path / "ros1.yaml"  # ROS1's getParam(double) takes an XmlRpc int
+    ros1.write_text(
+        "- {name: intensity, type: laser_filters/LaserScanIntensityFilter, params: {lower_threshold: 8000}}"
+    )
+    result = run_cli("check", ros1)
+    assert result.exit_code == 0 and "lower_threshold: 8000.0\n" in result.stdout
+    optional = "- {name: a, type: laser_filters/LaserScanAngularBoundsFilterInPlace, params: {lower_angle: -1, "
+    optional += "upper_angle: 1.0}}"
+    with pytest.raises(ScanbatchError, match=r"'lower_angle' must be a double in a ROS 2 chain, not the integer -1"):
+        FilterChain(parse_chain(optional, "c.yaml", flavour="ros2"))
+    assert FilterChain(parse_chain(optional, "c.yaml")).filters[0].params.lower_angle == -1.0

@@ -512,3 +512,51 @@ def test_replace_with_a_frame_aware_chain(tmp_path, run_cli):
     assert [m.log_time for m in stored] == [s.sec * S + s.nsec + 5_000_000 for s in scans]
     filtered = [decode_scan(m.data, "ros1") for m in stored]
     assert sum(int(np.isnan(f.ranges).sum()) for f in filtered) > sum(int(np.isnan(s.ranges).sum()) for s in scans)
+
+
+EDGE_CHAINS = {
+    "box": "- {name: f, type: laser_filters/LaserScanBoxFilter, params: {box_frame: base_link, min_x: 0.9, "
+    "max_x: 1.45, min_y: -0.2, max_y: 0.2, min_z: -1.0, max_z: 1.0}}\n",
+    "polygon": "- {name: f, type: laser_filters/LaserScanPolygonFilter, params: {polygon_frame: base_link, "
+    "polygon: [[0.9, -0.2], [1.45, -0.2], [1.45, 0.2], [0.9, 0.2]]}}\n",
+    "footprint": "- {name: f, type: laser_filters/LaserScanFootprintFilter, params: {inscribed_radius: 1.2}}\n",
+}
+
+
+@pytest.mark.parametrize("family", ["mcap", "rosbag1"])
+@pytest.mark.parametrize("kind", sorted(EDGE_CHAINS))
+def test_a_transform_logged_exactly_tf_wait_after_the_scan_is_waited_for(tmp_path, run_cli, family, kind):
+    """/tf base_link -> laser sampled at 99 s and 101 s, scans at 100.0 and 100.5, everything logged at its stamp.
+
+    The scan at 100.0 needs the 101 s sample, logged exactly --tf-wait (1 s) after it: waitForTransform checks
+    once more at its deadline, so the scan is filtered with the transform interpolated at 100.0 (laser 1.0 m
+    ahead); with a wait a hair shorter it fails, as the node's would.
+    """
+    encoding = "ros1" if family == "rosbag1" else "cdr"
+    store = ROS1_STORE if encoding == "ros1" else ROS2_STORE
+    messages = []
+    for t, x in ((99, 0.0), (101, 2.0)):
+        tf = stamped(store, "base_link", "laser", t * S, x, 0.0, 0.0, 0.0)
+        messages.append(("/tf", TFM, t * S, store.types[TFM](transforms=[tf])))
+    for sec, nsec in ((100, 0), (100, 500_000_000)):
+        scan = Scan(ranges=[0.1, 0.3, 1.0], angle_min=0.0, angle_max=0.02, sec=sec, nsec=nsec, range_max=10.0)
+        messages.append(("/scan", SCAN, sec * S + nsec, _scan_message(scan, store)))
+    messages.sort(key=lambda m: m[2])
+    source = tmp_path / ("in.bag" if family == "rosbag1" else "in.mcap")
+    (_write_bag1(source, messages, "none") if family == "rosbag1" else _write_mcap(source, messages, encoding, 1024))
+    chain = tmp_path / "chain.yaml"
+    chain.write_text(EDGE_CHAINS[kind])
+    output = tmp_path / output_name(family)
+    result = run_cli("filter", source, output, "--chain", chain, "--json")
+    assert result.exit_code == 0, result.output
+    assert json.loads(result.stdout)["topics"][0]["scans_dropped"] == 0
+    out = [decode_scan(m.data, encoding) for m in read_back(output) if m.topic == "/scan_filtered"]
+    # at 100.0 the laser is 1.0 m ahead: beams at 1.1 and 1.3 m are inside (the footprint: 1.1 only); at 100.5
+    # it is 1.5 m ahead and nothing is
+    inside = [True, kind != "footprint", False]
+    assert [bool(np.isnan(r)) for r in out[0].ranges] == inside
+    assert not np.isnan(np.array(out[1].ranges)).any()
+    result = run_cli(
+        "filter", source, tmp_path / f"short_{output.name}", "--chain", chain, "--tf-wait", "0.999", "--json"
+    )
+    assert json.loads(result.stdout)["topics"][0]["scans_dropped"] == 1

@@ -10,6 +10,7 @@ reads the file otherwise than it seems to say, a warning is kept on the ChainCon
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -53,8 +54,15 @@ def _construct_sequence(loader: _Loader, node: yaml.SequenceNode) -> MarkedList:
     return result
 
 
+def _construct_float(loader: _Loader, node: yaml.ScalarNode) -> float:
+    """``.nan`` as the C++ parsers read it, a positive quiet NaN (PyYAML's own is -inf/inf, the sign bit set)."""
+    value = loader.construct_yaml_float(node)
+    return math.nan if math.isnan(value) else value
+
+
 _Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
 _Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_SEQUENCE_TAG, _construct_sequence)
+_Loader.add_constructor("tag:yaml.org,2002:float", _construct_float)
 _Loader.add_implicit_resolver(
     "tag:yaml.org,2002:float",
     re.compile(r"^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),

@@ -119,8 +119,9 @@ def _holds_chain(entry: _Entry) -> bool:
 def _ros2(entries: list[_Entry], source: str, node: str | None) -> Located:
     if node is not None:
         target = _ros2_node(entries, source, node)
-    else:
-        holders = _distinct(e for e in entries if _holds_chain(e))
+    else:  # the one node entry holding a chain (wildcards, which serve every node, only when no node has one)
+        holding = [e for e in entries if _holds_chain(e)]
+        holders = _distinct(e for e in holding if not e.wildcard) or _distinct(holding)
         if len(holders) > 1:
             raise _ambiguous(source, holders)
         if not holders and len(_distinct(entries)) > 1:
@@ -150,7 +151,7 @@ def _ros2_node(entries: list[_Entry], source: str, node: str) -> tuple[str, ...]
         raise _ambiguous(source, named, f"--node {node} matches")
     if named:
         return next(e.tokens for e in entries if e.name == named[0])
-    if any(e.wildcard and _glob_matches(e.tokens, wanted) for e in entries):
+    if any(e.wildcard and _holds_chain(e) and _glob_matches(e.tokens, wanted) for e in entries):
         return wanted
     raise ScanbatchError(f"{source}: no entry for node {node} (it has {', '.join(map(repr, _distinct(entries)))})")
 
