@@ -239,7 +239,7 @@ def test_replacement_value_and_replace_with_nan():
     with pytest.raises(ScanbatchError, match="exists only in the ROS 2"):
         make(IN_PLACE, "ros1", lower_angle=-0.1, upper_angle=0.1, replace_with_nan=True)
     with pytest.raises(ScanbatchError, match="either replace_with_nan or replacement_value"):
-        make(IN_PLACE, "ros2", lower_angle=0, upper_angle=1, replace_with_nan=True, replacement_value=0)
+        make(IN_PLACE, "ros2", lower_angle=0.0, upper_angle=1.0, replace_with_nan=True, replacement_value=0.0)
 
 
 def test_intervals():

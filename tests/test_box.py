@@ -140,7 +140,7 @@ def test_defaults_ros1_and_required_ros2():
     with pytest.raises(ScanbatchError, match="needs parameter 'box_frame'"):
         build(ros2 + "      params: {}\n")
     with pytest.raises(ScanbatchError, match="needs parameter 'max_z'"):
-        build(ros2 + "      params: {box_frame: a, min_x: 0, max_x: 1, min_y: 0, max_y: 1, min_z: 0}\n")
+        build(ros2 + "      params: {box_frame: a, min_x: 0.0, max_x: 1.0, min_y: 0.0, max_y: 1.0, min_z: 0.0}\n")
 
 
 ONE_BEAM = [0.5, math.nan, 0.0, 10.0]  # projectable, NaN, below range_min, at range_max
