@@ -328,3 +328,26 @@ def test_cli_node_per_topic_reads_two_nodes_of_one_file(tmp_path, run_cli):
     assert topics == {"/front": ["near"], "/rear": ["far"]}
     result = run_cli("filter", source, tmp_path / "x.bag", "--chain", chain, "--node", "=front_filter")
     assert result.exit_code == 2 and "--node '=front_filter': write NODE or TOPIC=NODE" in result.stderr
+
+
+def test_ros1_chains_under_keys_of_their_own_are_chosen_with_node():
+    """laser_filters' Noetic test file: one chain per key, each configured by its own name."""
+    text = (
+        "intensity_filter_chain:\n- {name: i, type: laser_filters/LaserScanIntensityFilter}\n"
+        "interp_filter_chain:\n- {name: interpolation, type: laser_filters/InterpolationFilter}\n"
+    )
+    with pytest.raises(ScanbatchError, match=r"cannot tell which key holds the chain .*choose one with --node"):
+        parse_chain(text, "c.yaml")
+    assert parse_chain(text, "c.yaml", node="interp_filter_chain").filters[0].name == "interpolation"
+    only = parse_chain("only_chain:\n- {name: i, type: laser_filters/InterpolationFilter}\n", "c.yaml", node="x")
+    assert only.filters[0].name == "i" and only.node is None  # under no node name: any node's
+
+
+def test_cli_plot_says_which_filters_ros2_ignores(tmp_path, run_cli):
+    source = write_recording(tmp_path / "in.mcap", "mcap", "cdr", _scans())
+    chain = tmp_path / "c.yaml"
+    chain.write_text(ros2("1", "3"))
+    result = run_cli("plot", source, "--chain", chain, "-o", tmp_path / "a.png")
+    assert result.exit_code == 0, result.output
+    assert result.stderr.startswith(f"scanbatch: warning: {chain}:6: filter3 (r3) is ignored: ROS 2 reads filter1")
+    assert "  r1 [LaserScanRangeFilter]" in result.stdout and "r3" not in result.stdout

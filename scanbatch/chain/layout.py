@@ -222,13 +222,15 @@ def _ros1_holders(mapping: dict, prefix: tuple[str, ...]) -> list[_Entry]:
 
 def _ros1(document: dict, source: str, node: str | None) -> Located:
     holders = _ros1_holders(document, ())
-    if not holders:
+    if not holders:  # the chain under a key of its own, as laser_filters' tests configure("intensity_filter_chain")
         candidates = [k for k in document if k not in NODE_PARAMETERS]
-        if len(candidates) == 1:
+        if node is not None and node.strip("/") in candidates:
+            return Located(ROS1, document[node.strip("/")])
+        if len(candidates) == 1:  # under no node name: any node's
             return Located(ROS1, document[candidates[0]])
         raise ScanbatchError(
             f"{source}: cannot tell which key holds the chain ({', '.join(map(repr, candidates))}); "
-            "name it scan_filter_chain"
+            "name it scan_filter_chain, or choose one with --node"
         )
     if node is not None:
         wanted = _tokens(node)
