@@ -16,8 +16,19 @@ import click
 from scanbatch import __version__
 from scanbatch.chain.config import FLAVOURS, ChainConfig, load_chain
 from scanbatch.errors import EXIT_DAMAGED, EXIT_INTERRUPTED, EXIT_USAGE, DamagedInputError, Interrupted, ScanbatchError
-from scanbatch.io import FAMILIES, STDIO, Reader, Writer, detect_input, open_reader, open_writer, output_family
-from scanbatch.io.atomic import atomic_output, check_output
+from scanbatch.io import (
+    FAMILIES,
+    MCAP,
+    STDIO,
+    Reader,
+    Writer,
+    detect_input,
+    open_reader,
+    open_writer,
+    output_family,
+)
+from scanbatch.io.atomic import atomic_output
+from scanbatch.io.destination import Destination, check_output, check_stdout, input_guards, stdout_guard
 from scanbatch.pipeline import FilterOptions, RunSummary, run_filter
 
 
@@ -255,28 +266,40 @@ def filter_command(
     check_disabled(options.chains.values(), disabled)
     for config in options.chains.values():
         FilterChain(config, disabled, compat)  # every parameter checked before any output exists
-    family = output_family(output_path, fmt)
-    if output_path != STDIO:
-        check_output(Path(output_path), detect_input(input_path)[1], force)
+    guards = input_guards(
+        input_path, detect_input(input_path)[1], [c.source for c in options.chains.values()], input_path == STDIO
+    )
+    destination = None if output_path == STDIO else check_output(output_path, guards, force)
+    if destination is None:
+        check_stdout(guards)
+    family = output_family(output_path, fmt, stream=destination is not None and destination.stream)
+    if destination is not None and destination.stream and family != MCAP:
+        raise ScanbatchError(f"{output_path}: a device or pipe takes only MCAP (--format mcap)")
+    report = None
     if report_path:  # plot: per-scan counts for the report's figures
         from scanbatch.report_page import check_report
 
         check_report(report_path)
+        report = check_output(
+            report_path, [*guards, destination.guard() if destination else stdout_guard()], force, "--report"
+        )
         options.recorders = {}
-    reader = open_reader(input_path, strict)
     try:
-        with _progress(reader.info.message_count, quiet) as progress:
-            summary = _filter_into(reader, output_path, family, storage, options, progress)
-    finally:
-        reader.close()
-    if as_json:
-        click.echo(json.dumps(summary_dict(summary), indent=2), err=output_path == STDIO)
-    elif not quiet:
-        click.echo(summary_text(summary), err=True)
-    if report_path:
-        from scanbatch.report_page import write_report
+        summary = _run(input_path, destination, family, storage, strict, options, quiet)
+        if as_json:
+            to_stdout = destination is not None and not destination.writes_stdout()
+            click.echo(json.dumps(summary_dict(summary), indent=2), err=not to_stdout)
+        elif not quiet:
+            click.echo(summary_text(summary), err=True)
+        if report is not None:
+            from scanbatch.report_page import write_report
 
-        write_report(report_path, summary, options, options.recorders or {})
+            write_report(report, summary, options, options.recorders or {})
+    except (KeyboardInterrupt, Interrupted):
+        done = [d.label for d in (destination, report) if d is not None and d.complete and not d.stream]
+        if done:  # the interrupt came after the rename: say what is whole
+            click.echo(f"scanbatch: {' and '.join(done)} complete before the interrupt, and kept", err=True)
+        raise
     for note in summary.damage:
         click.echo(f"scanbatch: warning: {summary.input}: {note}", err=True)
     if summary.data_lost:
@@ -288,18 +311,38 @@ def filter_command(
         sys.exit(EXIT_DAMAGED)
 
 
+def _run(
+    input_path: str,
+    destination: Destination | None,
+    family: str,
+    storage: str | None,
+    strict: bool,
+    options: FilterOptions,
+    quiet: bool,
+) -> RunSummary:
+    reader = open_reader(input_path, strict)
+    try:
+        with _progress(reader.info.message_count, quiet) as progress:
+            return _filter_into(reader, destination, family, storage, options, progress)
+    finally:
+        reader.close()
+
+
 def _filter_into(
     reader: Reader,
-    output_path: str,
+    destination: Destination | None,
     family: str,
     storage: str | None,
     options: FilterOptions,
     progress: Callable[[int], None] | None,
 ) -> RunSummary:
-    """Run the filter into OUTPUT through a temporary file beside it (or straight into stdout)."""
-    if output_path == STDIO:
-        return _write(reader, open_writer(None, family, reader.info, storage), options, output_path, family, progress)
-    with atomic_output(Path(output_path)) as temporary:
+    """Run the filter into OUTPUT through a temporary beside it (or straight into stdout, a device or a pipe)."""
+    output_path = STDIO if destination is None else destination.path
+    if destination is None or destination.stream:
+        stream = None if destination is None else destination.open_stream()
+        writer = open_writer(None, family, reader.info, storage, stream)
+        return _write(reader, writer, options, output_path, family, progress)
+    with atomic_output(destination) as temporary:
         writer = open_writer(temporary, family, reader.info, storage)
         return _write(reader, writer, options, output_path, family, progress)
 

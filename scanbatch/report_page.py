@@ -15,6 +15,8 @@ from pathlib import Path
 from scanbatch.chain.chain import FilterChain
 from scanbatch.chain.record import ChainRecorder
 from scanbatch.errors import ScanbatchError
+from scanbatch.io.atomic import atomic_output
+from scanbatch.io.destination import Destination
 from scanbatch.pipeline import FilterOptions, RunSummary, TopicSummary
 
 FORMATS = {".html": "html", ".htm": "html", ".md": "md"}
@@ -64,11 +66,19 @@ def build_sections(
     return [_section(topic, options, recorders.get(topic.topic)) for topic in summary.topics]
 
 
-def write_report(path: str, summary: RunSummary, options: FilterOptions, recorders: dict[str, ChainRecorder]) -> None:
+def write_report(
+    destination: Destination, summary: RunSummary, options: FilterOptions, recorders: dict[str, ChainRecorder]
+) -> None:
+    """Write the page as OUTPUT is written: into a temporary renamed into place (or into a device or FIFO)."""
     sections = build_sections(summary, options, recorders)
-    kind = FORMATS[Path(path).suffix.lower()]
+    kind = FORMATS[Path(destination.path).suffix.lower()]
     text = render_html(summary, sections) if kind == "html" else render_markdown(summary, sections)
-    Path(path).write_text(text, encoding="utf-8")
+    if destination.stream:
+        with destination.open_stream() as stream:
+            stream.write(text.encode("utf-8"))
+        return
+    with atomic_output(destination) as temporary:
+        temporary.write_text(text, encoding="utf-8")
 
 
 def _section(topic: TopicSummary, options: FilterOptions, recorder: ChainRecorder | None) -> TopicSection:

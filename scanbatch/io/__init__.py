@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import io
 import sys
 from pathlib import Path
+from typing import BinaryIO
 
 from scanbatch.errors import ScanbatchError, UnreadableInputError
 from scanbatch.io.recording import (
@@ -35,6 +37,7 @@ __all__ = [
     "open_reader",
     "open_writer",
     "output_family",
+    "reads_once",
 ]
 
 STDIO = "-"
@@ -54,6 +57,8 @@ def detect_input(path: str) -> tuple[str, Path]:
         if (target / "metadata.yaml").is_file() or storage_files(target):
             return ROSBAG2, target
         raise UnreadableInputError(f"{path}: a directory without metadata.yaml or .db3/.mcap files is not a ROS 2 bag")
+    if reads_once(path):
+        return MCAP, target  # checked for the MCAP magic when opened, as stdin: a second open would find nothing
     head = _head(target)
     if (target.parent / "metadata.yaml").is_file() and (head.startswith(_SQLITE_MAGIC) or _is_mcap(head)):
         return ROSBAG2, target.parent
@@ -69,6 +74,19 @@ def detect_input(path: str) -> tuple[str, Path]:
     if not head:
         raise UnreadableInputError(f"{path}: empty file, not a recording")
     raise UnreadableInputError(f"{path}: not an MCAP file, ROS1 bag or ROS 2 bag")
+
+
+def reads_once(path: str) -> bool:
+    """Whether INPUT can be read only once, from start to end: stdin, a FIFO, ``<(...)``, a character device."""
+    target = Path(path)
+    return path == STDIO or (target.exists() and not target.is_file() and not target.is_dir())
+
+
+class _Once(io.FileIO):
+    """A FIFO or device opened for reading, which the readers must not seek (a device may seem to allow it)."""
+
+    def seekable(self) -> bool:
+        return False
 
 
 def _head(path: Path) -> bytes:
@@ -92,7 +110,12 @@ def open_reader(path: str, strict: bool = False) -> Reader:
         if family == MCAP:
             from scanbatch.io.mcap import McapReader
 
-            stream = sys.stdin.buffer if path == STDIO else target.open("rb")
+            if path == STDIO:
+                stream = sys.stdin.buffer
+            elif reads_once(path):
+                stream = io.BufferedReader(_Once(target, "rb"))
+            else:
+                stream = target.open("rb")
             return McapReader(stream, path, strict)
         if family == ROSBAG1:
             from scanbatch.io.rosbag1 import Rosbag1Reader
@@ -105,13 +128,14 @@ def open_reader(path: str, strict: bool = False) -> Reader:
         raise ScanbatchError(f"{err.filename or path}: permission denied") from None
 
 
-def output_family(path: str, override: str | None) -> str:
-    """The family to write: ``override``, else by OUTPUT's extension (none: a ROS 2 bag directory)."""
+def output_family(path: str, override: str | None, stream: bool = False) -> str:
+    """The family to write: ``override``, else by OUTPUT's extension (none: a ROS 2 bag directory; MCAP for
+    ``-`` and for a ``stream``, a device or FIFO, unless its name ends in .bag)."""
     if override:
         return override
-    if path == STDIO:
-        return MCAP
     suffix = Path(path).suffix.lower()
+    if path == STDIO or (stream and suffix != ".bag"):
+        return MCAP
     by_suffix = {".mcap": MCAP, ".bag": ROSBAG1, "": ROSBAG2}
     if suffix not in by_suffix:
         raise ScanbatchError(
@@ -121,12 +145,17 @@ def output_family(path: str, override: str | None) -> str:
     return by_suffix[suffix]
 
 
-def open_writer(target: Path | None, family: str, source: SourceInfo, storage: str | None = None) -> Writer:
-    """A writer of ``family`` at ``target`` (None: an MCAP stream on stdout)."""
+def open_writer(
+    target: Path | None, family: str, source: SourceInfo, storage: str | None = None, stream: BinaryIO | None = None
+) -> Writer:
+    """A writer of ``family`` at ``target`` (None: an MCAP stream into ``stream``, a device or FIFO opened for
+    it, else stdout)."""
     if family == MCAP:
         from scanbatch.io.mcap_writer import McapFileWriter
 
         if target is None:
+            if stream is not None:
+                return McapFileWriter(stream, source, owns_stream=True)
             return McapFileWriter(sys.stdout.buffer, source, owns_stream=False)
         return McapFileWriter(target.open("wb"), source, owns_stream=True)
     if target is None:

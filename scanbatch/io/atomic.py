@@ -1,66 +1,188 @@
-"""Outputs that appear only when complete: written under a temporary name beside OUTPUT, then renamed."""
+"""Outputs that appear only when complete, and only where nothing else appeared meanwhile.
+
+An output is written in a hidden folder beside it, ``.NAME.scanbatch-PID`` (locked for as long as the run
+lives), and moved into place by a rename that cannot replace anything (scanbatch.io.rename). With
+``--force`` the entry found at the start (scanbatch.io.destination) is retired only if it is still the
+very same one: same device, inode, size and times. SIGINT and SIGTERM wait while the output is moved
+into place and while the temporary is removed, so that an interrupt leaves either no output or a whole
+one, and no temporary. Temporaries left by runs that died (SIGKILL, power loss) are removed by the next
+run writing into the same folder; those of a live process never are.
+"""
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import shutil
+import signal
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 
-from scanbatch.errors import ScanbatchError
+from scanbatch.errors import OutputError, ScanbatchError
+from scanbatch.io.destination import TEMPORARY_NAME, Destination
+from scanbatch.io.rename import exchange, identity, place
 
+try:
+    import fcntl
+except ImportError:  # not POSIX: temporaries are told live by their process id alone
+    fcntl = None  # type: ignore[assignment]
 
-def _remove(path: Path) -> None:
-    if path.is_dir() and not path.is_symlink():
-        shutil.rmtree(path, ignore_errors=True)
-    else:
-        with contextlib.suppress(FileNotFoundError):
-            path.unlink()
-
-
-def check_output(output: Path, recording: Path, force: bool) -> None:
-    """Refuse an OUTPUT that is (or lies inside) the input recording, that exists (without ``force``), that is a
-    folder other than a ROS 2 bag, or whose folder is missing. ``recording`` is what the input path stands for
-    (the bag directory of a .db3 inside one)."""
-    if not output.resolve().name:
-        raise ScanbatchError(f"{output}: OUTPUT needs a file or folder name")
-    same = output.resolve() == recording.resolve() or (
-        recording.exists() and output.exists() and os.path.samefile(output, recording)
-    )
-    if same:
-        raise ScanbatchError(f"{output}: OUTPUT is the INPUT; write the result to a new path")
-    if recording.is_dir() and recording.resolve() in output.resolve().parents:
-        raise ScanbatchError(f"{output}: OUTPUT lies inside the INPUT bag directory")
-    if output.exists() and not force:
-        raise ScanbatchError(f"{output} exists; use --force to replace it")
-    if output.is_dir() and not _looks_like_a_bag(output):
-        raise ScanbatchError(f"{output} is a folder that is not a ROS 2 bag; scanbatch will not replace it")
-    if not output.parent.is_dir():
-        raise ScanbatchError(f"{output.parent}: output directory does not exist")
-
-
-def _looks_like_a_bag(folder: Path) -> bool:
-    return (folder / "metadata.yaml").exists() or any(p.suffix in (".db3", ".mcap") for p in folder.iterdir())
+_FULL = {errno.ENOSPC, errno.EDQUOT, errno.EIO, errno.EFBIG}
 
 
 @contextlib.contextmanager
-def atomic_output(output: Path) -> Iterator[Path]:
-    """Yield a temporary path beside ``output``; on success it replaces ``output``, else it is removed.
+def atomic_output(destination: Destination) -> Iterator[Path]:
+    """Yield a temporary path beside the destination; on success it is moved into place, else removed.
 
-    The temporary path keeps OUTPUT's own name inside a hidden folder beside it, so writers that name
-    their files after the output (rosbag2 names its storage file after the bag directory) write the
-    names the final output will have.
+    The temporary keeps the output's own name inside the hidden folder, so writers that name their files
+    after the output (rosbag2 names its storage file after the bag directory) write the final names.
     """
-    folder = output.with_name(f".{output.name}.scanbatch-{os.getpid()}")
-    _remove(folder)
-    folder.mkdir()
-    temporary = folder / output.name
+    remove_stale_temporaries(destination.place.parent)
+    scratch = _Scratch(destination)
+    temporary = scratch.path / destination.place.name
     try:
         yield temporary
-        if output.exists() or output.is_symlink():  # --force: retire the old one only once the new one is whole
-            retired = folder / f"{output.name}.old"
-            os.replace(output, retired)
-        os.replace(temporary, output)
+        with held_signals():
+            _commit(temporary, destination, scratch.path)
+            destination.complete = True
+            scratch.remove()
+    except BaseException as err:
+        with held_signals():
+            scratch.remove()
+        if isinstance(err, OSError) and err.filename and str(err.filename).startswith(str(scratch.path)):
+            err.filename = destination.path  # say OUTPUT, not the hidden temporary
+        raise
+
+
+def _commit(temporary: Path, destination: Destination, scratch: Path) -> None:
+    """Move the finished temporary into place, replacing only what was found there at the start."""
+    target, found = destination.place, destination.found
+    now = identity(target)
+    if found is None or now is None:  # nothing was there, or what was is gone: replace nothing
+        _place(temporary, destination)
+        return
+    if now != found:
+        raise _changed(destination)
+    if exchange(temporary, target):  # one step; the old one is now at the temporary's name
+        if not found.same_object(identity(temporary)):  # swapped in the instant before the exchange
+            exchange(temporary, target)
+            raise _changed(destination)
+        return
+    retired = scratch / f"{target.name}.old"
+    os.rename(target, retired)  # into our own folder, under a name nothing has: replaces nothing
+    if not found.same_object(identity(retired)):
+        place(retired, target)
+        raise _changed(destination)
+    _place(temporary, destination)
+
+
+def _place(temporary: Path, destination: Destination) -> None:
+    try:
+        place(temporary, destination.place)
+    except FileExistsError:
+        raise ScanbatchError(
+            f"{destination.label} appeared while this run was writing it (another run?); it is left as it is, "
+            "and this run's result was discarded"
+        ) from None
+
+
+def _changed(destination: Destination) -> ScanbatchError:
+    return ScanbatchError(
+        f"{destination.label} changed while this run was writing it (another run?); it is left as it is, "
+        "and this run's result was discarded"
+    )
+
+
+class _Scratch:
+    """The hidden folder ``.NAME.scanbatch-PID`` beside the output, locked (flock) while this run lives."""
+
+    def __init__(self, destination: Destination) -> None:
+        self.path = destination.place.with_name(f".{destination.place.name}.scanbatch-{os.getpid()}")
+        self._lock: int | None = None
+        try:
+            try:
+                os.mkdir(self.path)
+            except FileExistsError:  # left by a process that had this id before
+                if _live(self.path, os.getpid(), own_pid=True):
+                    raise ScanbatchError(f"{destination.label}: another run is writing it ({self.path})") from None
+                shutil.rmtree(self.path, ignore_errors=True)
+                os.mkdir(self.path)
+            self._lock = os.open(self.path, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+            if fcntl is not None:
+                fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as err:
+            self.remove()
+            reason = err.strerror or str(err)
+            where = destination.place.parent
+            kind = OutputError if err.errno in _FULL else ScanbatchError
+            raise kind(f"{destination.label}: cannot create {destination.what} in {where} ({reason})") from None
+
+    def remove(self) -> None:
+        if self._lock is not None:
+            os.close(self._lock)
+            self._lock = None
+        shutil.rmtree(self.path, ignore_errors=True)
+
+
+def remove_stale_temporaries(folder: Path) -> None:
+    """Remove the ``.NAME.scanbatch-PID`` folders in ``folder`` whose process is gone and whose lock is free."""
+    try:
+        with os.scandir(folder) as scan:
+            entries = list(scan)
+    except OSError:
+        return
+    for entry in entries:
+        match = TEMPORARY_NAME.fullmatch(entry.name)
+        if match and entry.is_dir(follow_symlinks=False) and not _live(Path(entry.path), int(match["pid"])):
+            shutil.rmtree(entry.path, ignore_errors=True)
+
+
+def _live(folder: Path, pid: int, own_pid: bool = False) -> bool:
+    """Whether a temporary folder belongs to a live run: its process exists (``own_pid``: we are that
+    process, so only the lock can tell), or its lock is held (a run in another PID namespace)."""
+    if not own_pid:
+        try:
+            os.kill(pid, 0)
+            return True
+        except ProcessLookupError:
+            pass
+        except (PermissionError, OverflowError, ValueError):
+            return True  # someone else's process, or no process id we can ask about: leave it
+    if fcntl is None:
+        return False
+    try:
+        fd = os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError:
+        return True
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except OSError:
+        return True
     finally:
-        _remove(folder)
+        os.close(fd)
+    return False
+
+
+@contextlib.contextmanager
+def held_signals() -> Iterator[None]:
+    """SIGINT and SIGTERM wait until the block is done, then arrive as they would have (main thread only: only
+    there can Python handle them)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous = {}
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        handler = signal.getsignal(signum)
+        if handler is not None:  # None: installed outside Python, cannot be put back
+            previous[signum] = handler
+            signal.signal(signum, lambda number, frame: caught.append(number))
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        for signum in dict.fromkeys(caught):
+            signal.raise_signal(signum)

@@ -160,7 +160,8 @@ class McapReader:
         size = self._size()  # no record is larger than the file
         if not stream.seekable() and not stream.peek(len(MAGIC))[: len(MAGIC)].startswith(MAGIC):
             raise UnreadableInputError(
-                f"{path}: standard input must be an MCAP stream (bags can only be read from files)"
+                f"{path}: {'standard input' if path == '-' else 'a pipe or device'} must carry an MCAP stream "
+                "(bags can only be read from files)"
             )
         self._reader = StreamReader(stream, emit_chunks=True, record_size_limit=size or 4 * 2**30)
         self._records = iter(self._reader.records)

@@ -13,6 +13,7 @@ import os
 import shutil
 import sqlite3
 import threading
+import urllib.parse
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -41,12 +42,20 @@ def writing() -> Iterator[None]:
 
 
 def read_only(db: Path) -> sqlite3.Connection:
-    return sqlite3.connect(read_only_uri(db), uri=True)
+    """A connection that reads ``db`` and writes nothing, beside it either (see ``read_only_uri``)."""
+    conn = sqlite3.connect(read_only_uri(db), uri=True)
+    if has_log(db):
+        conn.execute("PRAGMA locking_mode=EXCLUSIVE")  # before the first read: the log's index is kept in memory
+    return conn
 
 
 def read_only_uri(db: Path) -> str:
-    """Read-only; immutable (no locking) unless a write-ahead log is beside it, whose rows that would skip."""
-    return f"file:{db}?mode=ro" + ("" if has_log(db) else "&immutable=1")
+    """Read-only, without locks. Immutable when no write-ahead log is beside it; with one (whose rows immutable
+    would skip) read through sqlite's lock-free VFS in exclusive locking mode, so that the log's index is built
+    in memory: a plain read-only connection would write its read marks into the ``-shm`` beside the input, or
+    create one."""
+    where = f"file:{urllib.parse.quote(str(db))}?mode=ro"
+    return where + ("&vfs=unix-none" if has_log(db) else "&immutable=1")
 
 
 def has_log(db: Path) -> bool:
@@ -222,7 +231,11 @@ def copy_table(bag: Bag2Writer, db: Path, spans: Spans, targets: dict[int, Any])
     """
     conn: sqlite3.Connection = bag.storage.conn
     conn.commit()  # ATTACH is refused inside a transaction
-    conn.execute("ATTACH DATABASE ? AS source", (read_only_uri(db),))
+    conn.execute("PRAGMA locking_mode=EXCLUSIVE")  # for the attached input (see read_only_uri), then back
+    try:
+        conn.execute("ATTACH DATABASE ? AS source", (read_only_uri(db),))
+    finally:
+        conn.execute("PRAGMA main.locking_mode=NORMAL")
     try:
         renumber = " ".join(f"WHEN {int(a)} THEN {int(b.id)}" for a, b in targets.items())
         conn.execute(
@@ -234,4 +247,5 @@ def copy_table(bag: Bag2Writer, db: Path, spans: Spans, targets: dict[int, Any])
         with contextlib.suppress(sqlite3.Error):
             conn.commit()
             conn.execute("DETACH DATABASE source")
+            conn.execute("PRAGMA locking_mode=NORMAL")
     account(bag, spans, targets)

@@ -11,7 +11,7 @@ from scanbatch.chain.chain import FilterChain
 from scanbatch.chain.config import ChainConfig
 from scanbatch.errors import ScanbatchError
 from scanbatch.filters.base import FilterContext
-from scanbatch.io import Connection, open_reader
+from scanbatch.io import Connection, open_reader, reads_once
 from scanbatch.plot.shapes import Shape, chain_shapes
 from scanbatch.plot.source import NS, Picked, ScanPicker, TopicMessages, as_arrays, decode_one, pair_counts
 from scanbatch.plot.timeline import Timeline
@@ -80,8 +80,8 @@ def check_output(output: str, timeline: bool, input_path: str) -> None:
         raise ScanbatchError(f"-o {output}: write a .png or .svg file")
     if not Path(output).parent.is_dir():
         raise ScanbatchError(f"-o {output}: no such directory {Path(output).parent}")
-    if timeline and input_path == "-":
-        raise ScanbatchError("--timeline reads INPUT a second time: give a file, not -")
+    if timeline and reads_once(input_path):
+        raise ScanbatchError(f"--timeline reads INPUT a second time: give a file, not {input_path}")
 
 
 def run_plot(request: PlotRequest) -> PlotResult:
