@@ -22,3 +22,6 @@ def main() -> None:
     except (KeyboardInterrupt, Interrupted):  # while starting up or parsing arguments
         sys.stderr.write("scanbatch: error: interrupted; nothing is left half-written\n")
         sys.exit(EXIT_INTERRUPTED)
+    finally:  # the command is over and has said how it ended: a signal now would only cut the exit short
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)

@@ -21,13 +21,15 @@ place (scanbatch.io.atomic), and only if what is there is still what these check
 from __future__ import annotations
 
 import contextlib
+import io
 import os
 import re
 import stat
+import sys
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import BinaryIO
+from typing import IO, BinaryIO
 
 from scanbatch.errors import ScanbatchError
 from scanbatch.io.rename import Identity, identity
@@ -72,8 +74,8 @@ def input_guards(input_path: str, recording: Path, chain_files: Iterable[str], s
     chain files, and (``stdin``: INPUT is ``-``) the file standard input is redirected from."""
     guards = []
     if stdin:
-        found = os.fstat(0)
-        if stat.S_ISREG(found.st_mode):
+        found = _stat_of(sys.stdin)
+        if found is not None and stat.S_ISREG(found.st_mode):
             guards.append(Guard("the INPUT (the file on standard input)", None, _file_id(found)))
     else:
         if os.path.realpath(recording) != os.path.realpath(input_path):
@@ -85,13 +87,14 @@ def input_guards(input_path: str, recording: Path, chain_files: Iterable[str], s
 
 def stdout_guard() -> Guard:
     """Standard output, when OUTPUT goes there: no other output may be written into it."""
-    return Guard("standard output, where OUTPUT goes", None, _file_id(os.fstat(1)))
+    found = _stat_of(sys.stdout)
+    return Guard("standard output, where OUTPUT goes", None, None if found is None else _file_id(found))
 
 
 def check_stdout(guards: Iterable[Guard]) -> None:
     """Refuse OUTPUT ``-`` when standard output is redirected into an input (``>> in.mcap``)."""
-    found = os.fstat(1)
-    if not stat.S_ISREG(found.st_mode):
+    found = _stat_of(sys.stdout)
+    if found is None or not stat.S_ISREG(found.st_mode):
         return
     for g in guards:
         if _file_id(found) == g.own or _file_id(found) in g.members:
@@ -120,7 +123,13 @@ class Destination:
 
     def writes_stdout(self) -> bool:
         """Whether this is a stream into what standard output is (/dev/stdout on a pipe)."""
-        return self.stream and self.found is not None and self.found.same_object(Identity.of(os.fstat(1)))
+        stdout = _stat_of(sys.stdout)
+        return (
+            self.stream
+            and self.found is not None
+            and stdout is not None
+            and self.found.same_object(Identity.of(stdout))
+        )
 
     def open_stream(self) -> BinaryIO:
         """Open a stream destination for writing: never created, never truncated, and only if it is still the
@@ -141,10 +150,11 @@ class Destination:
 def check_output(path: str, guards: Iterable[Guard], force: bool, what: str = "OUTPUT") -> Destination:
     """Check that ``path`` may be written (see the module's rules); return what to write and what was found."""
     label = path if what == "OUTPUT" else f"{what} {path}"
+    subject = f"{path}: OUTPUT" if what == "OUTPUT" else label  # what the guards' words begin with
     given = Path(path)
     if given.name in ("", ".", ".."):
         example = os.path.join(path, "out.mcap" if what == "OUTPUT" else "report.html")
-        raise ScanbatchError(f"{label}: {what} names a folder itself, not a new file or folder in it (e.g. {example})")
+        raise ScanbatchError(f"{subject} names a folder itself, not a new file or folder in it (e.g. {example})")
     if TEMPORARY_NAME.fullmatch(given.name):
         raise ScanbatchError(f"{label}: names like .NAME.scanbatch-PID are scanbatch's temporaries; choose another")
     folder = Path(os.path.realpath(given.parent))
@@ -154,7 +164,7 @@ def check_output(path: str, guards: Iterable[Guard], force: bool, what: str = "O
     found = identity(place)
     target = _followed(place) if found is not None and found.kind == stat.S_IFLNK else found
     for g in guards:
-        _check_guard(g, place, found, target, label, what)
+        _check_guard(g, place, found, target, subject)
     kind = target.kind if target is not None else None
     if kind in _STREAMS:
         return Destination(path, what, place, stream=True, found=target)
@@ -174,17 +184,17 @@ def check_output(path: str, guards: Iterable[Guard], force: bool, what: str = "O
     return Destination(path, what, place, found=found)
 
 
-def _check_guard(g: Guard, place: Path, found: Identity | None, target: Identity | None, label: str, what: str) -> None:
+def _check_guard(g: Guard, place: Path, found: Identity | None, target: Identity | None, subject: str) -> None:
     ids = {(entry.dev, entry.ino) for entry in (found, target) if entry is not None}
     if g.real == place or g.own in ids:
-        raise ScanbatchError(f"{label}: {what} is {g.label}; write the result to a new path")
+        raise ScanbatchError(f"{subject} is {g.label}; write the result to a new path")
     if ids & g.members:
-        raise ScanbatchError(f"{label}: {what} is a file of {g.label} (a hard link); write the result to a new path")
+        raise ScanbatchError(f"{subject} is a file of {g.label} (a hard link); write the result to a new path")
     if g.folder and g.real is not None and (g.real in place.parents or g.own in _ancestor_ids(place)):
-        raise ScanbatchError(f"{label}: {what} lies inside {g.label}")
+        raise ScanbatchError(f"{subject} lies inside {g.label}")
     folder = found is not None and found.kind == stat.S_IFDIR
     if folder and g.real is not None and (place in g.real.parents or (found.dev, found.ino) in _ancestor_ids(g.real)):
-        raise ScanbatchError(f"{label}: {what} holds {g.label}; scanbatch will not replace it")
+        raise ScanbatchError(f"{subject} holds {g.label}; scanbatch will not replace it")
 
 
 def _ancestor_ids(path: Path) -> set[FileId]:
@@ -200,6 +210,14 @@ def _followed(path: Path) -> Identity | None:
     try:
         return Identity.of(os.stat(path))
     except OSError:  # a dangling link, a loop
+        return None
+
+
+def _stat_of(stream: IO) -> os.stat_result | None:
+    """What a standard stream is (None when it is no file: replaced by a test runner, or closed)."""
+    try:
+        return os.fstat(stream.fileno())
+    except (OSError, ValueError, AttributeError, io.UnsupportedOperation):
         return None
 
 
