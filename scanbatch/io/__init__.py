@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import os
 import sys
 from pathlib import Path
 from typing import BinaryIO
@@ -60,8 +61,9 @@ def detect_input(path: str) -> tuple[str, Path]:
     if reads_once(path):
         return MCAP, target  # checked for the MCAP magic when opened, as stdin: a second open would find nothing
     head = _head(target)
-    if (target.parent / "metadata.yaml").is_file() and (head.startswith(_SQLITE_MAGIC) or _is_mcap(head)):
-        return ROSBAG2, target.parent
+    folder = Path(os.path.realpath(target)).parent  # a storage file's bag, also when it is named through a link
+    if (folder / "metadata.yaml").is_file() and (head.startswith(_SQLITE_MAGIC) or _is_mcap(head)):
+        return ROSBAG2, folder
     if _is_mcap(head):
         return MCAP, target
     if head.startswith(b"#ROSBAG V2.0\n"):

@@ -59,13 +59,8 @@ def guard(path: str | Path, label: str) -> Guard:
         found = os.stat(real)
     except OSError:
         return Guard(label, real, None)
-    members: set[FileId] = set()
     folder = stat.S_ISDIR(found.st_mode)
-    if folder:
-        with contextlib.suppress(OSError), os.scandir(real) as entries:
-            for entry in entries:
-                with contextlib.suppress(OSError):
-                    members.add(_file_id(entry.stat(follow_symlinks=False)))
+    members = _entry_ids(real) if folder else set()
     return Guard(label, real, _file_id(found), frozenset(members), folder)
 
 
@@ -163,8 +158,9 @@ def check_output(path: str, guards: Iterable[Guard], force: bool, what: str = "O
     place = folder / given.name
     found = identity(place)
     target = _followed(place) if found is not None and found.kind == stat.S_IFLNK else found
+    held = _entry_ids(place) if found is not None and found.kind == stat.S_IFDIR else set()
     for g in guards:
-        _check_guard(g, place, found, target, subject)
+        _check_guard(g, place, found, target, held, subject)
     kind = target.kind if target is not None else None
     if kind in _STREAMS:
         return Destination(path, what, place, stream=True, found=target)
@@ -184,7 +180,10 @@ def check_output(path: str, guards: Iterable[Guard], force: bool, what: str = "O
     return Destination(path, what, place, found=found)
 
 
-def _check_guard(g: Guard, place: Path, found: Identity | None, target: Identity | None, subject: str) -> None:
+def _check_guard(
+    g: Guard, place: Path, found: Identity | None, target: Identity | None, held: set[FileId], subject: str
+) -> None:
+    """``found``: the entry at ``place``; ``target``: what it leads to; ``held``: the entries in it (a folder)."""
     ids = {(entry.dev, entry.ino) for entry in (found, target) if entry is not None}
     if g.real == place or g.own in ids:
         raise ScanbatchError(f"{subject} is {g.label}; write the result to a new path")
@@ -195,6 +194,18 @@ def _check_guard(g: Guard, place: Path, found: Identity | None, target: Identity
     folder = found is not None and found.kind == stat.S_IFDIR
     if folder and g.real is not None and (place in g.real.parents or (found.dev, found.ino) in _ancestor_ids(g.real)):
         raise ScanbatchError(f"{subject} holds {g.label}; scanbatch will not replace it")
+    if held & ({g.own} | g.members):
+        raise ScanbatchError(f"{subject} holds a hard link of {g.label}; scanbatch will not replace it")
+
+
+def _entry_ids(folder: Path) -> set[FileId]:
+    """Device and inode of the entries in ``folder`` (a folder deeper inside is never replaced: see _not_one_bag)."""
+    ids = set()
+    with contextlib.suppress(OSError), os.scandir(folder) as entries:
+        for entry in entries:
+            with contextlib.suppress(OSError):
+                ids.add(_file_id(entry.stat(follow_symlinks=False)))
+    return ids
 
 
 def _ancestor_ids(path: Path) -> set[FileId]:
