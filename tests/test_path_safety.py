@@ -425,7 +425,7 @@ def test_force_retires_only_what_it_checked(tmp_path, chain, run_cli, monkeypatc
 
 def test_two_runs_into_one_output_leave_one_whole_result(tmp_path):
     """Two real runs to one OUTPUT, both past their start checks (the first held with SIGSTOP until the second's
-    temporary exists): the first to finish puts its output in place, the second refuses to replace it."""
+    temporary exists): the one that finishes first puts its output in place, the other refuses to replace it."""
     scans = scans_from_batch(simulate_scans(1500, beams=720, seed=4))
     source = write_recording(tmp_path / "in.mcap", "mcap", "cdr", scans)
     chain = tmp_path / "chain.yaml"
@@ -450,9 +450,9 @@ def test_two_runs_into_one_output_leave_one_whole_result(tmp_path):
         wait_for_temporary(second)
     finally:
         first.send_signal(signal.SIGCONT)
-    assert first.wait(timeout=120) == 0, first.stderr.read()
-    assert second.wait(timeout=120) == 2
-    assert "appeared while this run was writing it" in second.stderr.read().decode()
+    ends = sorted((run.wait(timeout=120), run.stderr.read().decode()) for run in (first, second))
+    assert [code for code, _ in ends] == [0, 2], ends  # whichever finished first won; the other replaced nothing
+    assert "appeared while this run was writing it" in ends[1][1]
     assert sum(m.topic == "/scan_filtered" for m in read_back(output)) == 1500
     assert not _leftovers(tmp_path)
 
