@@ -208,7 +208,9 @@ def _parse_tf_options(
     help="Also write the filtered scans as sensor_msgs/PointCloud2 on TOPIC (needs --cloud-frame).",
 )
 @click.option("--cloud-frame", metavar="FRAME", help="The frame of the --cloud-topic clouds.")
-@click.option("--force", is_flag=True, help="Replace OUTPUT if it exists.")
+@click.option(
+    "--force", is_flag=True, help="Replace OUTPUT (and the --report page) if it exists: a file, or a folder of one bag."
+)
 @click.option("--strict", is_flag=True, help="Any damage in INPUT is an error (default: recover what can be read).")
 @click.option(
     "--json", "as_json", is_flag=True, help="Print the summary as JSON (on stdout, or stderr when OUTPUT is -)."
@@ -246,7 +248,7 @@ def filter_command(
 
     INPUT is an MCAP file, a ROS1 bag or a ROS 2 bag (directory, or a file in it), told by content.
     OUTPUT's extension picks its format: .mcap, .bag, or none for a ROS 2 bag directory. Either may
-    be - for an MCAP stream on stdin/stdout.
+    be - for an MCAP stream on stdin/stdout, or a FIFO or device (read once, written in place).
     """
     from scanbatch.chain.chain import FilterChain, check_disabled
     from scanbatch.report import summary_dict, summary_text
