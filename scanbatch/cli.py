@@ -16,17 +16,7 @@ import click
 from scanbatch import __version__
 from scanbatch.chain.config import FLAVOURS, ChainConfig, load_chain
 from scanbatch.errors import EXIT_DAMAGED, EXIT_INTERRUPTED, EXIT_USAGE, DamagedInputError, Interrupted, ScanbatchError
-from scanbatch.io import (
-    FAMILIES,
-    MCAP,
-    STDIO,
-    Reader,
-    Writer,
-    detect_input,
-    open_reader,
-    open_writer,
-    output_family,
-)
+from scanbatch.io import FAMILIES, MCAP, STDIO, Reader, Writer, detect_input, open_reader, open_writer, output_family
 from scanbatch.io.atomic import atomic_output
 from scanbatch.io.destination import Destination, check_output, check_stdout, input_guards, stdout_guard
 from scanbatch.pipeline import FilterOptions, RunSummary, run_filter
@@ -298,7 +288,7 @@ def filter_command(
 
             write_report(report, summary, options, options.recorders or {})
     except (KeyboardInterrupt, Interrupted):
-        done = [d.label for d in (destination, report) if d is not None and d.complete and not d.stream]
+        done = [d.label for d in (destination, report) if d is not None and d.complete]
         if done:  # the interrupt came after the rename: say what is whole
             click.echo(f"scanbatch: {' and '.join(done)} complete before the interrupt, and kept", err=True)
         raise

@@ -111,7 +111,8 @@ class _Scratch:
                 os.mkdir(self.path)
             self._lock = os.open(self.path, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
             if fcntl is not None:
-                fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                with contextlib.suppress(OSError):  # no locks here (some network filesystems): the process id tells
+                    fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as err:
             self.remove()
             reason = err.strerror or str(err)

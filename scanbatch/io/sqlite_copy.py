@@ -43,19 +43,20 @@ def writing() -> Iterator[None]:
 
 def read_only(db: Path) -> sqlite3.Connection:
     """A connection that reads ``db`` and writes nothing, beside it either (see ``read_only_uri``)."""
-    conn = sqlite3.connect(read_only_uri(db), uri=True)
-    if has_log(db):
+    log = has_log(db)
+    conn = sqlite3.connect(read_only_uri(db, log), uri=True)
+    if log:
         conn.execute("PRAGMA locking_mode=EXCLUSIVE")  # before the first read: the log's index is kept in memory
     return conn
 
 
-def read_only_uri(db: Path) -> str:
-    """Read-only, without locks. Immutable when no write-ahead log is beside it; with one (whose rows immutable
-    would skip) read through sqlite's lock-free VFS in exclusive locking mode, so that the log's index is built
-    in memory: a plain read-only connection would write its read marks into the ``-shm`` beside the input, or
-    create one."""
+def read_only_uri(db: Path, log: bool | None = None) -> str:
+    """Read-only, without locks. Immutable when no write-ahead log is beside it; with one (``log``; whose rows
+    immutable would skip) read through sqlite's lock-free VFS, to be used in exclusive locking mode so that the
+    log's index is built in memory: a plain read-only connection would write its read marks into the ``-shm``
+    beside the input, or create one."""
     where = f"file:{urllib.parse.quote(str(db))}?mode=ro"
-    return where + ("&vfs=unix-none" if has_log(db) else "&immutable=1")
+    return where + ("&vfs=unix-none" if (has_log(db) if log is None else log) else "&immutable=1")
 
 
 def has_log(db: Path) -> bool:
