@@ -247,7 +247,7 @@ def test_a_fifo_output_is_a_stream(tmp_path, chain, run_cli):
         with fifo.open("rb") as stream:
             received.extend(stream.read())
 
-    reader = threading.Thread(target=drain)
+    reader = threading.Thread(target=drain, daemon=True)
     reader.start()
     result = run_cli("filter", source, fifo, "--chain", chain, "-q")  # exists, yet no --force: nothing is replaced
     reader.join(timeout=60)
