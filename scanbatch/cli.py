@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import json
+import math
 import os
 import sys
 from collections.abc import Callable, Iterator
@@ -15,15 +16,19 @@ import click
 
 from scanbatch import __version__
 from scanbatch.chain.config import FLAVOURS, ChainConfig, load_chain
-from scanbatch.errors import EXIT_DAMAGED, EXIT_INTERRUPTED, EXIT_USAGE, DamagedInputError, Interrupted, ScanbatchError
-from scanbatch.io import FAMILIES, STDIO, Reader, Writer, detect_input, open_reader, open_writer, output_family
+from scanbatch.errors import (
+    EXIT_DAMAGED,
+    EXIT_TOO_CHANGED,
+    EXIT_USAGE,
+    DamagedInputError,
+    Interrupted,
+    ScanbatchError,
+)
+from scanbatch.io import FAMILIES, STDIO, Reader, Writer, detect_input, open_reader, open_writer
 from scanbatch.io.atomic import atomic_output, check_output
+from scanbatch.output_choice import ALL_COMPRESSIONS, OutputChoice, choose_output
 from scanbatch.pipeline import FilterOptions, RunSummary, run_filter
-
-
-def _fail(message: str, code: int) -> None:
-    click.echo(f"scanbatch: error: {message}", err=True)
-    sys.exit(code)
+from scanbatch.shell import ScanbatchGroup, emit_json, fail, json_mode, pipe_closed, refuse_terminals, warn
 
 
 def handles_errors(command: Callable) -> Callable:
@@ -34,23 +39,26 @@ def handles_errors(command: Callable) -> Callable:
         try:
             return command(*args, **kwargs)
         except ScanbatchError as err:
-            _fail(str(err), err.exit_code)
-        except (KeyboardInterrupt, Interrupted):
-            _fail("interrupted; nothing is left half-written", EXIT_INTERRUPTED)
+            fail(str(err), err.exit_code)
+        except (KeyboardInterrupt, Interrupted) as err:
+            stop = err if isinstance(err, Interrupted) else Interrupted()
+            fail(f"interrupted ({stop.name}); {stop.detail or 'nothing is left half-written'}", stop.exit_code)
+        except BrokenPipeError:  # whoever read stdout stopped reading (`| head`)
+            pipe_closed()
         except PermissionError as err:
-            _fail(f"{err.filename or 'a file'}: permission denied", EXIT_USAGE)
+            fail(f"{err.filename or 'a file'}: permission denied", EXIT_USAGE)
         except OSError as err:
             where = f"{err.filename}: " if err.filename else ""
-            _fail(f"{where}{err.strerror or err}", EXIT_DAMAGED)
+            fail(f"{where}{err.strerror or err}", EXIT_DAMAGED)
         except Exception as err:
             if os.environ.get("SCANBATCH_DEBUG"):
                 raise
-            _fail(f"internal error ({type(err).__name__}: {err}); SCANBATCH_DEBUG=1 shows where", EXIT_DAMAGED)
+            fail(f"internal error ({type(err).__name__}: {err}); SCANBATCH_DEBUG=1 shows where", EXIT_DAMAGED)
 
     return wrapper
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(name="scanbatch", cls=ScanbatchGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="scanbatch")
 def cli() -> None:
     """Clean the LaserScans in MCAP, ROS1 bag and ROS 2 bag recordings with laser_filters chains."""
@@ -92,8 +100,6 @@ def _parse_tf_options(
     cloud_frame: str | None,
 ) -> dict[str, Any]:
     """tf: the transform and point-cloud options of ``filter`` as FilterOptions fields."""
-    import math
-
     records = []
     for parent, child, *numbers in static_transforms:
         from scanbatch.tf.buffer import static_transform  # loads scipy: only when transforms are given
@@ -124,10 +130,25 @@ def _parse_tf_options(
     }
 
 
+def _percent(ctx: click.Context, param: click.Parameter, value: str | None) -> float | None:
+    """``--max-changed 20%`` (or ``20``): a percentage from 0 to 100."""
+    if value is None:
+        return None
+    try:
+        percent = float(value.strip().removesuffix("%"))
+    except ValueError:
+        percent = math.nan
+    if not 0 <= percent <= 100:
+        raise click.BadParameter(f"{value!r}: give a percentage from 0 to 100, e.g. 20%")
+    return percent
+
+
 @cli.command("filter")
 @click.argument("input_path", metavar="INPUT")
-@click.argument("output_path", metavar="OUTPUT")
+@click.argument("output_path", metavar="OUTPUT", required=False)
+@click.option("-o", "--output", "output_option", metavar="OUTPUT", help="OUTPUT, as an option (as mcap filter -o).")
 @click.option(
+    "-c",
     "--chain",
     "chains",
     multiple=True,
@@ -136,6 +157,7 @@ def _parse_tf_options(
     help="laser_filters chain YAML, for every scan topic or (TOPIC=FILE) for one. Repeatable.",
 )
 @click.option(
+    "-t",
     "--topic",
     "topics",
     multiple=True,
@@ -152,6 +174,11 @@ def _parse_tf_options(
 @click.option("--replace", is_flag=True, help="Put the filtered scans on the original topic instead of the originals.")
 @click.option("--format", "fmt", type=click.Choice(FAMILIES), help="Output format (default: by OUTPUT's extension).")
 @click.option("--storage", type=click.Choice(["mcap", "sqlite3"]), help="ROS 2 bag storage (default mcap).")
+@click.option(
+    "--compression",
+    type=click.Choice(ALL_COMPRESSIONS),
+    help="Output compression: MCAP none/lz4/zstd, ROS1 none/bz2/lz4, ROS 2 none/zstd (default: like INPUT).",
+)
 @click.option(
     "--compat",
     type=click.Choice(FLAVOURS),
@@ -197,25 +224,36 @@ def _parse_tf_options(
     help="Also write the filtered scans as sensor_msgs/PointCloud2 on TOPIC (needs --cloud-frame).",
 )
 @click.option("--cloud-frame", metavar="FRAME", help="The frame of the --cloud-topic clouds.")
-@click.option("--force", is_flag=True, help="Replace OUTPUT if it exists.")
+@click.option("-f", "--force", is_flag=True, help="Replace OUTPUT if it exists.")
 @click.option("--strict", is_flag=True, help="Any damage in INPUT is an error (default: recover what can be read).")
 @click.option(
-    "--json", "as_json", is_flag=True, help="Print the summary as JSON (on stdout, or stderr when OUTPUT is -)."
+    "--json",
+    "as_json",
+    is_flag=True,
+    help="Print the summary, warnings and errors as one JSON document (on stdout, or stderr when OUTPUT is -).",
 )
-@click.option("--quiet", "-q", is_flag=True, help="No progress bar and no summary.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary (warnings and errors still).")
+@click.option(
+    "--max-changed",
+    callback=_percent,
+    metavar="PCT",
+    help="Exit 4 when the chain changed more than PCT % of a topic's beams (changed, cut or dropped).",
+)
 @click.option(
     "--report", "report_path", metavar="FILE", help="Also write the run as a page: .html or .md, with figures."
 )
 @handles_errors
 def filter_command(
     input_path: str,
-    output_path: str,
+    output_path: str | None,
+    output_option: str | None,
     chains: tuple[str, ...],
     topics: tuple[str, ...],
     renames: tuple[str, ...],
     replace: bool,
     fmt: str | None,
     storage: str | None,
+    compression: str | None,
     compat: str | None,
     disabled: tuple[str, ...],
     batch_size: int,
@@ -229,6 +267,7 @@ def filter_command(
     strict: bool,
     as_json: bool,
     quiet: bool,
+    max_changed: float | None,
     report_path: str | None,
 ) -> None:
     """Filter the scans of INPUT and write OUTPUT: every original message plus the filtered scans.
@@ -238,8 +277,12 @@ def filter_command(
     be - for an MCAP stream on stdin/stdout.
     """
     from scanbatch.chain.chain import FilterChain, check_disabled
-    from scanbatch.report import summary_dict, summary_text
+    from scanbatch.report import over_limit, summary_dict, summary_text
 
+    output_path = _one_output(output_path, output_option)
+    if as_json:
+        json_mode(err=output_path == STDIO)
+    refuse_terminals(input_path, output_path)
     options = FilterOptions(
         chains=_parse_chains(chains, compat),
         topics=topics,
@@ -255,7 +298,7 @@ def filter_command(
     check_disabled(options.chains.values(), disabled)
     for config in options.chains.values():
         FilterChain(config, disabled, compat)  # every parameter checked before any output exists
-    family = output_family(output_path, fmt)
+    choice = choose_output(output_path, fmt, storage, compression)
     if output_path != STDIO:
         check_output(Path(output_path), detect_input(input_path)[1], force)
     if report_path:  # plot: per-scan counts for the report's figures
@@ -265,43 +308,66 @@ def filter_command(
         options.recorders = {}
     reader = open_reader(input_path, strict)
     try:
-        with _progress(reader.info.message_count, quiet) as progress:
-            summary = _filter_into(reader, output_path, family, storage, options, progress)
+        with _progress(reader.info.message_count, quiet or as_json) as progress:
+            summary = _filter_into(reader, output_path, choice, options, progress)
     finally:
         reader.close()
-    if as_json:
-        click.echo(json.dumps(summary_dict(summary), indent=2), err=output_path == STDIO)
-    elif not quiet:
+    if not as_json and not quiet:
         click.echo(summary_text(summary), err=True)
     if report_path:
         from scanbatch.report_page import write_report
 
         write_report(report_path, summary, options, options.recorders or {})
     for note in summary.damage:
-        click.echo(f"scanbatch: warning: {summary.input}: {note}", err=True)
+        warn(f"{summary.input}: {note}")
+    error, code = None, 0
     if summary.data_lost:
-        click.echo(
-            "scanbatch: error: part of the input could not be read; OUTPUT holds everything that could "
-            "(--strict refuses damaged input instead)",
-            err=True,
+        error = (
+            "part of the input could not be read; OUTPUT holds everything that could "
+            "(--strict refuses damaged input instead)"
         )
-        sys.exit(EXIT_DAMAGED)
+        code = EXIT_DAMAGED
+    elif max_changed is not None and (too_changed := over_limit(summary, max_changed)):
+        error, code = "; ".join(too_changed) + " (OUTPUT is written)", EXIT_TOO_CHANGED
+    if as_json:
+        emit_json(summary_dict(summary), error, code)
+    elif error:
+        click.echo(f"scanbatch: error: {error}", err=True)
+    sys.exit(code)
+
+
+def _one_output(positional: str | None, option: str | None) -> str:
+    """OUTPUT, given as the second argument or as -o OUTPUT (not both, not neither)."""
+    if positional is not None and option is not None:
+        raise ScanbatchError(f"OUTPUT given twice ({positional} and -o {option}): give one")
+    if positional is None and option is None:
+        raise ScanbatchError("missing OUTPUT: give it after INPUT or as -o OUTPUT (- for stdout)")
+    return positional if positional is not None else option
 
 
 def _filter_into(
     reader: Reader,
     output_path: str,
-    family: str,
-    storage: str | None,
+    choice: OutputChoice,
     options: FilterOptions,
     progress: Callable[[int], None] | None,
 ) -> RunSummary:
     """Run the filter into OUTPUT through a temporary file beside it (or straight into stdout)."""
     if output_path == STDIO:
-        return _write(reader, open_writer(None, family, reader.info, storage), options, output_path, family, progress)
+        writer = open_writer(None, choice.family, reader.info, choice.storage, choice.compression)
+        try:
+            return _write(reader, writer, options, output_path, choice.family, progress)
+        except (KeyboardInterrupt, Interrupted) as err:
+            stop = err if isinstance(err, Interrupted) else Interrupted()
+            sent = getattr(writer, "bytes_written", 0) / 1e6
+            raise Interrupted(
+                stop.signum,
+                f"the MCAP stream on stdout stops short after {sent:.1f} MB: whoever reads it has an incomplete "
+                "recording (no summary or index; `mcap recover` can read what arrived)",
+            ) from None
     with atomic_output(Path(output_path)) as temporary:
-        writer = open_writer(temporary, family, reader.info, storage)
-        return _write(reader, writer, options, output_path, family, progress)
+        writer = open_writer(temporary, choice.family, reader.info, choice.storage, choice.compression)
+        return _write(reader, writer, options, output_path, choice.family, progress)
 
 
 def _write(

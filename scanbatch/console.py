@@ -1,5 +1,5 @@
 """The console script. Signals are handled before anything heavy is imported, so that Ctrl-C or SIGTERM at
-any moment ends the run with one line and exit code 130 (a run under way removes its temporary output)."""
+any moment ends the run with one line and exit code 130 or 143 (a run under way removes its temporary output)."""
 
 from __future__ import annotations
 
@@ -7,18 +7,19 @@ import signal
 import sys
 from typing import Any
 
-from scanbatch.errors import EXIT_INTERRUPTED, Interrupted
+from scanbatch.errors import Interrupted
 
 
 def main() -> None:
     def interrupted(signum: int, frame: Any) -> None:
-        raise Interrupted()
+        raise Interrupted(signum)
 
     signal.signal(signal.SIGTERM, interrupted)
     try:
         from scanbatch.cli import cli
 
         cli(prog_name="scanbatch")
-    except (KeyboardInterrupt, Interrupted):  # while starting up or parsing arguments
-        sys.stderr.write("scanbatch: error: interrupted; nothing is left half-written\n")
-        sys.exit(EXIT_INTERRUPTED)
+    except (KeyboardInterrupt, Interrupted) as err:  # while starting up or parsing arguments
+        stop = err if isinstance(err, Interrupted) else Interrupted()
+        sys.stderr.write(f"scanbatch: error: interrupted ({stop.name}); nothing is left half-written\n")
+        sys.exit(stop.exit_code)

@@ -2,15 +2,37 @@
 
 from __future__ import annotations
 
+import signal
+
 EXIT_OK = 0
 EXIT_DAMAGED = 1  # the input recording is damaged or unreadable; what could be recovered is reported
 EXIT_USAGE = 2  # a user mistake: bad path, bad chain, bad parameter, bad option
 EXIT_UNREADABLE = 3  # INPUT is not a recording scanbatch can read (unknown format, empty, unsupported version)
-EXIT_INTERRUPTED = 130  # SIGINT/SIGTERM: the temporary output was removed
+EXIT_TOO_CHANGED = 4  # --max-changed: the chain changed more of a topic's beams than allowed (the output is written)
+EXIT_INTERRUPTED = 130  # SIGINT (128 + 2): the temporary output was removed
+EXIT_TERMINATED = 143  # SIGTERM (128 + 15), likewise
+EXIT_PIPE_CLOSED = 141  # the reader of stdout went away (128 + SIGPIPE), as the shell sees `cat` stop in `| head`
 
 
 class Interrupted(BaseException):
-    """SIGTERM, raised in the main thread so a run cleans up as it does on Ctrl-C."""
+    """SIGINT or SIGTERM, raised in the main thread so a run cleans up as it does on Ctrl-C.
+
+    ``exit_code`` is 128 + the signal's number, the shells' convention; ``detail`` says what became of
+    the output when it is not simply "nothing is left half-written" (a stream already sent down a pipe).
+    """
+
+    def __init__(self, signum: int = signal.SIGINT, detail: str = "") -> None:
+        super().__init__(signum, detail)
+        self.signum = signum
+        self.detail = detail
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + self.signum
+
+    @property
+    def name(self) -> str:
+        return signal.Signals(self.signum).name
 
 
 class ScanbatchError(Exception):

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from scanbatch.chain.chain import FilterChain, FilterStats
+from scanbatch.chain.chain import FilterChain, FilterStats, chain_changed
 from scanbatch.chain.config import ChainConfig
 from scanbatch.chain.record import ChainRecorder
 from scanbatch.codec import CodecError, Layout, decode_scans, encode_groups, layout_of
@@ -55,10 +55,18 @@ class TopicSummary:
     scans_out: int = 0
     scans_dropped: int = 0  # a filter failed them: no output message, as laser_filters publishes none
     scans_undecodable: int = 0  # not a well-formed LaserScan: copied, not filtered
+    beams_in: int = 0  # beams of the scans the chain was given
+    beams_changed: int = 0  # beams the whole chain changed or cut in the scans it output (see chain_changed)
+    beams_dropped: int = 0  # beams of the scans it dropped
     filters: list[FilterStats] = field(default_factory=list)
     cloud_topic: str | None = None  # tf: --cloud-topic
     clouds_out: int = 0
     clouds_failed: int = 0  # filtered scans without a cloud: no transform into the cloud frame
+
+    @property
+    def changed_share(self) -> float:
+        """The share of the beams in that did not come out as they went in: changed, cut, or dropped."""
+        return (self.beams_changed + self.beams_dropped) / self.beams_in if self.beams_in else 0.0
 
 
 @dataclass
@@ -137,9 +145,13 @@ class _TopicRun:
         context = self.context if versions is None else dataclasses.replace(self.context, tf_as_of=versions)
         runs = self.chain.runs(batch, context)  # several when a filter changed beam counts unevenly
         passed = sum(len(out) for out in runs)
-        self.summary.scans_dropped += len(batch) - passed
-        self.summary.scans_out += passed
+        summary = self.summary
+        summary.scans_dropped += len(batch) - passed
+        summary.scans_out += passed
+        summary.beams_in += len(batch) * batch.beams
+        summary.beams_dropped += (len(batch) - passed) * batch.beams
         for out in runs:
+            summary.beams_changed += chain_changed(batch, out)
             clouds = self._clouds(out, messages[0].connection.encoding, context) if self.cloud else None
             for rows, payloads in encode_groups(out, layouts[0].variant):
                 emit([messages[i] for i in out.index[rows].tolist()], payloads)

@@ -5,12 +5,36 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from scanbatch.pipeline import RunSummary
+from scanbatch.pipeline import RunSummary, TopicSummary
 
 
 def summary_dict(summary: RunSummary) -> dict[str, Any]:
-    """The summary as plain data: per topic scans in/out/dropped and per filter what it changed."""
-    return dataclasses.asdict(summary)
+    """The summary as plain data: per topic scans in/out/dropped, beams in and changed by the whole chain
+    (with their share), and per filter what it changed."""
+    data = dataclasses.asdict(summary)
+    for topic, row in zip(summary.topics, data["topics"], strict=True):
+        row["changed_share"] = round(topic.changed_share, 6)
+    return data
+
+
+def totals_line(topic: TopicSummary) -> str:
+    """What the whole chain did to a topic's beams (per-filter counts overlap: a later filter may refill
+    what an earlier one removed)."""
+    dropped = f" and {topic.beams_dropped} in dropped scans" if topic.beams_dropped else ""
+    return (
+        f"{topic.beams_in} beams in; the chain changed {topic.beams_changed}{dropped} "
+        f"({100 * topic.changed_share:.2f}%)"
+    )
+
+
+def over_limit(summary: RunSummary, max_changed: float) -> list[str]:
+    """``--max-changed PCT``: a line for every topic whose chain changed more than PCT % of its beams."""
+    return [
+        f"{topic.topic}: the chain changed {100 * topic.changed_share:.2f}% of its beams, more than "
+        f"--max-changed {max_changed:g}%"
+        for topic in summary.topics
+        if 100 * topic.changed_share > max_changed
+    ]
 
 
 def summary_text(summary: RunSummary) -> str:
@@ -28,6 +52,7 @@ def summary_text(summary: RunSummary) -> str:
             f"  {topic.topic} -> {topic.output_topic}: {topic.scans_in} scans in, {topic.scans_out} out, "
             f"{topic.scans_dropped} dropped by the chain{extra}"
         )
+        lines.append(f"    {totals_line(topic)}")
         for f in topic.filters:
             state = "" if f.enabled else " (disabled)"
             failed = f", failed {f.scans_failed} scans" if f.scans_failed else ""

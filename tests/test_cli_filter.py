@@ -204,8 +204,11 @@ def test_ros2_output_storage_option(tmp_path, chain, run_cli):
         args = ["filter", source, output, "--chain", chain, "-q"]
         assert run_cli(*args, *(["--storage", storage] if storage == "sqlite3" else [])).exit_code == 0
         assert [p.suffix for p in output.iterdir() if p.name != "metadata.yaml"] == [suffix]
-    assert run_cli("filter", source, tmp_path / "x.mcap", "--chain", chain, "--format", "rosbag2", "-q").exit_code == 0
-    assert (tmp_path / "x.mcap" / "metadata.yaml").exists()
+    refused = run_cli("filter", source, tmp_path / "x.mcap", "--chain", chain, "--format", "rosbag2", "-q")
+    assert refused.exit_code == 2 and "is named like an MCAP file" in refused.stderr  # not x.mcap/x.mcap.mcap
+    assert not (tmp_path / "x.mcap").exists()
+    assert run_cli("filter", source, tmp_path / "x", "--chain", chain, "--format", "rosbag2", "-q").exit_code == 0
+    assert (tmp_path / "x" / "metadata.yaml").exists()
 
 
 def test_bare_db3_inside_a_bag_directory_reads_the_bag(tmp_path, chain, run_cli):

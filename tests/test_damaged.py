@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import json
 import shutil
 import sqlite3
 import struct
@@ -165,7 +166,9 @@ def test_real_bag_with_a_misstated_index_is_read_whole(tmp_path, chain, run_cli)
     output = tmp_path / "demo.bag"
     result = run_cli("filter", source, output, "--chain", chain, "--json")
     assert result.exit_code == 0, result.output
-    assert "states 5560 bytes for 278 entries" in result.stderr and "rosbag reindex" in result.stderr
+    warnings = json.loads(result.stdout)["warnings"]  # with --json the warnings are inside the document
+    assert any("states 5560 bytes for 278 entries" in w and "rosbag reindex" in w for w in warnings), warnings
+    assert result.stderr == ""
     scans = [m for m in read_back(output) if m.topic == "/scan"]
     assert len(scans) == 360 == len([m for m in read_back(output) if m.topic == "/scan_filtered"])
     strict = run_cli("filter", source, tmp_path / "strict.bag", "--chain", chain, "--strict")

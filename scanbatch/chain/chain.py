@@ -129,6 +129,34 @@ def changed_per_scan(before: ScanBatch, after: ScanBatch) -> np.ndarray:
     return np.where(after.ok, np.count_nonzero(changed, axis=1), 0).astype(np.int64)
 
 
+def chain_changed(raw: ScanBatch, out: ScanBatch) -> int:
+    """Beams the whole chain changed in the scans it output: ``out``'s scans against their raw scans (rows
+    ``out.index`` of ``raw``), bit by bit in range or intensity, plus the beams it cut away. A beam a later
+    filter set back to its raw bits counts as unchanged; a beam set to inf and filled in again counts once.
+
+    Cut scans (the angular bounds filter) are compared beam by beam at the same angle."""
+    if not len(out):
+        return 0
+    before = raw.select(out.index)
+    if before.beams == out.beams:
+        changed = _changed(before, out)
+        return int(np.count_nonzero(changed)) if changed is not None else 0
+    increment = before.angle_increment.astype(np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        shift = (out.angle_min.astype(np.float64) - before.angle_min.astype(np.float64)) / increment
+    shift = np.where(np.isfinite(shift), np.round(shift), 0).astype(np.int64)
+    source = shift[:, None] + np.arange(out.beams)  # out's beam j is raw beam shift + j
+    inside = (source >= 0) & (source < before.beams)
+    rows = np.arange(len(out))[:, None]
+    kept = np.where(inside, source, 0)
+    differs = _differs(before.ranges[rows, kept], out.ranges)
+    same_intensities = before.intensities.shape[1] == before.beams and out.intensities.shape[1] == out.beams
+    if same_intensities:
+        differs |= _differs(before.intensities[rows, kept], out.intensities)
+    kept_count = np.count_nonzero(inside, axis=1)
+    return int(np.count_nonzero(differs & inside) + np.sum(before.beams - kept_count))
+
+
 def _changed(before: ScanBatch, after: ScanBatch) -> np.ndarray | None:
     """(scans, beams): the beams whose range or intensity bits changed; None when the beam count changed."""
     if before.ranges.shape != after.ranges.shape:

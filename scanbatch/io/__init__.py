@@ -121,20 +121,23 @@ def output_family(path: str, override: str | None) -> str:
     return by_suffix[suffix]
 
 
-def open_writer(target: Path | None, family: str, source: SourceInfo, storage: str | None = None) -> Writer:
-    """A writer of ``family`` at ``target`` (None: an MCAP stream on stdout)."""
+def open_writer(
+    target: Path | None, family: str, source: SourceInfo, storage: str | None = None, compression: str | None = None
+) -> Writer:
+    """A writer of ``family`` at ``target`` (None: an MCAP stream on stdout). ``compression`` (none, lz4,
+    zstd, bz2 as the family allows) recompresses what is copied where it differs; None: like the input."""
     if family == MCAP:
         from scanbatch.io.mcap_writer import McapFileWriter
 
         if target is None:
-            return McapFileWriter(sys.stdout.buffer, source, owns_stream=False)
-        return McapFileWriter(target.open("wb"), source, owns_stream=True)
+            return McapFileWriter(sys.stdout.buffer, source, owns_stream=False, compression=compression)
+        return McapFileWriter(target.open("wb"), source, owns_stream=True, compression=compression)
     if target is None:
         raise ScanbatchError("only MCAP can be written to stdout")
     if family == ROSBAG1:
         from scanbatch.io.rosbag1 import Rosbag1Writer
 
-        return Rosbag1Writer(target, source)
+        return Rosbag1Writer(target, source, compression)
     from scanbatch.io.rosbag2 import Rosbag2Writer
 
-    return Rosbag2Writer(target, source, storage or "mcap")
+    return Rosbag2Writer(target, source, storage or "mcap", compression)

@@ -11,6 +11,7 @@ thread, in order, so compression overlaps the filtering.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import struct
 import threading
@@ -139,14 +140,21 @@ class _NewChunk:
 class McapFileWriter:
     """Writes an MCAP file: copied input chunks plus chunks of new messages, then a full summary."""
 
-    def __init__(self, stream: IO[bytes], source: SourceInfo, owns_stream: bool) -> None:
+    def __init__(
+        self, stream: IO[bytes], source: SourceInfo, owns_stream: bool, compression: str | None = None
+    ) -> None:
         self._raw = stream
         self._owns_stream = owns_stream
         self._out = _CountingStream(stream)
-        # Like the input when it is MCAP; zstd (the MCAP default) for a bag's messages.
-        self._compression = (
-            source.compression if source.family == MCAP and source.compression in ("zstd", "lz4", "") else "zstd"
-        )
+        # --compression: every chunk, copied ones recompressed where they differ (their content unchanged).
+        # Else like the input when it is MCAP, copied chunks as they are; zstd (the MCAP default) for a bag's.
+        self._recompress = compression is not None
+        if compression is not None:
+            self._compression = "" if compression == "none" else compression
+        else:
+            self._compression = (
+                source.compression if source.family == MCAP and source.compression in ("zstd", "lz4", "") else "zstd"
+            )
         self._compress = _compressor(self._compression)
         self._mirror = source.family == MCAP  # input ids are kept; new channels count down from the top
         self._schemas: dict[int, Schema] = {}
@@ -167,6 +175,11 @@ class McapFileWriter:
         self._worker = WriteWorker("mcap-writer")
         profile = source.profile if source.family == MCAP else ("ros1" if source.family == ROSBAG1 else "ros2")
         self._emit(lambda builder: Header(profile, LIBRARY).write(builder), magic=True)
+
+    @property
+    def bytes_written(self) -> int:
+        """Bytes handed to the stream so far (what a reader of stdout has, once they are flushed)."""
+        return self._out.position
 
     # -- connections -------------------------------------------------------------------------------
 
@@ -276,6 +289,10 @@ class McapFileWriter:
             )
             return
         record = chunk.record
+        if self._recompress and record.compression != self._compression:
+            content = chunk.content()
+            data = self._compress(content) if self._compress else content
+            record = dataclasses.replace(record, compression=self._compression, data=data)
         for index in chunk.indexes:
             if index.records:
                 self._count(index.channel_id, len(index.records), record.message_start_time, record.message_end_time)

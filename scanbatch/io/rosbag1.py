@@ -141,16 +141,21 @@ class Bag1Chunk:
                 raise DamagedInputError(f"{self.path}: chunk index points at no message ({err})") from None
         return out
 
-    def record_parts(self) -> tuple[bytes, bytes]:
-        """The chunk record as stored, except lz4 frames ROS1 cannot read, which are recompressed as roslz4's.
+    def record_parts(self, compression: str | None = None) -> tuple[bytes, bytes]:
+        """The chunk record as stored, except lz4 frames ROS1 cannot read, which are recompressed as roslz4's,
+        and, given ``compression`` other than its own, recompressed with that (--compression).
 
         roslz4 reads only frames with independent blocks, a content checksum and no content size (FLG 0x64);
         rosbags writes lz4's defaults. The content (every message byte) is unchanged either way.
         """
-        data = self.data
-        if self.compression == "lz4" and data[4:5] != b"\x64":
+        fields, data = self.fields, self.data
+        if compression is not None and compression != self.compression:
+            compress = COMPRESSORS[compression]
+            data = compress(self.content()) if compress else self.content()
+            fields = {**fields, "compression": compression.encode()}
+        elif self.compression == "lz4" and data[4:5] != b"\x64":
             data = ros_lz4_compress(self.content())
-        return record_prefix(self.fields, len(data)), data
+        return record_prefix(fields, len(data)), data
 
 
 def _index_content(content: bytes) -> tuple[dict[int, np.ndarray], list[ConnectionRecord]]:
@@ -390,9 +395,14 @@ def _message_record(size: int) -> np.dtype:
 class Rosbag1Writer:
     """Writes a ROS1 bag: copied input chunks, chunks of new messages (compressed like the input), index."""
 
-    def __init__(self, path: Path, source: SourceInfo) -> None:
+    def __init__(self, path: Path, source: SourceInfo, compression: str | None = None) -> None:
         self._file = path.open("wb")
-        self._compression = (source.compression or "none") if source.family == ROSBAG1 else "lz4"
+        # --compression: every chunk, copied ones recompressed where they differ (their content unchanged);
+        # else new chunks like the input's (lz4 for another family's messages) and copied ones as they are.
+        self._recompress = compression is not None
+        if compression is None:
+            compression = (source.compression or "none") if source.family == ROSBAG1 else "lz4"
+        self._compression = compression
         self._compress = COMPRESSORS[self._compression]
         self._mirror = source.family == ROSBAG1
         self._connections: dict[int, ConnectionRecord] = {}
@@ -531,7 +541,7 @@ class Rosbag1Writer:
         try:
             if chunk.compression != "none":
                 chunk.validate()
-            record = chunk.record_parts()
+            record = chunk.record_parts(self._compression if self._recompress else None)
         except DamagedInputError as err:
             self.lost.append(
                 (f"{err}: its {chunk.message_count} messages were left out of the output", chunk.message_count)

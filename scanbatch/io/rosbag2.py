@@ -287,18 +287,19 @@ class Rosbag2Writer:
     BLOCK = 512
     HOLD = 64 << 20  # bytes of rows held back while an adopted input database is still being copied
 
-    def __init__(self, directory: Path, source: SourceInfo, storage: str) -> None:
+    def __init__(self, directory: Path, source: SourceInfo, storage: str, compression: str | None = None) -> None:
         plugin = StoragePlugin.SQLITE3 if storage == "sqlite3" else StoragePlugin.MCAP
         self._bag = Bag2Writer(directory, version=Bag2Writer.VERSION_LATEST, storage_plugin=plugin)
-        if source.family == ROSBAG2 and source.compression_mode:
-            self._bag.set_compression(CompressionMode[source.compression_mode.upper()], CompressionFormat.ZSTD)
+        mode = compression_mode(source, storage, compression)
+        if mode:
+            self._bag.set_compression(CompressionMode[mode.upper()], CompressionFormat.ZSTD)
         for key, value in source.custom_data.items():
             self._bag.set_custom_data(str(key), str(value))
         self._bag.open()
         self._pending: list[tuple[Any, int, Any]] = []
         self._held = 0  # bytes in _pending
-        self._store = _insert_rows if storage == "sqlite3" and not source.compression_mode else _write_rows
-        self._table_copies = storage == "sqlite3" and not source.compression_mode
+        self._store = _insert_rows if storage == "sqlite3" and not mode else _write_rows
+        self._table_copies = storage == "sqlite3" and not mode
         self._mirrors: dict[int, Any] = {}  # input connection id -> output connection of the same topic
         self._new_topics: list[_NewTopic] = []
         self._adoption: FileAdoption | None = None
@@ -405,6 +406,18 @@ class Rosbag2Writer:
             self._adoption.cancel()
         with contextlib.suppress(Exception):
             self._bag.abort()
+
+
+def compression_mode(source: SourceInfo, storage: str, compression: str | None) -> str:
+    """rosbag2's compression mode for the output ('' for none): --compression zstd compresses MCAP storage
+    by its chunks (what rosbag2's mcap plugin does itself, and what Foxglove and the mcap CLI read; ros2/rosbag2
+    #1533) and sqlite3 storage message by message (the database stays readable row by row); without
+    --compression, like the input."""
+    if compression is None:
+        return source.compression_mode if source.family == ROSBAG2 else ""
+    if compression == "none":
+        return ""
+    return "storage" if storage == "mcap" else "message"
 
 
 def _write_rows(bag: Bag2Writer, rows: list[tuple[Any, int, Any]]) -> None:

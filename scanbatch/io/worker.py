@@ -31,11 +31,12 @@ class WriteWorker(threading.Thread):
         self._jobs.put(job)
 
     def check(self) -> None:
-        """Raise the worker's failure here: scanbatch's own errors as they are, others as an OutputError."""
+        """Raise the worker's failure here: scanbatch's own errors (and a closed pipe, which stops a run quietly)
+        as they are, others as an OutputError."""
         error = self.error
         if error is None:
             return
-        if isinstance(error, ScanbatchError | KeyboardInterrupt):
+        if isinstance(error, ScanbatchError | KeyboardInterrupt | BrokenPipeError):
             raise error
         reason = error.strerror if isinstance(error, OSError) and error.strerror else str(error) or type(error).__name__
         raise OutputError(f"writing the output failed: {reason}") from error

@@ -1,0 +1,123 @@
+"""scanbatch as a Unix command: errors and warnings on stderr in one line each, or inside the JSON document
+with ``--json``; click's usage errors said the same way; no binary data to a terminal; quiet on a closed pipe."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import sys
+from typing import IO, Any, NoReturn
+
+import click
+
+from scanbatch.errors import EXIT_PIPE_CLOSED, EXIT_USAGE, Interrupted, ScanbatchError
+
+_JSON = "scanbatch.json"  # click context meta: the stream the --json document goes to
+_WARNINGS = "scanbatch.warnings"  # and the warnings collected for it
+
+
+def _meta() -> dict[str, Any]:
+    ctx = click.get_current_context(silent=True)
+    return ctx.meta if ctx is not None else {}
+
+
+def json_mode(err: bool) -> None:
+    """``--json``: from now on warnings and errors go into one JSON document, on stderr if ``err`` else stdout.
+
+    The stream it goes to then carries that document only, so ``json.load`` and ``jq`` always read it.
+    """
+    _meta()[_JSON] = err
+
+
+def warn(message: str) -> None:
+    """``scanbatch: warning: MESSAGE`` on stderr, or a line of the JSON document's ``warnings``."""
+    meta = _meta()
+    if _JSON in meta:
+        meta.setdefault(_WARNINGS, []).append(message)
+    else:
+        click.echo(f"scanbatch: warning: {message}", err=True)
+
+
+def emit_json(document: dict[str, Any], error: str | None = None, exit_code: int = 0) -> None:
+    """Print the JSON document with the warnings collected so far, the error (or null) and the exit code."""
+    meta = _meta()
+    document = document | {"warnings": meta.pop(_WARNINGS, []), "error": error, "exit_code": exit_code}
+    click.echo(json.dumps(document, indent=2), err=bool(meta.get(_JSON)))
+
+
+def fail(message: str, code: int) -> NoReturn:
+    """End the command: ``scanbatch: error: MESSAGE`` on stderr (with ``--json`` an error document too)."""
+    meta = _meta()
+    if _JSON in meta:
+        emit_json({}, message, code)
+    if not meta.get(_JSON):  # stderr is not the JSON document's stream
+        click.echo(f"scanbatch: error: {message}", err=True)
+    sys.exit(code)
+
+
+def pipe_closed() -> NoReturn:
+    """The reader of stdout went away (``| head``): stop quietly, as ``cat`` does, with 128 + SIGPIPE.
+
+    stdout is pointed at /dev/null first, so that Python's final flush does not complain about the pipe.
+    """
+    with contextlib.suppress(OSError, ValueError, AttributeError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    sys.exit(EXIT_PIPE_CLOSED)
+
+
+def refuse_terminals(input_path: str, output_path: str, stdin: IO | None = None, stdout: IO | None = None) -> None:
+    """``-`` for OUTPUT at a terminal would print a recording's raw bytes on it, and ``-`` for INPUT would wait
+    for one typed in: refuse both, as the mcap CLI does."""
+    stdin, stdout = stdin or sys.stdin, stdout or sys.stdout
+    if output_path == "-" and _isatty(stdout):
+        raise ScanbatchError(
+            "OUTPUT is - but stdout is a terminal: binary output can screw up your terminal; "
+            "redirect it to a file or pipe, or give OUTPUT a file name"
+        )
+    if input_path == "-" and _isatty(stdin):
+        raise ScanbatchError("INPUT is - but stdin is a terminal: pipe a recording in, or give INPUT a file name")
+
+
+def _isatty(stream: IO) -> bool:
+    try:
+        return stream.isatty()
+    except (ValueError, AttributeError):  # closed, or no file behind it
+        return False
+
+
+class ScanbatchGroup(click.Group):
+    """click's group, with click's own usage errors (a missing argument, an unknown option, a bad choice) said
+    as scanbatch says its own: one line, ``scanbatch: error: ...``, exit 2, and which ``--help`` to read."""
+
+    def main(  # type: ignore[override]
+        self,
+        args: Any = None,
+        prog_name: str | None = None,
+        complete_var: str | None = None,
+        standalone_mode: bool = True,
+        **extra: Any,
+    ) -> Any:
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, standalone_mode, **extra)
+        try:
+            code = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        except click.UsageError as err:
+            fail(usage_message(err), EXIT_USAGE)
+        except click.ClickException as err:
+            fail(err.format_message(), err.exit_code)
+        except click.Abort:  # Ctrl-C while click was parsing
+            stop = Interrupted()
+            fail(f"interrupted ({stop.name}); nothing was written", stop.exit_code)
+        except BrokenPipeError:  # --help or --version into a closed pipe
+            pipe_closed()
+        sys.exit(code if isinstance(code, int) else 0)
+
+
+def usage_message(err: click.UsageError) -> str:
+    """click's message on one line, lower-cased as scanbatch's own, with the command whose --help explains it."""
+    message = " ".join(err.format_message().split()).rstrip(".")
+    message = message[:1].lower() + message[1:]
+    command = err.ctx.command_path if err.ctx is not None else "scanbatch"
+    return f"{message} (see '{command} --help')"
