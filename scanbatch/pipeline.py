@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -421,12 +422,25 @@ def _taken(topic: str) -> ScanbatchError:
 
 
 def _check_selection(options: FilterOptions, seen: dict[str, Connection]) -> None:
-    """Every topic the user named must exist and hold LaserScans."""
+    """Every topic the user named must exist and hold LaserScans, and a renamed one must be filtered."""
     named = list(options.topics) + [t for t in options.chains if t is not None] + list(options.output_topics)
     for topic in dict.fromkeys(named):
         if topic not in seen:
-            known = ", ".join(sorted(t for t, c in seen.items() if c.is_laserscan)) or "none"
-            raise ScanbatchError(f"topic {topic} is not in the recording (LaserScan topics: {known})")
+            scans = sorted(t for t, c in seen.items() if c.is_laserscan)
+            raise ScanbatchError(
+                f"topic {topic} is not in the recording{did_you_mean(topic, scans)} "
+                f"(LaserScan topics: {', '.join(scans) or 'none'})"
+            )
         if not seen[topic].is_laserscan:
             kind = seen[topic].msgtype or "messages without a schema"
             raise ScanbatchError(f"topic {topic} holds {kind}, not sensor_msgs/LaserScan")
+    for topic, target in options.output_topics.items():
+        if not _selected(seen[topic], options):
+            chosen = ", ".join(options.topics) or "the topics with a chain of their own"
+            raise ScanbatchError(f"--output-topic {topic}={target}: {topic} is not filtered (--topic selects {chosen})")
+
+
+def did_you_mean(word: str, choices: list[str]) -> str:
+    """``; did you mean 'X'?`` for the closest of ``choices`` (a missing slash, a typo), or ''."""
+    close = difflib.get_close_matches(word, choices, n=1, cutoff=0.6)
+    return f"; did you mean {close[0]}?" if close else ""

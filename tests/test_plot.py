@@ -16,7 +16,7 @@ from scanbatch.chain.chain import FilterChain, FilterStats
 from scanbatch.chain.config import load_chain, parse_chain
 from scanbatch.chain.record import NOT_FAILED
 from scanbatch.filters.base import FilterContext, ScanFilter
-from scanbatch.plot.command import PlotRequest, run_plot, timeline_path
+from scanbatch.plot.command import PlotRequest, run_plot, stage_words, timeline_path
 from scanbatch.plot.figures import MAX_TIMELINE_POINTS, colour, scan_figure, timeline_figure
 from scanbatch.plot.shapes import chain_shapes
 from scanbatch.plot.timeline import Timeline
@@ -41,6 +41,11 @@ INTERP_CHAIN = """scan_filter_chain:
   params: {lower_threshold: 0.5, upper_threshold: 8.0, lower_replacement_value: .nan, upper_replacement_value: .inf}
 - name: interp
   type: laser_filters/InterpolationFilter
+"""
+INTENSITY_CHAIN = """scan_filter_chain:
+- name: clip
+  type: laser_filters/LaserScanIntensityFilter
+  params: {lower_threshold: 0, upper_threshold: 1000, filter_override_range: false, filter_override_intensity: true}
 """
 NAN = math.nan
 # 12 beams from -1.1 rad by 0.2: bounds keep -0.7..0.7 (beams 2..9)
@@ -136,6 +141,19 @@ def test_a_beam_filled_in_by_a_later_filter_is_changed_not_removed():
     assert trace.filled_by[2] == trace.filled_by[5] == 1 and (trace.filled_by == 1).sum() == 2
     assert trace.final is not None
     assert trace.final.ranges[0, 2] == pytest.approx(1.0) and trace.final.ranges[0, 5] == pytest.approx(1.5)
+
+
+def test_the_words_say_a_refilled_beam_was_removed_and_filled_in_again_not_moved():
+    """Issue 13 item 18: range sets beam 2 (9 m) to inf and interpolation fills it in: range did not move it."""
+    scan = one_scan([1.0, 1.0, 9.0, 1.0, 1.0, math.inf, 2.0], [10.0] * 7)
+    trace = trace_chain(chain_of(INTERP_CHAIN), scan)
+    assert stage_words(trace, 0) == ["removed 0 points", "removed 1 that interp filled in again", "filled in 0"]
+    assert stage_words(trace, 1) == ["removed 0 points", "filled in 2"]
+    moved = trace_chain(chain_of(INTENSITY_CHAIN), one_scan([1.0, 2.0, 3.0], [100.0, 5000.0, 100.0]))
+    assert stage_words(moved, 0) == ["removed 0 points", "gave 3 a new intensity", "filled in 0"]  # 0 or 1
+    clamp = INTERP_CHAIN.split("- name: interp")[0].replace("upper_replacement_value: .inf", "upper_replacement_value: 5")
+    clamped = trace_chain(chain_of(clamp), one_scan([1.0, 9.0, 2.0]))
+    assert stage_words(clamped, 0) == ["removed 0 points", "moved 1", "filled in 0"]  # 9 m -> 5 m
 
 
 def test_a_failed_scan_marks_every_raw_point():

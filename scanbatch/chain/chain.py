@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import difflib
 from collections.abc import Collection
 from dataclasses import dataclass
 
@@ -107,8 +108,11 @@ def check_disabled(configs: Collection[ChainConfig], disabled: Collection[str]) 
     """Refuse a ``--disable NAME`` that names no filter of any chain."""
     names = {spec.name for config in configs for spec in config.filters}
     if unknown := sorted(set(disabled) - names):
+        close = difflib.get_close_matches(unknown[0], sorted(names), n=1, cutoff=0.6)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
         raise ScanbatchError(
-            f"--disable {unknown[0]}: no filter of that name in the chain ({', '.join(map(repr, sorted(names)))})"
+            f"--disable {unknown[0]}: no filter of that name in the chain{hint} "
+            f"({', '.join(map(repr, sorted(names)))})"
         )
 
 

@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from scanbatch.chain.chain import FilterChain
 from scanbatch.chain.config import ChainConfig
 from scanbatch.errors import ScanbatchError
@@ -15,7 +17,7 @@ from scanbatch.io import Connection, open_reader
 from scanbatch.plot.shapes import Shape, chain_shapes
 from scanbatch.plot.source import NS, Picked, ScanPicker, TopicMessages, as_arrays, decode_one, pair_counts
 from scanbatch.plot.timeline import Timeline
-from scanbatch.plot.trace import ScanTrace, trace_chain, trace_pair
+from scanbatch.plot.trace import NONE, ScanTrace, trace_chain, trace_pair
 from scanbatch.scan import ScanBatch
 
 SUFFIXES = (".png", ".svg")
@@ -55,18 +57,47 @@ def result_lines(result: PlotResult) -> list[str]:
         f"scan {picked.number} at {picked.seconds:.3f} s: {picked.scan.beams} beams, "
         f"{int(trace.raw_points.sum())} raw points, {int(trace.final_points.sum())} filtered"
     ]
-    removed, moved = trace.removed, trace.moved
     for stage, (name, kind) in enumerate(zip(trace.names, trace.types)):
-        failed = ", failed the scan" if trace.failed_by == stage else ""
-        lines.append(
-            f"  {name} [{kind}]: changed {trace.counts[stage] if stage < len(trace.counts) else 0} beams, "
-            f"removed {int((removed & (trace.removed_by == stage)).sum())} points, "
-            f"moved {int((moved & (trace.changed_by == stage)).sum())}, "
-            f"filled in {int((trace.final_points & (trace.filled_by == stage)).sum())}{failed}"
-        )
+        changed = trace.counts[stage] if stage < len(trace.counts) else 0
+        lines.append(f"  {name} [{kind}]: changed {changed} beams: {', '.join(stage_words(trace, stage))}")
     lines += [f"  note: {note}" for note in result.notes + [s.note for s in result.shapes if s.note]]
     lines += [f"wrote {path}" for path in result.written]
     return lines
+
+
+def stage_words(trace: ScanTrace, stage: int) -> list[str]:
+    """What one filter did to the points of the scan, in words that stay true when a later filter undid it:
+    points it removed for good, output points it moved or gave a new intensity (the first filter that changed
+    them), points it removed that a later filter filled in again, and points it filled in itself."""
+    final = trace.final_points
+    first = final & (trace.changed_by == stage)
+    refilled = first & (trace.filled_by != NONE) & (trace.filled_by != stage)
+    kept = first & (trace.filled_by == NONE)  # a point the filter filled in itself counts as filled in
+    moved = kept & _range_changed(trace)
+    words = [f"removed {int((trace.removed & (trace.removed_by == stage)).sum())} points"]
+    if moved.any():
+        words.append(f"moved {int(moved.sum())}")
+    if (kept & ~moved).any():
+        words.append(f"gave {int((kept & ~moved).sum())} a new intensity")
+    for filler in sorted(set(trace.filled_by[refilled].tolist())):
+        count = int((refilled & (trace.filled_by == filler)).sum())
+        words.append(f"removed {count} that {trace.names[filler]} filled in again")
+    words.append(f"filled in {int((final & (trace.filled_by == stage)).sum())}")
+    if trace.failed_by == stage:
+        words.append("failed the scan")
+    return words
+
+
+def _range_changed(trace: ScanTrace) -> np.ndarray:
+    """Raw beam i is in the output with another range (bit for bit) than it came in with."""
+    out = np.zeros(trace.raw.beams, bool)
+    if trace.final is None:
+        return out
+    mapped = np.flatnonzero(trace.final_beam >= 0)
+    raw = trace.raw.ranges[0, mapped].astype(np.float32).view(np.uint32)
+    final = trace.final.ranges[0, trace.final_beam[mapped]].astype(np.float32).view(np.uint32)
+    out[mapped] = raw != final
+    return out
 
 
 def timeline_path(output: str) -> str:
