@@ -151,7 +151,8 @@ def test_the_words_say_a_refilled_beam_was_removed_and_filled_in_again_not_moved
     assert stage_words(trace, 1) == ["removed 0 points", "filled in 2"]
     moved = trace_chain(chain_of(INTENSITY_CHAIN), one_scan([1.0, 2.0, 3.0], [100.0, 5000.0, 100.0]))
     assert stage_words(moved, 0) == ["removed 0 points", "gave 3 a new intensity", "filled in 0"]  # 0 or 1
-    clamp = INTERP_CHAIN.split("- name: interp")[0].replace("upper_replacement_value: .inf", "upper_replacement_value: 5")
+    range_only = INTERP_CHAIN.split("- name: interp")[0]
+    clamp = range_only.replace("upper_replacement_value: .inf", "upper_replacement_value: 5")
     clamped = trace_chain(chain_of(clamp), one_scan([1.0, 9.0, 2.0]))
     assert stage_words(clamped, 0) == ["removed 0 points", "moved 1", "filled in 0"]  # 9 m -> 5 m
 
