@@ -410,42 +410,39 @@ def _progress(total: int | None, quiet: bool) -> Iterator[Callable[[int], None] 
 
 
 @cli.command("info")
-@click.argument("input_path", metavar="INPUT")
-@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+@click.argument("input_paths", metavar="INPUT...", nargs=-1, required=True)
+@click.option("--full", is_flag=True, help="Read every message (default: the recording's summary where it has one).")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output (a list with several INPUTs).")
 @handles_errors
-def info_command(input_path: str, as_json: bool) -> None:
-    """Show INPUT's format, time span and topics (for scan topics: beams per scan and rate)."""
-    import dataclasses
+def info_command(input_paths: tuple[str, ...], full: bool, as_json: bool) -> None:
+    """Show each INPUT's format, compression, time span and topics; per scan topic its rate and first scan
+    (frame, beams, angles, ranges, intensities), as a chain author needs them."""
+    from scanbatch.info import info_dict, info_lines, inspect
 
-    from scanbatch.info import inspect_recording
-
-    reader = open_reader(input_path)
-    try:
-        info = inspect_recording(reader)
-    finally:
-        reader.close()
+    documents, code = [], 0
+    for path in input_paths:
+        try:
+            info, lost = inspect(path, full)
+        except ScanbatchError as err:  # one bad INPUT among several: say so, go on with the others
+            if len(input_paths) == 1:
+                raise
+            documents.append({"path": path, "error": str(err), "exit_code": err.exit_code})
+            if not as_json:
+                click.echo(f"scanbatch: error: {err}", err=True)
+            code = max(code, err.exit_code)
+            continue
+        code = max(code, EXIT_DAMAGED if lost else 0)
+        documents.append(info_dict(info))
+        if not as_json:
+            click.echo("\n".join(info_lines(info)))
+            for note in info.damage:
+                warn(f"{info.path}: {note}")
     if as_json:
-        click.echo(json.dumps(dataclasses.asdict(info) | {"duration_s": info.duration_s}, indent=2))
-        sys.exit(EXIT_DAMAGED if reader.damage.lost else 0)
-    storage = f", storage {info.storage}" if info.storage else ""
-    compression = f", {info.compression} compression" if info.compression else ""
-    click.echo(f"{info.path}: {info.format}{storage}{compression}")
-    if info.start_ns is not None:
-        click.echo(
-            f"  {info.messages} messages, {info.duration_s:.3f} s "
-            f"({info.start_ns / 1e9:.3f} .. {info.end_ns / 1e9:.3f})"
-        )
-    for topic in info.topics:
-        line = f"  {topic.topic}: {topic.type} [{topic.encoding}], {topic.messages} messages"
-        if topic.beams:
-            span = str(topic.beams[0]) if len(topic.beams) == 1 else f"{topic.beams[0]}..{topic.beams[-1]}"
-            rate = f", {topic.rate_hz:.2f} Hz" if topic.rate_hz else ""
-            line += f", {span} beams{rate}"
-        click.echo(line)
-    for note in info.damage:
-        click.echo(f"scanbatch: warning: {info.path}: {note}", err=True)
-    if reader.damage.lost:
-        sys.exit(EXIT_DAMAGED)
+        click.echo(json.dumps(documents[0] if len(input_paths) == 1 else documents, indent=2))
+        if len(input_paths) == 1:
+            for note in documents[0].get("damage", []):
+                warn(f"{input_paths[0]}: {note}")
+    sys.exit(code)
 
 
 @cli.command("filters")

@@ -1,14 +1,39 @@
-"""What a recording holds: format, time span, and per topic its type, count, and (scans) beams and rate."""
+"""What a recording holds: format, compression, time span, per topic its type, count and rate, and per scan
+topic what a chain author needs (frame, angles, ranges, intensities).
+
+Counts and times come from the recording's own summary where it has one (an MCAP summary, a ROS1 bag's
+index, a ROS 2 bag's metadata and storage files), so only each scan topic's first message is read. A
+recording without one (a stream, an unindexed bag) or ``full=True`` is read message by message; that pass
+also lists every frame_id and beam count a scan topic has.
+"""
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from pathlib import Path
 
-from scanbatch.codec import CodecError, layout_of
+from scanbatch.codec import CodecError, decode_scans, layout_of
 from scanbatch.errors import DamagedInputError
-from scanbatch.io import Connection, Extra, RawMessage, Reader
+from scanbatch.io import MCAP, ROSBAG1, STDIO, Connection, Extra, RawMessage, Reader, SourceInfo, open_reader
+
+_FRAME_AT = 16  # header.frame_id's bytes start here in ros1 and cdr LaserScans alike
+
+
+@dataclass
+class ScanShape:
+    """A scan topic's first scan, as a chain author needs it."""
+
+    frame_id: str
+    beams: int
+    angle_min: float
+    angle_max: float
+    angle_increment: float
+    range_min: float
+    range_max: float
+    intensities: int  # how many (0: none)
 
 
 @dataclass
@@ -19,8 +44,10 @@ class TopicInfo:
     messages: int = 0
     first_ns: int | None = None
     last_ns: int | None = None
-    beams: list[int] = field(default_factory=list)  # scan topics: the beam counts seen, in ascending order
     rate_hz: float | None = None  # scan topics: mean message rate
+    first_scan: ScanShape | None = None  # scan topics
+    frame_ids_seen: list[str] | None = None  # scan topics, when every message was read
+    beam_counts_seen: list[int] | None = None  # likewise, ascending
 
 
 @dataclass
@@ -29,6 +56,8 @@ class RecordingInfo:
     format: str
     storage: str
     compression: str
+    read: str = "summary"  # "summary" (counts from the recording's index) or "every message"
+    size_bytes: int | None = None
     messages: int = 0
     start_ns: int | None = None
     end_ns: int | None = None
@@ -38,6 +67,30 @@ class RecordingInfo:
     @property
     def duration_s(self) -> float:
         return 0.0 if self.start_ns is None or self.end_ns is None else (self.end_ns - self.start_ns) / 1e9
+
+
+def inspect(path: str, full: bool = False) -> tuple[RecordingInfo, bool]:
+    """What the recording at ``path`` holds, and whether data could not be read (damage that lost some)."""
+    reader = open_reader(path)
+    try:
+        info = None if full or path == STDIO else _from_summary(reader)
+        if info is None:
+            info = inspect_recording(reader)
+        else:
+            info.damage = list(dict.fromkeys(reader.damage.notes))  # a chunk read twice is noted twice
+        info.size_bytes = _size(Path(path)) if path != STDIO else None
+        return info, reader.damage.lost
+    finally:
+        reader.close()
+
+
+def _size(path: Path) -> int:
+    if path.is_dir():
+        return sum(p.stat().st_size for p in path.iterdir() if p.is_file())
+    return path.stat().st_size
+
+
+# -- the whole recording, message by message -------------------------------------------------------------
 
 
 def _messages_and_connections(reader: Reader) -> Iterator[Connection | RawMessage]:
@@ -52,31 +105,138 @@ def _messages_and_connections(reader: Reader) -> Iterator[Connection | RawMessag
 
 
 def inspect_recording(reader: Reader) -> RecordingInfo:
-    """One pass over the recording (scan payloads are measured, not decoded)."""
+    """One pass over the recording (scan payloads are measured, only each topic's first one decoded)."""
     info = reader.info
-    result = RecordingInfo(info.path, info.family, info.storage, info.compression)
+    result = RecordingInfo(info.path, info.family, info.storage, compression_words(info), read="every message")
     topics: dict[str, TopicInfo] = {}
     beams: dict[str, set[int]] = {}
+    frames: dict[str, set[bytes]] = {}
     for record in _messages_and_connections(reader):
         if isinstance(record, Connection):
             topics.setdefault(record.topic, TopicInfo(record.topic, record.msgtype, record.encoding))
-        else:
-            topic = topics[record.connection.topic]
-            topic.messages += 1
-            t = record.log_time
-            topic.first_ns = t if topic.first_ns is None else min(topic.first_ns, t)
-            topic.last_ns = t if topic.last_ns is None else max(topic.last_ns, t)
-            if record.connection.is_laserscan:
-                with contextlib.suppress(CodecError):  # a damaged scan still counts as a message
-                    beams.setdefault(topic.topic, set()).add(layout_of(record.data, record.connection.encoding).beams)
+            continue
+        topic = topics[record.connection.topic]
+        topic.messages += 1
+        t = record.log_time
+        topic.first_ns = t if topic.first_ns is None else min(topic.first_ns, t)
+        topic.last_ns = t if topic.last_ns is None else max(topic.last_ns, t)
+        if record.connection.is_laserscan:
+            with contextlib.suppress(CodecError):  # a damaged scan still counts as a message
+                layout = layout_of(record.data, record.connection.encoding)
+                beams.setdefault(topic.topic, set()).add(layout.beams)
+                frames.setdefault(topic.topic, set()).add(record.data[_FRAME_AT : _FRAME_AT + layout.frame_len])
+                if topic.first_scan is None:
+                    topic.first_scan = _shape(record)
     for topic in topics.values():
-        topic.beams = sorted(beams.get(topic.topic, ()))
-        if topic.beams and topic.messages > 1 and topic.last_ns != topic.first_ns:
-            topic.rate_hz = (topic.messages - 1) / ((topic.last_ns - topic.first_ns) / 1e9)
-        result.messages += topic.messages
-    starts = [t.first_ns for t in topics.values() if t.first_ns is not None]
-    ends = [t.last_ns for t in topics.values() if t.last_ns is not None]
-    result.start_ns, result.end_ns = (min(starts), max(ends)) if starts else (None, None)
+        if topic.topic in beams:
+            topic.beam_counts_seen = sorted(beams[topic.topic])
+            topic.frame_ids_seen = sorted(f.decode("utf-8", "replace") for f in frames[topic.topic])
     result.topics = sorted(topics.values(), key=lambda t: t.topic)
     result.damage = list(reader.damage.notes)
+    return _finish(result)
+
+
+def _finish(result: RecordingInfo) -> RecordingInfo:
+    """Totals, the span and the scan topics' rates from the topics' counts and times."""
+    for topic in result.topics:
+        if topic.first_scan is not None and topic.messages > 1 and topic.last_ns != topic.first_ns:
+            topic.rate_hz = (topic.messages - 1) / ((topic.last_ns - topic.first_ns) / 1e9)
+    result.messages = sum(t.messages for t in result.topics)
+    starts = [t.first_ns for t in result.topics if t.first_ns is not None]
+    ends = [t.last_ns for t in result.topics if t.last_ns is not None]
+    result.start_ns, result.end_ns = (min(starts), max(ends)) if starts else (None, None)
     return result
+
+
+def _shape(message: RawMessage) -> ScanShape | None:
+    """The first scan's frame, geometry and intensities (None when it is not a well-formed LaserScan)."""
+    try:
+        scan = decode_scans([message.data], [layout_of(message.data, message.connection.encoding)])
+    except CodecError:
+        return None
+    return ScanShape(
+        frame_id=str(scan.frame_id[0]),
+        beams=scan.beams,
+        angle_min=float(scan.angle_min[0]),
+        angle_max=float(scan.angle_max[0]),
+        angle_increment=float(scan.angle_increment[0]),
+        range_min=float(scan.range_min[0]),
+        range_max=float(scan.range_max[0]),
+        intensities=int(scan.intensities.shape[1]),
+    )
+
+
+def compression_words(info: SourceInfo) -> str:
+    """How the recording is compressed, in words: 'zstd chunks', 'uncompressed', 'zstd (per message)'."""
+    if info.family == MCAP:
+        return f"{info.compression} chunks" if info.compression else "uncompressed"
+    if info.family == ROSBAG1:
+        return f"{info.compression} chunks" if info.compression else "uncompressed"
+    if info.compression:
+        return f"{info.compression} (rosbag2 {info.compression_mode or 'file'} compression)"
+    return "uncompressed"
+
+
+# -- from the recording's summary --------------------------------------------------------------------------
+
+
+def _from_summary(reader: Reader) -> RecordingInfo | None:
+    """The counts and times the recording's summary holds, plus each scan topic's first scan; None when it
+    has no usable summary (then every message is read)."""
+    from scanbatch.info_summary import TopicCount, summary_counts
+
+    found = summary_counts(reader)
+    if found is None:
+        return None
+    counts, connections, first_scan = found
+    info = reader.info
+    result = RecordingInfo(info.path, info.family, info.storage, compression_words(info))
+    topics: dict[str, TopicInfo] = {}
+    for connection in connections:
+        topic = topics.setdefault(
+            connection.topic, TopicInfo(connection.topic, connection.msgtype, connection.encoding)
+        )
+        if connection.is_laserscan and topic.first_scan is None:
+            message = first_scan(connection.topic)
+            topic.first_scan = _shape(message) if message is not None else None
+    for name, topic in topics.items():
+        count = counts.get(name, TopicCount())
+        topic.messages, topic.first_ns, topic.last_ns = count.messages, count.first_ns, count.last_ns
+    result.topics = sorted(topics.values(), key=lambda t: t.topic)
+    return _finish(result)
+
+
+# -- for people and for CI ---------------------------------------------------------------------------------
+
+
+def info_dict(info: RecordingInfo) -> dict:
+    return dataclasses.asdict(info) | {"duration_s": info.duration_s}
+
+
+def info_lines(info: RecordingInfo) -> list[str]:
+    size = f", {info.size_bytes / 1e6:.1f} MB" if info.size_bytes is not None else ""
+    storage = f", {info.storage} storage" if info.storage else ""
+    lines = [f"{info.path}: {info.format}{storage}, {info.compression}{size}"]
+    if info.start_ns is not None:
+        read = " (read message by message)" if info.read != "summary" else ""
+        lines.append(
+            f"  {info.messages} messages, {info.duration_s:.3f} s "
+            f"({info.start_ns / 1e9:.3f} .. {info.end_ns / 1e9:.3f}){read}"
+        )
+    for topic in info.topics:
+        rate = f", {topic.rate_hz:.2f} Hz" if topic.rate_hz else ""
+        lines.append(f"  {topic.topic}: {topic.type} [{topic.encoding}], {topic.messages} messages{rate}")
+        if (scan := topic.first_scan) is not None:
+            intensities = f"{scan.intensities} intensities" if scan.intensities else "no intensities"
+            frame = scan.frame_id or "''"
+            lines.append(
+                f"    first scan: frame {frame}, {scan.beams} beams, "
+                f"angle {scan.angle_min:.4f} .. {scan.angle_max:.4f} rad by {scan.angle_increment:.6f}, "
+                f"range {scan.range_min:g} .. {scan.range_max:g} m, {intensities}"
+            )
+        if topic.beam_counts_seen is not None and topic.frame_ids_seen is not None:
+            frames = ", ".join(f or "''" for f in topic.frame_ids_seen)
+            lines.append(
+                f"    every scan: frame_id {frames}; beam counts {', '.join(map(str, topic.beam_counts_seen))}"
+            )
+    return lines

@@ -16,21 +16,27 @@ def test_info_text_and_json(tmp_path, run_cli):
         source = write_recording(tmp_path / output_name(family, f"in{detail}"), family, detail, scans)
         text = run_cli("info", source)
         assert text.exit_code == 0, text.output
-        assert "/scan: sensor_msgs" in text.stdout and "41 messages, 64 beams, 20.00 Hz" in text.stdout
+        assert "/scan: sensor_msgs" in text.stdout and "41 messages, 20.00 Hz" in text.stdout
+        assert "first scan: frame laser, 64 beams" in text.stdout
         info = json.loads(run_cli("info", source, "--json").stdout)
-        assert info["format"] == family
+        assert info["format"] == family and info["read"] == "summary"
         topics = {t["topic"]: t for t in info["topics"]}
-        assert topics["/scan"]["messages"] == 41 and topics["/scan"]["beams"] == [64]
-        assert topics["/chatter"]["messages"] == 3 and topics["/chatter"]["beams"] == []
+        assert topics["/scan"]["messages"] == 41 and topics["/scan"]["first_scan"]["beams"] == 64
+        assert topics["/chatter"]["messages"] == 3 and topics["/chatter"]["first_scan"] is None
         assert abs(info["duration_s"] - 2.0) < 1e-6
     assert info["storage"] == "sqlite3"
 
 
 def test_info_real_psen_bag(run_cli):
+    """Its driver changes the beam count mid-topic: the first scan has 500, --full sees 250 too."""
     real = needs_shared("data/real")
     info = json.loads(run_cli("info", real / "psen_scan_v2_template.bag", "--json").stdout)
     scan = next(t for t in info["topics"] if t["topic"] == "/laser_scanner/scan")
-    assert scan["messages"] == 1856 and scan["beams"] == [250, 500] and scan["type"] == "sensor_msgs/LaserScan"
+    assert scan["messages"] == 1856 and scan["type"] == "sensor_msgs/LaserScan"
+    assert scan["first_scan"]["beams"] == 500 and scan["beam_counts_seen"] is None
+    full = json.loads(run_cli("info", real / "psen_scan_v2_template.bag", "--json", "--full").stdout)
+    scan = next(t for t in full["topics"] if t["topic"] == "/laser_scanner/scan")
+    assert scan["beam_counts_seen"] == [250, 500] and scan["frame_ids_seen"] == ["laser_1_scan"]
 
 
 def test_info_bad_path(tmp_path, run_cli):

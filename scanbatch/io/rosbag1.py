@@ -182,6 +182,7 @@ class Rosbag1Reader:
         self._file: BinaryIO = path.open("rb")
         self.damage = DamageLog(self.path, strict)
         self._chunk_positions: list[int] = []  # from the index: where to pick up after a damaged record
+        self.chunk_infos: list[ChunkInfo] = []  # from the index: each chunk's place, time span and counts
         self.connections: dict[int, Connection] = {}
         self._announced: list[Connection] = []
         try:
@@ -230,8 +231,14 @@ class Rosbag1Reader:
             if op_of(fields) == OP_CONNECTION:
                 self._announce(ConnectionRecord(read_u32(fields["conn"]), fields["topic"].decode(), data))
             elif op_of(fields) == OP_CHUNK_INFO:
-                count += int(np.frombuffer(data, "<u4").reshape(-1, 2)[:, 1].sum())
-                self._chunk_positions.append(int.from_bytes(fields["chunk_pos"], "little"))
+                pairs = np.frombuffer(data, "<u4").reshape(-1, 2)
+                count += int(pairs[:, 1].sum())
+                position = int.from_bytes(fields["chunk_pos"], "little")
+                self._chunk_positions.append(position)
+                counts = {int(conn): int(n) for conn, n in pairs.tolist()}
+                self.chunk_infos.append(
+                    ChunkInfo(position, time_ns(fields["start_time"]), time_ns(fields["end_time"]), counts)
+                )
         self.info.message_count = count
         self.info.channel_ids = frozenset(self.connections)
         self.info.connections_first = True
@@ -348,8 +355,30 @@ class Rosbag1Reader:
             yield from self._flush()
         yield chunk
 
+    def chunk_at(self, position: int) -> Bag1Chunk | None:
+        """The chunk (with its index data) at ``position`` of the file, as the index gives it; None if it is
+        not a readable chunk there."""
+        self._file.seek(position)
+        record = self._next_record()
+        if record is None or op_of(record[0]) != OP_CHUNK:
+            return None
+        indexes: dict[int, np.ndarray] = {}
+        while (following := self._next_record()) is not None and op_of(following[0]) == OP_INDEX:
+            indexes[read_u32(following[0]["conn"])] = np.frombuffer(following[1], INDEX_ENTRY)
+        return Bag1Chunk(record[0], record[1], indexes, self.connections, self.path)
+
     def close(self) -> None:
         self._file.close()
+
+
+@dataclass(frozen=True)
+class ChunkInfo:
+    """A chunk as the bag's index describes it: where it starts, its time span, messages per connection."""
+
+    position: int
+    start_ns: int
+    end_ns: int
+    counts: dict[int, int]
 
 
 class _Parts:
