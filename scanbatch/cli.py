@@ -28,7 +28,16 @@ from scanbatch.io import FAMILIES, STDIO, Reader, Writer, detect_input, open_rea
 from scanbatch.io.atomic import atomic_output, check_output
 from scanbatch.output_choice import ALL_COMPRESSIONS, OutputChoice, choose_output
 from scanbatch.pipeline import FilterOptions, RunSummary, run_filter
-from scanbatch.shell import ScanbatchGroup, emit_json, fail, json_mode, pipe_closed, refuse_terminals, warn
+from scanbatch.shell import (
+    ScanbatchGroup,
+    command_line,
+    emit_json,
+    fail,
+    json_mode,
+    pipe_closed,
+    refuse_terminals,
+    warn,
+)
 
 
 def handles_errors(command: Callable) -> Callable:
@@ -317,7 +326,8 @@ def filter_command(
     if report_path:
         from scanbatch.report_page import write_report
 
-        write_report(report_path, summary, options, options.recorders or {})
+        for note in write_report(report_path, summary, options, options.recorders or {}, command_line()):
+            warn(f"--report {report_path}: {note}")
     for note in summary.damage:
         warn(f"{summary.input}: {note}")
     error, code = None, 0

@@ -84,6 +84,20 @@ def inspect(path: str, full: bool = False) -> tuple[RecordingInfo, bool]:
         reader.close()
 
 
+def summary_of(path: str) -> RecordingInfo | None:
+    """What the recording's summary alone says (no full pass); None for stdin or a recording without one."""
+    if path == STDIO:
+        return None
+    reader = open_reader(path)
+    try:
+        info = _from_summary(reader)
+    finally:
+        reader.close()
+    if info is not None:
+        info.size_bytes = _size(Path(path))
+    return info
+
+
 def _size(path: Path) -> int:
     if path.is_dir():
         return sum(p.stat().st_size for p in path.iterdir() if p.is_file())

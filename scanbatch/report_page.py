@@ -9,26 +9,27 @@ from __future__ import annotations
 
 import base64
 import html
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 from pathlib import Path
 
+from scanbatch import __version__
 from scanbatch.chain.chain import FilterChain
+from scanbatch.chain.config import ChainConfig
 from scanbatch.chain.record import ChainRecorder
 from scanbatch.errors import ScanbatchError
 from scanbatch.pipeline import FilterOptions, RunSummary, TopicSummary
+from scanbatch.report import totals_line
 
 FORMATS = {".html": "html", ".htm": "html", ".md": "md"}
 
 
 def check_report(path: str) -> None:
-    """Refuse a report path of an unknown kind or in a missing folder, and a missing matplotlib, before the run."""
-    from scanbatch.plot import require_matplotlib
-
+    """Refuse a report path of an unknown kind or in a missing folder before the run."""
     if Path(path).suffix.lower() not in FORMATS:
         raise ScanbatchError(f"--report {path}: write a .html or .md file")
     if not Path(path).parent.is_dir():
         raise ScanbatchError(f"--report {path}: no such directory {Path(path).parent}")
-    require_matplotlib()
 
 
 @dataclass
@@ -55,23 +56,64 @@ class TopicSection:
     summary: TopicSummary
     rows: list[Row]
     figures: list[Figure]
+    parameters: list[tuple[str, str, str]] = field(default_factory=list)  # (filter, parameter, value)
+
+
+@dataclass
+class RunFacts:
+    """What identifies the run: scanbatch's version, the command line, the input and what it spans."""
+
+    version: str
+    command: str
+    input: str  # path, format, size, time span
+    notes: list[str] = field(default_factory=list)  # what the page leaves out, and why
 
 
 def build_sections(
-    summary: RunSummary, options: FilterOptions, recorders: dict[str, ChainRecorder]
+    summary: RunSummary, options: FilterOptions, recorders: dict[str, ChainRecorder], figures: bool = True
 ) -> list[TopicSection]:
-    """The table rows and figures of every filtered topic."""
-    return [_section(topic, options, recorders.get(topic.topic)) for topic in summary.topics]
+    """The table rows, effective parameters and (with ``figures``) figures of every filtered topic."""
+    return [_section(topic, options, recorders.get(topic.topic), figures) for topic in summary.topics]
 
 
-def write_report(path: str, summary: RunSummary, options: FilterOptions, recorders: dict[str, ChainRecorder]) -> None:
-    sections = build_sections(summary, options, recorders)
+def write_report(
+    path: str, summary: RunSummary, options: FilterOptions, recorders: dict[str, ChainRecorder], command: str
+) -> list[str]:
+    """Write the page; return what it had to leave out (figures without matplotlib), for the CLI to say."""
+    from scanbatch.plot import INSTALL_HINT, have_matplotlib
+
+    facts = RunFacts(__version__, command, _input_identity(summary))
+    figures = have_matplotlib()
+    if not figures:
+        facts.notes.append(f"figures left out: matplotlib is not installed ({INSTALL_HINT})")
+    sections = build_sections(summary, options, recorders, figures)
     kind = FORMATS[Path(path).suffix.lower()]
-    text = render_html(summary, sections) if kind == "html" else render_markdown(summary, sections)
-    Path(path).write_text(text, encoding="utf-8")
+    render = render_html if kind == "html" else render_markdown
+    Path(path).write_text(render(summary, sections, facts), encoding="utf-8")
+    return facts.notes
 
 
-def _section(topic: TopicSummary, options: FilterOptions, recorder: ChainRecorder | None) -> TopicSection:
+def _input_identity(summary: RunSummary) -> str:
+    """INPUT's path, format, size and time span (from its summary: no second pass over it)."""
+    from scanbatch.info import summary_of
+
+    if summary.input == "-":
+        return f"standard input ({summary.input_format})"
+    try:
+        info = summary_of(summary.input)
+    except ScanbatchError:
+        info = None
+    if info is None:
+        return f"{summary.input} ({summary.input_format}; not indexed, so its time span is not shown)"
+    span = ""
+    if info.start_ns is not None:
+        span = f", {info.duration_s:.3f} s from {info.start_ns / 1e9:.3f} to {info.end_ns / 1e9:.3f}"
+    return f"{summary.input} ({info.format}, {info.compression}, {info.size_bytes:,} bytes{span})"
+
+
+def _section(
+    topic: TopicSummary, options: FilterOptions, recorder: ChainRecorder | None, figures: bool
+) -> TopicSection:
     changed = recorder.changed if recorder is not None and len(recorder) else None
     rows = []
     stage = -1
@@ -80,8 +122,33 @@ def _section(topic: TopicSummary, options: FilterOptions, recorder: ChainRecorde
         peak = int(changed[:, stage].max()) if changed is not None and f.enabled else 0
         per_scan = f.beams_changed / f.scans if f.scans else 0.0
         rows.append(Row(f.name, f.type, f.enabled, f.scans, f.beams_changed, per_scan, peak, f.scans_failed))
-    figures = _figures(topic, options, recorder) if recorder is not None and len(recorder) else []
-    return TopicSection(topic, rows, figures)
+    drawn = _figures(topic, options, recorder) if figures and recorder is not None and len(recorder) else []
+    config = options.chains.get(topic.topic) or options.chains[None]
+    return TopicSection(topic, rows, drawn, effective_parameters(config, options.compat or config.flavour))
+
+
+def effective_parameters(config: ChainConfig, flavour: str) -> list[tuple[str, str, str]]:
+    """Every filter's parameters as the run used them: given ones and the flavour's defaults."""
+    from scanbatch.chain.params import parameters
+    from scanbatch.chain.registry import build_filter
+
+    rows = []
+    for spec in config.filters:
+        params = build_filter(spec, flavour).params
+        for f in parameters(type(params)):
+            if flavour in f.metadata["flavours"]:
+                given = "" if f.name in spec.params else " (default)"
+                rows.append((spec.name, f.name, f"{_yaml_value(getattr(params, f.name))}{given}"))
+    return rows
+
+
+def _yaml_value(value: object) -> str:
+    """A parameter value as a chain file would write it (.nan, .inf, true)."""
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, float) and not math.isfinite(value):
+        return ".nan" if math.isnan(value) else (".inf" if value > 0 else "-.inf")
+    return str(value)
 
 
 def _figures(topic: TopicSummary, options: FilterOptions, recorder: ChainRecorder) -> list[Figure]:
@@ -179,7 +246,11 @@ def _data_uri(png: bytes) -> str:
     return "data:image/png;base64," + base64.b64encode(png).decode("ascii")
 
 
-def render_html(summary: RunSummary, sections: list[TopicSection]) -> str:
+def _facts_lines(facts: RunFacts) -> list[tuple[str, str]]:
+    return [("scanbatch", facts.version), ("command", facts.command), ("input", facts.input)]
+
+
+def render_html(summary: RunSummary, sections: list[TopicSection], facts: RunFacts) -> str:
     e = html.escape
     parts = [
         "<!doctype html>",
@@ -187,20 +258,27 @@ def render_html(summary: RunSummary, sections: list[TopicSection]) -> str:
         f"<title>scanbatch report: {e(Path(summary.input).name)}</title>",
         f"<style>{_CSS}</style></head><body>",
         "<h1>scanbatch filter report</h1>",
+        "<table>" + "".join(f"<tr><th>{k}</th><td><code>{e(v)}</code></td></tr>" for k, v in _facts_lines(facts)),
+        "</table>",
         f"<p>{e(_run_line(summary))}</p>",
     ]
+    parts += [f"<p class='damage'>{e(note)}</p>" for note in facts.notes]
     if not sections:
         parts.append("<p>No LaserScan topic was filtered.</p>")
     for section in sections:
         t = section.summary
         parts.append(f"<h2>{e(t.topic)} → {e(t.output_topic)}</h2>")
         parts.append(f"<p>chain {e(t.chain)}: {e(_topic_line(t))}</p>")
+        parts.append(f"<p>{e(totals_line(t))}</p>")
         parts.append("<table><tr>" + "".join(f"<th>{h}</th>" for h in _HEADERS) + "</tr>")
         for row in section.rows:
             cells = _cells(row)
             tds = [f"<td>{e(c)}</td>" for c in cells[:2]] + [f'<td class="n">{c}</td>' for c in cells[2:]]
             css = "" if row.enabled else ' class="disabled"'
             parts.append(f"<tr{css}>" + "".join(tds) + "</tr>")
+        parts.append("</table>")
+        parts.append("<h3>Effective parameters</h3><table><tr><th>filter</th><th>parameter</th><th>value</th></tr>")
+        parts += [f"<tr><td>{e(f)}</td><td>{e(p)}</td><td>{e(v)}</td></tr>" for f, p, v in section.parameters]
         parts.append("</table>")
         for fig in section.figures:
             parts.append(
@@ -215,19 +293,25 @@ def render_html(summary: RunSummary, sections: list[TopicSection]) -> str:
     return "\n".join(parts) + "\n"
 
 
-def render_markdown(summary: RunSummary, sections: list[TopicSection]) -> str:
+def render_markdown(summary: RunSummary, sections: list[TopicSection], facts: RunFacts) -> str:
     def md(text: str) -> str:
         return text.replace("|", "\\|")
 
-    lines = ["# scanbatch filter report", "", _run_line(summary), ""]
+    lines = ["# scanbatch filter report", ""]
+    lines += [f"- {key}: `{value}`" for key, value in _facts_lines(facts)]
+    lines += ["", _run_line(summary), ""]
+    lines += [f"**{note}**\n" for note in facts.notes]
     if not sections:
         lines += ["No LaserScan topic was filtered.", ""]
     for section in sections:
         t = section.summary
         lines += [f"## {t.topic} → {t.output_topic}", "", f"chain {t.chain}: {_topic_line(t)}", ""]
+        lines += [totals_line(t), ""]
         lines.append("| " + " | ".join(_HEADERS) + " |")
         lines.append("|" + "|".join(["---"] * 2 + ["---:"] * (len(_HEADERS) - 2)) + "|")
         lines += ["| " + " | ".join(md(c) for c in _cells(row)) + " |" for row in section.rows]
+        lines += ["", "### Effective parameters", "", "| filter | parameter | value |", "|---|---|---|"]
+        lines += [f"| {md(f)} | {md(p)} | {md(v)} |" for f, p, v in section.parameters]
         lines.append("")
         for fig in section.figures:
             lines += [f"### {fig.title}", "", f"![{fig.title}]({_data_uri(fig.png)})", "", fig.caption, ""]

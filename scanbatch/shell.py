@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import shlex
 import sys
 from typing import IO, Any, NoReturn
 
@@ -15,11 +16,17 @@ from scanbatch.errors import EXIT_PIPE_CLOSED, EXIT_USAGE, Interrupted, Scanbatc
 
 _JSON = "scanbatch.json"  # click context meta: the stream the --json document goes to
 _WARNINGS = "scanbatch.warnings"  # and the warnings collected for it
+_ARGV = "scanbatch.argv"  # the command line as given
 
 
 def _meta() -> dict[str, Any]:
     ctx = click.get_current_context(silent=True)
     return ctx.meta if ctx is not None else {}
+
+
+def command_line() -> str:
+    """The command line this run was given, quoted as a shell would need it (for reports)."""
+    return shlex.join(_meta().get(_ARGV, ["scanbatch"]))
 
 
 def json_mode(err: bool) -> None:
@@ -113,6 +120,12 @@ class ScanbatchGroup(click.Group):
         except BrokenPipeError:  # --help or --version into a closed pipe
             pipe_closed()
         sys.exit(code if isinstance(code, int) else 0)
+
+    def make_context(self, info_name: str | None, args: list[str], parent: Any = None, **extra: Any) -> Any:
+        argv = [info_name or "scanbatch", *args]
+        ctx = super().make_context(info_name, args, parent, **extra)
+        ctx.meta[_ARGV] = argv
+        return ctx
 
 
 def usage_message(err: click.UsageError) -> str:

@@ -63,8 +63,9 @@ def test_html_report_holds_the_table_numbers_and_both_figures(run_cli, recording
     assert page.startswith("<!doctype html>") and page.rstrip().endswith("</html>")
     topic = summary["topics"][0]
     assert f"{topic['scans_in']} scans in, {topic['scans_out']} out, 0 dropped by the chain" in page
-    rows = re.findall(r"<tr(?: class=\"disabled\")?>(.*?)</tr>", page)
-    cells = [re.findall(r"<td[^>]*>(.*?)</td>", row) for row in rows[1:]]
+    table = page.split("<th>filter</th><th>type</th>")[1].split("</table>")[0]  # the statistics table
+    rows = re.findall(r"<tr(?: class=\"disabled\")?>(.*?)</tr>", table)
+    cells = [re.findall(r"<td[^>]*>(.*?)</td>", row) for row in rows]
     assert [c[0] for c in cells] == ["range", "dark", "spare"]
     for stats, row in zip(topic["filters"], cells):
         assert int(row[2]) == stats["scans"]
@@ -130,12 +131,40 @@ def test_bad_report_paths_exit_2_before_any_output(run_cli, recording, chain_fil
     assert not (tmp_path / "out.mcap").exists()
 
 
-def test_report_without_matplotlib_says_how_to_install_it(run_cli, recording, chain_file, tmp_path, monkeypatch):
+def test_report_without_matplotlib_is_written_without_figures(run_cli, recording, chain_file, tmp_path, monkeypatch):
+    """Issue 13 item 19: the run is not aborted; the page and stderr say why the figures are missing and how to
+    install them, from PyPI and from a clone."""
     monkeypatch.setitem(sys.modules, "matplotlib", None)
     result = run_cli("filter", recording, tmp_path / "out.mcap", "--chain", chain_file, "--report", tmp_path / "r.html")
-    assert result.exit_code == 2
-    assert "pip install 'scanbatch[plot]'" in result.output
-    assert not (tmp_path / "out.mcap").exists()
+    assert result.exit_code == 0, result.output
+    assert "figures left out: matplotlib is not installed" in result.stderr
+    assert "pip install 'scanbatch[plot]'" in result.stderr and "pip install '.[plot]'" in result.stderr
+    page = (tmp_path / "r.html").read_text()
+    assert "figures left out" in page and not _images(page) and "<th>filter</th><th>type</th>" in page
+    assert (tmp_path / "out.mcap").exists()
+    plot = run_cli("plot", recording, "-o", tmp_path / "p.png")
+    assert plot.exit_code == 2 and "pip install '.[plot]'" in plot.stderr
+
+
+def test_report_names_version_command_input_totals_and_effective_parameters(run_cli, recording, chain_file, tmp_path):
+    from scanbatch import __version__
+
+    summary = _run(run_cli, recording, chain_file, tmp_path, "run.md")
+    page = (tmp_path / "run.md").read_text()
+    assert f"- scanbatch: `{__version__}`" in page
+    command = f"scanbatch filter {recording} {tmp_path / 'out.mcap'} --chain {chain_file} --json --report"
+    assert f"- command: `{command} {tmp_path / 'run.md'}`" in page
+    size = recording.stat().st_size
+    assert f"- input: `{recording} (mcap, zstd chunks, {size:,} bytes, 2.300 s from " in page  # 24 scans at 10 Hz
+    topic = summary["topics"][0]
+    share = 100 * (topic["beams_changed"] + topic["beams_dropped"]) / topic["beams_in"]
+    assert f"{topic['beams_in']} beams in; the chain changed {topic['beams_changed']} ({share:.2f}%)" in page
+    params = page.split("### Effective parameters")[1]
+    assert "| range | upper_threshold | 4.0 |" in params and "| range | lower_replacement_value | .nan |" in params
+    assert "| dark | lower_threshold | 3000.0 |" in params
+    assert "| dark | invert | false (default) |" in params  # ROS1 (Noetic) defaults filled in
+    assert "| spare | upper_replacement_value | 100000.0 (default) |" in params  # Noetic's, not ROS 2's NaN
+    assert "disp_histogram | 1 (default)" in params
 
 
 def test_filter_without_report_records_nothing(recording, chain_file):

@@ -8,7 +8,16 @@ from __future__ import annotations
 
 from scanbatch.errors import ScanbatchError
 
-INSTALL_HINT = "pip install 'scanbatch[plot]'"
+INSTALL_HINT = "pip install 'scanbatch[plot]' (from a clone of scanbatch: pip install '.[plot]')"
+
+
+def have_matplotlib() -> bool:
+    """Whether matplotlib can be imported (the Agg backend is then selected)."""
+    try:
+        require_matplotlib()
+    except ScanbatchError:
+        return False
+    return True
 
 
 def require_matplotlib() -> None:
