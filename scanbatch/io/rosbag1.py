@@ -48,6 +48,7 @@ from scanbatch.io.bag1_format import (
     u32,
     u64,
 )
+from scanbatch.io.bag1_pairing import HeldChunk, Pairing, merged
 from scanbatch.io.recording import ROSBAG1, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo
 from scanbatch.io.worker import WriteWorker
 
@@ -98,6 +99,7 @@ class Bag1Chunk:
     family: str = ROSBAG1
     bounded: bool = True
     _content: bytes | None = field(default=None, repr=False)
+    taken: list[tuple[int, RawMessage]] = field(default_factory=list, repr=False)  # messages_of's, by offset
 
     @property
     def compression(self) -> str:
@@ -139,6 +141,7 @@ class Bag1Chunk:
                 out.append(RawMessage(self.connections[read_u32(fields["conn"])], t, t, content[start : start + size]))
             except (ValueError, KeyError, IndexError, struct.error) as err:
                 raise DamagedInputError(f"{self.path}: chunk index points at no message ({err})") from None
+            self.taken.append((offset, out[-1]))  # the writer puts their filtered twins after them
         return out
 
     def record_parts(self, compression: str | None = None) -> tuple[bytes, bytes]:
@@ -434,6 +437,8 @@ class Rosbag1Writer:
         self._compression = compression
         self._compress = COMPRESSORS[self._compression]
         self._mirror = source.family == ROSBAG1
+        # lz4: filtered scans go into the chunks of their originals (see bag1_pairing)
+        self._pairing = Pairing(set()) if self._mirror and compression == "lz4" else None
         self._connections: dict[int, ConnectionRecord] = {}
         taken = source.channel_ids
         self._next_id = (max(taken) + 1 if taken else 1 << 30) if self._mirror else 0
@@ -471,6 +476,8 @@ class Rosbag1Writer:
         if self._mirror and native is not None and topic == native.topic and native.conn not in self._connections:
             self._connections[native.conn] = native
             return native.conn
+        if self._pairing is not None and native is not None:  # a filtered twin of an input connection
+            self._pairing.sources.add(native.conn)
         while self._next_id in self._connections:
             self._next_id += 1
         conn = self._next_id
@@ -510,10 +517,39 @@ class Rosbag1Writer:
             self._finish_chunk()
 
     def write_block(self, handle: int, like: list[RawMessage], payloads: np.ndarray) -> None:
-        """One message data record per payload row, packed at once (the layout ``write`` builds)."""
+        """One message data record per payload row, packed at once (the layout ``write`` builds); with
+        pairing, those whose originals wait in a held chunk go there."""
+        if self._pairing is not None and self._pairing.holding:
+            records = self._records(handle, like, payloads)
+            rows = records.view(np.uint8).reshape(len(records), records.itemsize)
+            new = handle not in self._in_chunks
+            introduce = self._connection_record(self._connections[handle]) if new else b""
+            rest = self._pairing.place(like, handle, rows, introduce)
+            if len(rest) < len(like):
+                self._in_chunks.add(handle)
+            self._release()
+            if not rest:
+                return
+            like, payloads = [like[i] for i in rest], payloads[rest]
         if handle not in self._in_chunks:
             self._in_chunks.add(handle)
             self._buffer += self._connection_record(self._connections[handle])
+        count = len(payloads)
+        records = self._records(handle, like, payloads)
+        times = np.array([m.log_time for m in like], np.int64)
+        first = len(self._buffer)
+        offsets = range(first, first + count * records.itemsize, records.itemsize)
+        self._entries.setdefault(handle, []).extend(zip(times.tolist(), offsets, strict=True))
+        self._buffer += records
+        low, high = int(times.min()), int(times.max())
+        self._start = low if self._start is None else min(self._start, low)
+        self._end = max(self._end, high)
+        if len(self._buffer) >= CHUNK_THRESHOLD:
+            self._finish_chunk()
+
+    @staticmethod
+    def _records(handle: int, like: list[RawMessage], payloads: np.ndarray) -> np.ndarray:
+        """The message data records of ``payloads`` on connection ``handle`` at the times of ``like``."""
         count, size = payloads.shape
         records = np.empty(count, _message_record(size))
         records["header_size"] = _MESSAGE_HEADER_SIZE
@@ -525,15 +561,21 @@ class Rosbag1Writer:
         records["sec"], records["nsec"] = np.divmod(times, 1_000_000_000)
         records["data_size"] = size
         records["data"] = payloads
-        first = len(self._buffer)
-        offsets = range(first, first + count * records.itemsize, records.itemsize)
-        self._entries.setdefault(handle, []).extend(zip(times.tolist(), offsets, strict=True))
-        self._buffer += records
-        low, high = int(times.min()), int(times.max())
-        self._start = low if self._start is None else min(self._start, low)
-        self._end = max(self._end, high)
-        if len(self._buffer) >= CHUNK_THRESHOLD:
-            self._finish_chunk()
+        return records
+
+    def _release(self, force: bool = False) -> None:
+        """Pairing: write the held chunks that are ready (all of them with ``force``), in file order."""
+        for held in self._pairing.ready(force):
+            self._worker.submit(lambda held=held: self._write_held(held))
+
+    def _write_held(self, held: HeldChunk) -> None:
+        """Worker thread: a held chunk with its filtered scans beside their originals, compressed anew."""
+        content, indexes = merged(held)
+        data = self._compress(content)
+        fields = {"op": bytes([OP_CHUNK]), "compression": self._compression.encode(), "size": u32(len(content))}
+        times = [e["sec"].astype(np.int64) * 10**9 + e["nsec"] for e in indexes.values() if len(e)]
+        start, end = (int(min(t.min() for t in times)), int(max(t.max() for t in times))) if times else (0, 0)
+        self._write_chunk((record_prefix(fields, len(data)), data), indexes, start, end)
 
     @staticmethod
     def _connection_record(record: ConnectionRecord) -> bytes:
@@ -561,6 +603,10 @@ class Rosbag1Writer:
         if not (self._mirror and isinstance(chunk, Bag1Chunk) and chunk.channel_ids <= self._connections.keys()):
             return False
         self._in_chunks.update(chunk.channel_ids)
+        if self._pairing is not None and self._pairing.wants(chunk):
+            self._pairing.hold_chunk(chunk)
+            self._release()
+            return True
         self._worker.submit(lambda: self._copy(chunk))
         return True
 
@@ -598,6 +644,8 @@ class Rosbag1Writer:
         """ROS1 bags have no attachments or metadata records."""
 
     def close(self) -> None:
+        if self._pairing is not None:
+            self._release(force=True)
         self._finish_chunk()
         self._worker.finish()
         index_pos = self._file.tell()
@@ -618,6 +666,8 @@ class Rosbag1Writer:
         self._file.close()
 
     def abort(self) -> None:
+        if self._pairing is not None:
+            self._pairing.clear()
         self._worker.cancel()
         with contextlib.suppress(Exception):
             self._file.close()
