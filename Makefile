@@ -4,6 +4,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+DEMO_STAMP := $(VENV)/.installed-demo
 
 .PHONY: install test lint demo bench clean
 
@@ -11,6 +12,12 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
+
+# The demo needs only scanbatch and its plot extra (matplotlib), not the test tools.
+$(DEMO_STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet -e '.[plot]'
+	touch $(DEMO_STAMP)
 
 install: $(STAMP)
 
@@ -20,7 +27,7 @@ lint: $(STAMP)
 test: lint
 	$(BIN)/python -m pytest -n 2 -q
 
-demo: $(STAMP)
+demo: $(DEMO_STAMP)
 	mkdir -p examples/out
 	$(BIN)/scanbatch info examples/office.mcap
 	$(BIN)/scanbatch filter examples/office.mcap examples/out/office_filtered.mcap --chain examples/chain.yaml --force \

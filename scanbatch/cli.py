@@ -351,7 +351,9 @@ def _one_output(positional: str | None, option: str | None) -> str:
     if positional is not None and option is not None:
         raise ScanbatchError(f"OUTPUT given twice ({positional} and -o {option}): give one")
     if positional is None and option is None:
-        raise ScanbatchError("missing OUTPUT: give it after INPUT or as -o OUTPUT (- for stdout)")
+        raise ScanbatchError(
+            "missing OUTPUT: give it after INPUT or as -o OUTPUT, - for stdout (see 'scanbatch filter --help')"
+        )
     return positional if positional is not None else option
 
 

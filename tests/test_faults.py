@@ -81,8 +81,8 @@ def test_a_signal_mid_run_leaves_no_output(fmt, suffix, signum, big_inputs, tmp_
             assert not _leftovers(tmp_path)
             assert not output.exists() or len(read_back(output)) > 0  # nothing, or the whole result
             continue
-        assert process.returncode == 130, stderr
-        assert b"interrupted" in stderr
+        assert process.returncode == 128 + signum, stderr  # 130 for SIGINT, 143 for SIGTERM, as shells count
+        assert f"interrupted ({signal.Signals(signum).name})".encode() in stderr
         assert not _leftovers(tmp_path)
         assert not output.exists() or len(read_back(output)) > 0  # absent, or whole if it was already in place
     assert _digest(source) == before

@@ -19,7 +19,7 @@ from typing import BinaryIO
 
 import numpy as np
 
-from scanbatch.errors import DamagedInputError, ScanbatchError
+from scanbatch.errors import DamagedInputError, ScanbatchError, UnreadableInputError
 from scanbatch.io.bag1_format import (
     BAG_HEADER_SIZE,
     COMPRESSORS,
@@ -192,20 +192,20 @@ class Rosbag1Reader:
             self._open()
         except _FIELD_ERRORS as err:
             self._file.close()
-            raise DamagedInputError(f"{self.path}: the bag header or index is damaged ({_describe(err)})") from None
+            raise UnreadableInputError(f"{self.path}: the bag header or index is damaged ({_describe(err)})") from None
         except BaseException:
             self._file.close()
             raise
 
     def _open(self) -> None:
-        if self._file.read(len(MAGIC)) != MAGIC:
-            raise DamagedInputError(f"{self.path}: not a ROS1 bag v2.0")
+        if self._file.read(len(MAGIC)) != MAGIC:  # nothing of it can be read: not a recording (exit 3)
+            raise UnreadableInputError(f"{self.path}: not a ROS1 bag v2.0")
         try:
             fields, size = read_head(self._file, self.path)
-        except EOFError:
-            raise DamagedInputError(f"{self.path}: the bag header is cut off") from None
+        except (EOFError, DamagedInputError):
+            raise UnreadableInputError(f"{self.path}: the bag header is cut off or damaged") from None
         if op_of(fields) != OP_BAG_HEADER:
-            raise DamagedInputError(f"{self.path}: the bag header record is missing")
+            raise UnreadableInputError(f"{self.path}: the bag header record is missing")
         self._data_start = self._file.tell() + size
         self._index_pos = int.from_bytes(fields.get("index_pos", b""), "little")
         self.info = SourceInfo(family=ROSBAG1, path=self.path)

@@ -21,7 +21,7 @@ from rosbags.rosbag2.metadata import dump_qos_v8, parse_qos
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
-from scanbatch.errors import DamagedInputError, ScanbatchError
+from scanbatch.errors import DamagedInputError, ScanbatchError, UnreadableInputError
 from scanbatch.io.recording import ROSBAG2, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo
 from scanbatch.io.sqlite_copy import FileAdoption, Spans, copy_table, has_log, read_only, same_schema, writing
 
@@ -89,7 +89,7 @@ class Rosbag2Reader:
         """The storage files of a directory whose metadata.yaml is missing or wrong, each read on its own."""
         files = storage_files(directory)
         if not files:
-            raise DamagedInputError(f"{err}; and no .db3 or .mcap storage file is there to read") from None
+            raise UnreadableInputError(f"{err}; and no .db3 or .mcap storage file is there to read") from None
         self.damage.note(
             str(err).removeprefix(f"{directory}: "),
             f"read {', '.join(f.name for f in files)} on their own (`ros2 bag reindex {directory}` rebuilds "
