@@ -517,7 +517,8 @@ def test_missing_matplotlib_says_how_to_install_it(run_cli, recording, chain_fil
     monkeypatch.setitem(sys.modules, "matplotlib", None)
     result = run_cli("plot", recording, "--chain", chain_file, "-o", tmp_path / "a.png")
     assert result.exit_code == 2
-    assert result.output.strip().endswith("pip install 'scanbatch[plot]'")
+    hint = "pip install 'scanbatch[plot]' (from a clone of scanbatch: pip install '.[plot]')"
+    assert result.output.strip().endswith(hint)
     assert len(result.output.strip().splitlines()) == 1
 
 
