@@ -141,7 +141,8 @@ def chain_changed(raw: ScanBatch, out: ScanBatch) -> int:
     Cut scans (the angular bounds filter) are compared beam by beam at the same angle."""
     if not len(out):
         return 0
-    before = raw.select(out.index)
+    whole = len(out) == len(raw) and bool(np.all(out.index == np.arange(len(raw))))  # the usual case: no copy
+    before = raw if whole else raw.select(out.index)
     if before.beams == out.beams:
         changed = _changed(before, out)
         return int(np.count_nonzero(changed)) if changed is not None else 0
