@@ -447,13 +447,10 @@ def info_command(input_paths: tuple[str, ...], full: bool, as_json: bool) -> Non
         documents.append(info_dict(info))
         if not as_json:
             click.echo("\n".join(info_lines(info)))
-            for note in info.damage:
-                warn(f"{info.path}: {note}")
+        for note in info.damage:  # on stderr either way (and in the JSON's "damage")
+            warn(f"{info.path}: {note}")
     if as_json:
         click.echo(json.dumps(documents[0] if len(input_paths) == 1 else documents, indent=2))
-        if len(input_paths) == 1:
-            for note in documents[0].get("damage", []):
-                warn(f"{input_paths[0]}: {note}")
     sys.exit(code)
 
 
