@@ -17,7 +17,7 @@ from pathlib import Path
 
 from scanbatch.codec import CodecError, decode_scans, layout_of
 from scanbatch.errors import DamagedInputError
-from scanbatch.io import MCAP, ROSBAG1, STDIO, Connection, Extra, RawMessage, Reader, SourceInfo, open_reader
+from scanbatch.io import ROSBAG2, STDIO, Connection, Extra, RawMessage, Reader, SourceInfo, open_reader
 
 _FRAME_AT = 16  # header.frame_id's bytes start here in ros1 and cdr LaserScans alike
 
@@ -181,14 +181,29 @@ def _shape(message: RawMessage) -> ScanShape | None:
 
 
 def compression_words(info: SourceInfo) -> str:
-    """How the recording is compressed, in words: 'zstd chunks', 'uncompressed', 'zstd (per message)'."""
-    if info.family == MCAP:
-        return f"{info.compression} chunks" if info.compression else "uncompressed"
-    if info.family == ROSBAG1:
-        return f"{info.compression} chunks" if info.compression else "uncompressed"
-    if info.compression:
-        return f"{info.compression} (rosbag2 {info.compression_mode or 'file'} compression)"
-    return "uncompressed"
+    """How the recording is compressed, in words: 'zstd chunks', 'uncompressed', 'zstd (rosbag2 message
+    compression)', or for a ROS 2 bag in mcap storage the chunks of its first storage file."""
+    if info.family == ROSBAG2:
+        if info.compression:
+            return f"{info.compression} (rosbag2 {info.compression_mode or 'file'} compression)"
+        chunks = _storage_chunks(Path(info.path)) if info.storage == "mcap" else ""
+        return f"{chunks} chunks in its mcap storage" if chunks else "uncompressed"
+    return f"{info.compression} chunks" if info.compression else "uncompressed"
+
+
+def _storage_chunks(path: Path) -> str:
+    """The chunk compression of a ROS 2 bag's first .mcap storage file ('' when none or unreadable)."""
+    from mcap.reader import make_reader
+
+    files = sorted(path.glob("*.mcap")) if path.is_dir() else [path]
+    if not files:
+        return ""
+    try:
+        with files[0].open("rb") as stream:
+            summary = make_reader(stream).get_summary()
+    except Exception:  # the reader reports a damaged file; the words need not
+        return ""
+    return ", ".join(sorted({c.compression for c in summary.chunk_indexes if c.compression})) if summary else ""
 
 
 # -- from the recording's summary --------------------------------------------------------------------------

@@ -103,10 +103,13 @@ def test_ros2_zstd_as_each_storage_allows(storage, tmp_path, chain, run_cli):
     result = run_cli("filter", source, output, "-c", chain, "--storage", storage, "--compression", "zstd", "-q")
     assert result.exit_code == 0, result.output
     meta = yaml.safe_load((output / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    words = json.loads(run_cli("info", output, "--json").stdout)["compression"]
     if storage == "mcap":
         assert meta["compression_mode"] == "" and _mcap_compressions(next(output.glob("*.mcap"))) == {"zstd"}
+        assert words == "zstd chunks in its mcap storage"
     else:
         assert (meta["compression_mode"], meta["compression_format"]) == ("message", "zstd")
+        assert words == "zstd (rosbag2 message compression)"
     _same_messages(source, output)
 
 
