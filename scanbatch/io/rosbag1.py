@@ -525,7 +525,7 @@ class Rosbag1Writer:
             new = handle not in self._in_chunks
             introduce = self._connection_record(self._connections[handle]) if new else b""
             rest = self._pairing.place(like, handle, rows, introduce)
-            if len(rest) < len(like):
+            if not rest:  # else the new chunk below gets the connection record too (readers take either)
                 self._in_chunks.add(handle)
             self._release()
             if not rest:
