@@ -199,3 +199,48 @@ def test_bags_from_other_families_are_not_paired(tmp_path, chain, run_cli):
     assert run_cli("filter", source, output, "-c", chain, "--compression", "lz4", "-q").exit_code == 0
     layout = _rosbag(output)
     assert layout["compressions"] == ["lz4"] and len(layout["entries"]["/scan_filtered"]) == 20
+
+
+def test_ros1_message_records_read_at_once_match_record_by_record(tmp_path):
+    """The vectorised read of a chunk's message headers (the layout every bag writer uses) gives what parsing
+    each record gives, on bags of rosbags, of scanbatch and of ROS1's C++ recorder (the real bags)."""
+    import numpy as np
+    from conftest import SHARED
+
+    from scanbatch.io.bag1_format import message_records, read_u32, record_at, time_ns
+    from scanbatch.io.rosbag1 import Rosbag1Reader
+
+    written = write_recording(tmp_path / "in.bag", "rosbag1", "lz4", _scans(), chunk_size=20_000)
+    bags = [written, *sorted((SHARED / "data" / "real").glob("*.bag"))]
+    checked = 0
+    for path in bags:
+        reader = Rosbag1Reader(path)
+        try:
+            for record in reader.records():
+                if not hasattr(record, "indexes"):
+                    continue
+                content = record.content()
+                offsets = np.sort(np.concatenate([e["offset"] for e in record.indexes.values()]))
+                columns = message_records(content, offsets)
+                assert columns is not None, path
+                for offset, conn, t, start, size in zip(offsets.tolist(), *(c.tolist() for c in columns)):
+                    fields, data_start, data_size = record_at(content, offset)
+                    assert (read_u32(fields["conn"]), time_ns(fields["time"]), data_start, data_size) == (
+                        conn,
+                        t,
+                        start,
+                        size,
+                    )
+                    checked += 1
+        finally:
+            reader.close()
+    assert checked > 100
+    # two records whose headers order their fields differently: read one by one instead
+    from scanbatch.io.bag1_format import build_record, time_bytes, u32
+
+    first = build_record({"op": b"\x02", "conn": u32(1), "time": time_bytes(5)}, b"abc")
+    second = build_record({"conn": u32(1), "op": b"\x02", "time": time_bytes(6)}, b"de")
+    assert message_records(first + second, np.array([0, len(first)])) is None
+    assert message_records(first + first, np.array([0, len(first)])) is not None
+    extra = build_record({"op": b"\x02", "conn": u32(1), "time": time_bytes(5), "x": b"1"}, b"abc")
+    assert message_records(extra, np.array([0])) is None

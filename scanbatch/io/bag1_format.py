@@ -117,6 +117,41 @@ def record_at(content: bytes, offset: int) -> tuple[dict[str, bytes], int, int]:
     return fields, data_start, size
 
 
+Columns = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+def message_records(content: bytes, offsets: np.ndarray) -> Columns | None:
+    """(conn, log time ns, data start, data size) of the message data records at ``offsets``, all at once, when
+    their headers share the first one's layout (op, conn and time in one order, as every writer of a bag
+    does); None otherwise (then read them one by one with ``record_at``)."""
+    size = 4 + 38 + 4  # header length, the 3 fields op=(1 byte) conn=(4) time=(8), data length
+    if not len(offsets) or int(offsets.max()) + size > len(content):
+        return None
+    first = int(offsets[0])
+    if _U32.unpack_from(content, first)[0] != 38:
+        return None
+    template = content[first : first + size]
+    try:
+        fields = parse_header(template[4:42])
+    except (ValueError, struct.error):
+        return None
+    if sorted(fields) != ["conn", "op", "time"] or fields["op"] != b"\x02":
+        return None
+    conn_at, time_at = template.index(b"conn=") + 5, template.index(b"time=") + 5
+    rows = np.frombuffer(content, np.uint8)[offsets[:, None] + np.arange(size)]  # (n, 46)
+    fixed = np.ones(size, bool)
+    fixed[conn_at : conn_at + 4] = fixed[time_at : time_at + 8] = fixed[42:] = False
+    if not (rows[:, fixed] == np.frombuffer(template, np.uint8)[fixed]).all():
+        return None
+    conn = np.ascontiguousarray(rows[:, conn_at : conn_at + 4]).view("<u4")[:, 0]
+    sec, nsec = np.ascontiguousarray(rows[:, time_at : time_at + 8]).view("<u4").T
+    lengths = np.ascontiguousarray(rows[:, 42:]).view("<u4")[:, 0].astype(np.int64)
+    starts = offsets.astype(np.int64) + size
+    if int((starts + lengths).max()) > len(content):
+        return None
+    return conn, sec.astype(np.int64) * 1_000_000_000 + nsec, starts, lengths
+
+
 def records_in(content: bytes) -> Iterator[tuple[dict[str, bytes], int, int, int]]:
     """(fields, data start, data size, record offset) of each record in decompressed chunk content."""
     pos = 0

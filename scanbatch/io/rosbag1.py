@@ -34,6 +34,7 @@ from scanbatch.io.bag1_format import (
     build_header,
     build_record,
     decompress,
+    message_records,
     op_of,
     parse_header,
     read_exactly,
@@ -133,8 +134,17 @@ class Bag1Chunk:
         if not wanted:
             return []
         content = self.content()
+        offsets = np.sort(np.concatenate(wanted))
+        if (fast := message_records(content, offsets)) is not None and set(fast[0].tolist()) <= self.connections.keys():
+            conns, times, starts, sizes = (a.tolist() for a in fast)
+            out = [
+                RawMessage(self.connections[c], t, t, content[a : a + n])
+                for c, t, a, n in zip(conns, times, starts, sizes, strict=True)
+            ]
+            self.taken.extend(zip(offsets.tolist(), out, strict=True))  # the writer puts their twins after them
+            return out
         out = []
-        for offset in np.sort(np.concatenate(wanted)).tolist():
+        for offset in offsets.tolist():
             try:
                 fields, start, size = record_at(content, offset)
                 t = time_ns(fields["time"])
