@@ -484,8 +484,10 @@ def check_command(chain_path: str, compat: str | None) -> None:
 
 @cli.command("plot")
 @click.argument("input_path", metavar="INPUT")
-@click.option("--topic", default="/scan", show_default=True, help="The LaserScan topic to plot.")
-@click.option("--chain", "chain_path", metavar="FILE", help="Run this chain (default: compare with TOPIC_filtered).")
+@click.option("-t", "--topic", default="/scan", show_default=True, help="The LaserScan topic to plot.")
+@click.option(
+    "-c", "--chain", "chain_path", metavar="FILE", help="Run this chain (default: compare with TOPIC_filtered)."
+)
 @click.option("--filtered-topic", metavar="TOPIC", help="Without --chain: the filtered scans' topic.")
 @click.option("--at", type=float, metavar="SECONDS", help="The scan nearest this many seconds after the first.")
 @click.option("--index", type=click.IntRange(0), metavar="N", help="The N-th scan of the topic (0-based; default 0).")

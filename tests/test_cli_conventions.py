@@ -200,6 +200,13 @@ def test_short_options_and_output_as_an_option(tmp_path, chain, run_cli):
     assert twice.exit_code == 2 and "OUTPUT given twice" in twice.stderr
 
 
+def test_plot_takes_the_same_short_options(tmp_path, chain, run_cli):
+    source = write_recording(tmp_path / "in.mcap", "mcap", "cdr", _scans(), topic="/front")
+    result = run_cli("plot", source, "-t", "/front", "-c", chain, "-o", tmp_path / "p.png")
+    assert result.exit_code == 0, result.output
+    assert (tmp_path / "p.png").read_bytes().startswith(b"\x89PNG")
+
+
 def test_options_that_would_be_ignored_are_refused(tmp_path, chain, run_cli):
     source = write_recording(tmp_path / "in.bag", "rosbag1", "none", _scans(), more_scans={"/rear": _scans(5)})
     cases = [
