@@ -15,6 +15,7 @@ COMPRESSIONS = {MCAP: ("none", "lz4", "zstd"), ROSBAG1: ("none", "bz2", "lz4"), 
 ALL_COMPRESSIONS = ("none", "bz2", "lz4", "zstd")
 _FAMILY_OF_SUFFIX = {".mcap": MCAP, ".bag": ROSBAG1, ".db3": ROSBAG2}
 _NAMES = {MCAP: "an MCAP file", ROSBAG1: "a ROS1 bag", ROSBAG2: "a ROS 2 bag"}
+_SUFFIX_NAMES = {".mcap": _NAMES[MCAP], ".bag": _NAMES[ROSBAG1], ".db3": "a ROS 2 bag's sqlite3 file"}
 
 
 @dataclass(frozen=True)
@@ -32,7 +33,9 @@ def choose_output(path: str, fmt: str | None, storage: str | None, compression: 
     named = _FAMILY_OF_SUFFIX.get(suffix)
     if fmt and named and (named != fmt or suffix == ".db3"):
         hint = "a ROS 2 bag is a folder: name it without an extension" if fmt == ROSBAG2 else "rename it"
-        raise ScanbatchError(f"--format {fmt}: OUTPUT {path} is named like {_NAMES[named]}; {hint}, or drop --format")
+        raise ScanbatchError(
+            f"--format {fmt}: OUTPUT {path} is named like {_SUFFIX_NAMES[suffix]}; {hint}, or drop --format"
+        )
     if path == STDIO and family != MCAP:
         raise ScanbatchError(f"--format {family}: only MCAP can be written to stdout (OUTPUT -)")
     if storage and family != ROSBAG2:

@@ -85,8 +85,8 @@ class Pairing:
         first = True
         where, past = self._where, self._past
         for i, message in enumerate(messages):
-            found = where.pop(id(message), None)
-            if found is None or found[0] is not message:
+            found = where.pop(id(message), None)  # ids are safe keys: the lookup keeps its scans alive
+            if found is None:
                 rest.append(i)
                 continue
             _, held, offset = found
