@@ -268,9 +268,11 @@ def test_cli_runs_only_what_ros2_reads_warns_and_strict_refuses(tmp_path, run_cl
         f"{chain}:5: filter3 (far) is ignored: ROS 2 reads filter1, filter2, ... up to the first missing number, "
         "here filter2"
     )
-    assert f"scanbatch: warning: {warning}\n" in result.stderr
+    assert "warning" not in result.stderr  # with --json, warnings are inside the document
     summary = json.loads(result.stdout)
-    assert summary["chain_warnings"] == [warning]
+    assert summary["warnings"] == [warning]
+    plain = run_cli("filter", source, tmp_path / "plain.mcap", "--chain", chain, "-q")
+    assert plain.stderr == f"scanbatch: warning: {warning}\n"
     assert [f["name"] for f in summary["topics"][0]["filters"]] == ["near"]
     out = [m for m in read_back(tmp_path / "out.mcap") if m.topic == "/scan_filtered"]
     assert len(out) == 3

@@ -544,7 +544,7 @@ def test_sigint_at_the_rename_says_what_is_whole(tmp_path, chain, where, suffix)
     done = subprocess.run([*map(str, args)], capture_output=True, timeout=120)
     stderr = done.stderr.decode()
     assert done.returncode == 130, stderr
-    assert stderr.endswith("scanbatch: error: interrupted; nothing is left half-written\n"), stderr
+    assert stderr.endswith("scanbatch: error: interrupted (SIGINT); nothing is left half-written\n"), stderr
     assert not _leftovers(tmp_path)
     if where == "during-cleanup":
         assert not output.exists() and "complete" not in stderr
