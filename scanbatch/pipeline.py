@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -10,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from scanbatch.chain.chain import FilterChain, FilterStats
+from scanbatch.chain.chain import FilterChain, FilterStats, chain_changed
 from scanbatch.chain.config import ChainConfig
 from scanbatch.chain.record import ChainRecorder
 from scanbatch.codec import CodecError, Layout, decode_scans, encode_groups, layout_of
@@ -66,10 +67,18 @@ class TopicSummary:
     scans_out: int = 0
     scans_dropped: int = 0  # a filter failed them: no output message, as laser_filters publishes none
     scans_undecodable: int = 0  # not a well-formed LaserScan: copied, not filtered
+    beams_in: int = 0  # beams of the scans the chain was given
+    beams_changed: int = 0  # beams the whole chain changed or cut in the scans it output (see chain_changed)
+    beams_dropped: int = 0  # beams of the scans it dropped
     filters: list[FilterStats] = field(default_factory=list)
     cloud_topic: str | None = None  # tf: --cloud-topic
     clouds_out: int = 0
     clouds_failed: int = 0  # filtered scans without a cloud: no transform into the cloud frame
+
+    @property
+    def changed_share(self) -> float:
+        """The share of the beams in that did not come out as they went in: changed, cut, or dropped."""
+        return (self.beams_changed + self.beams_dropped) / self.beams_in if self.beams_in else 0.0
 
 
 @dataclass
@@ -170,9 +179,13 @@ class _TopicRun:
         context = self.context if versions is None else dataclasses.replace(self.context, tf_as_of=versions)
         runs = self.chain.runs(batch, context)  # several when a filter changed beam counts unevenly
         passed = sum(len(out) for out in runs)
-        self.summary.scans_dropped += len(batch) - passed
-        self.summary.scans_out += passed
+        summary = self.summary
+        summary.scans_dropped += len(batch) - passed
+        summary.scans_out += passed
+        summary.beams_in += len(batch) * batch.beams
+        summary.beams_dropped += (len(batch) - passed) * batch.beams
         for out in runs:
+            summary.beams_changed += chain_changed(batch, out)
             clouds = self._clouds(out, messages[0].connection.encoding, context) if self.cloud else None
             for rows, payloads in encode_groups(out, layouts[0].variant):
                 chosen = [messages[i] for i in out.index[rows].tolist()]
@@ -489,12 +502,25 @@ def _taken(topic: str) -> ScanbatchError:
 
 
 def _check_selection(options: FilterOptions, seen: dict[str, Connection]) -> None:
-    """Every topic the user named must exist and hold LaserScans."""
+    """Every topic the user named must exist and hold LaserScans, and a renamed one must be filtered."""
     named = list(options.topics) + [t for t in options.chains if t is not None] + list(options.output_topics)
     for topic in dict.fromkeys(named):
         if topic not in seen:
-            known = ", ".join(sorted(t for t, c in seen.items() if c.is_laserscan)) or "none"
-            raise ScanbatchError(f"topic {topic} is not in the recording (LaserScan topics: {known})")
+            scans = sorted(t for t, c in seen.items() if c.is_laserscan)
+            raise ScanbatchError(
+                f"topic {topic} is not in the recording{did_you_mean(topic, scans)} "
+                f"(LaserScan topics: {', '.join(scans) or 'none'})"
+            )
         if not seen[topic].is_laserscan:
             kind = seen[topic].msgtype or "messages without a schema"
             raise ScanbatchError(f"topic {topic} holds {kind}, not sensor_msgs/LaserScan")
+    for topic, target in options.output_topics.items():
+        if not _selected(seen[topic], options):
+            chosen = ", ".join(options.topics) or "the topics with a chain of their own"
+            raise ScanbatchError(f"--output-topic {topic}={target}: {topic} is not filtered (--topic selects {chosen})")
+
+
+def did_you_mean(word: str, choices: list[str]) -> str:
+    """``; did you mean 'X'?`` for the closest of ``choices`` (a missing slash, a typo), or ''."""
+    close = difflib.get_close_matches(word, choices, n=1, cutoff=0.6)
+    return f"; did you mean {close[0]}?" if close else ""

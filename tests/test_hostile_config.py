@@ -90,7 +90,7 @@ def test_a_huge_chain_file_or_a_device_is_refused_unread(tmp_path):
     "filter_type, params, message",
     [
         ("LaserScanBinningFilter", "num_bins: 3000000", "'num_bins' must be between 1 and 1048576"),
-        ("ScanShadowsFilter", "min_angle: 10, max_angle: 170, window: 2000000000", "'window' must be between 0"),
+        ("ScanShadowsFilter", "min_angle: 10, max_angle: 170, window: 2000000000", "window 2000000000 is more than"),
         (
             "LaserMedianFilter",
             "internal_filter: [{name: m, type: filters/MultiChannelMedianFilterFloat, "

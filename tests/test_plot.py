@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import subprocess
 import sys
 from pathlib import Path
 from types import SimpleNamespace
@@ -16,7 +17,7 @@ from scanbatch.chain.chain import FilterChain, FilterStats
 from scanbatch.chain.config import load_chain, parse_chain
 from scanbatch.chain.record import NOT_FAILED
 from scanbatch.filters.base import FilterContext, ScanFilter
-from scanbatch.plot.command import PlotRequest, run_plot, timeline_path
+from scanbatch.plot.command import PlotRequest, run_plot, stage_words, timeline_path
 from scanbatch.plot.figures import MAX_TIMELINE_POINTS, colour, scan_figure, timeline_figure
 from scanbatch.plot.shapes import chain_shapes
 from scanbatch.plot.timeline import Timeline
@@ -41,6 +42,11 @@ INTERP_CHAIN = """scan_filter_chain:
   params: {lower_threshold: 0.5, upper_threshold: 8.0, lower_replacement_value: .nan, upper_replacement_value: .inf}
 - name: interp
   type: laser_filters/InterpolationFilter
+"""
+INTENSITY_CHAIN = """scan_filter_chain:
+- name: clip
+  type: laser_filters/LaserScanIntensityFilter
+  params: {lower_threshold: 0, upper_threshold: 1000, filter_override_range: false, filter_override_intensity: true}
 """
 NAN = math.nan
 # 12 beams from -1.1 rad by 0.2: bounds keep -0.7..0.7 (beams 2..9)
@@ -136,6 +142,20 @@ def test_a_beam_filled_in_by_a_later_filter_is_changed_not_removed():
     assert trace.filled_by[2] == trace.filled_by[5] == 1 and (trace.filled_by == 1).sum() == 2
     assert trace.final is not None
     assert trace.final.ranges[0, 2] == pytest.approx(1.0) and trace.final.ranges[0, 5] == pytest.approx(1.5)
+
+
+def test_the_words_say_a_refilled_beam_was_removed_and_filled_in_again_not_moved():
+    """Issue 13 item 18: range sets beam 2 (9 m) to inf and interpolation fills it in: range did not move it."""
+    scan = one_scan([1.0, 1.0, 9.0, 1.0, 1.0, math.inf, 2.0], [10.0] * 7)
+    trace = trace_chain(chain_of(INTERP_CHAIN), scan)
+    assert stage_words(trace, 0) == ["removed 0 points", "removed 1 that interp filled in again", "filled in 0"]
+    assert stage_words(trace, 1) == ["removed 0 points", "filled in 2"]
+    moved = trace_chain(chain_of(INTENSITY_CHAIN), one_scan([1.0, 2.0, 3.0], [100.0, 5000.0, 100.0]))
+    assert stage_words(moved, 0) == ["removed 0 points", "gave 3 a new intensity", "filled in 0"]  # 0 or 1
+    range_only = INTERP_CHAIN.split("- name: interp")[0]
+    clamp = range_only.replace("upper_replacement_value: .inf", "upper_replacement_value: 5")
+    clamped = trace_chain(chain_of(clamp), one_scan([1.0, 9.0, 2.0]))
+    assert stage_words(clamped, 0) == ["removed 0 points", "moved 1", "filled in 0"]  # 9 m -> 5 m
 
 
 def test_a_failed_scan_marks_every_raw_point():
@@ -388,7 +408,7 @@ def test_cli_plot_with_a_chain(run_cli, recording, chain_file, tmp_path):
     assert result.exit_code == 0, result.output
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert Path(timeline_path(str(out))).read_bytes()[:4] == b"\x89PNG"
-    assert result.output.splitlines()[0].startswith("scan 7 at 0.700 s: 90 beams")
+    assert result.output.splitlines()[0].startswith("/scan: scan 7 at 0.700 s: 90 beams")
     assert f"wrote {out}" in result.output
 
 
@@ -418,11 +438,26 @@ def test_plot_with_a_chain_matches_the_chain_run(chain_file, tmp_path, family, d
     assert Path(tmp_path / "s_timeline.svg").exists()
 
 
-@pytest.mark.parametrize(("at", "number"), [("0.26", 3), ("0.24", 2), ("0", 0), ("99", 19)])
+@pytest.mark.parametrize(("at", "number"), [("0.26", 3), ("0.24", 2), ("0", 0), ("1.9", 19), ("1.949", 19)])
 def test_at_picks_the_nearest_scan(run_cli, recording, chain_file, tmp_path, at, number):
     result = run_cli("plot", recording, "--chain", chain_file, "--at", at, "-o", tmp_path / "a.png")
     assert result.exit_code == 0, result.output
-    assert result.output.startswith(f"scan {number} at ")
+    assert result.output.startswith(f"/scan: scan {number} at ")
+
+
+@pytest.mark.parametrize("chain", [True, False])
+def test_at_past_the_recording_is_refused_with_its_span(run_cli, recording, chain_file, tmp_path, chain):
+    """20 scans 0.1 s apart: --at up to half a period past the last picks it; further is refused, naming the span."""
+    source = recording
+    if not chain:
+        source = tmp_path / "out.mcap"
+        assert run_cli("filter", recording, source, "--chain", chain_file, "-q").exit_code == 0
+    args = ("--chain", chain_file) if chain else ()
+    result = run_cli("plot", source, *args, "--at", "1.96", "-o", tmp_path / "a.png")
+    assert result.exit_code == 2 and not (tmp_path / "a.png").exists()
+    assert (
+        result.stderr == "scanbatch: error: --at 1.96: topic /scan spans 0 .. 1.900 s after its first scan (20 scans)\n"
+    )
 
 
 def _pair_recording(tmp_path: Path, family: str = "mcap", detail: str = "cdr") -> Path:
@@ -498,7 +533,8 @@ def test_missing_matplotlib_says_how_to_install_it(run_cli, recording, chain_fil
     monkeypatch.setitem(sys.modules, "matplotlib", None)
     result = run_cli("plot", recording, "--chain", chain_file, "-o", tmp_path / "a.png")
     assert result.exit_code == 2
-    assert result.output.strip().endswith("pip install 'scanbatch[plot]'")
+    hint = "pip install 'scanbatch[plot]' (from a clone of scanbatch: pip install '.[plot]')"
+    assert result.output.strip().endswith(hint)
     assert len(result.output.strip().splitlines()) == 1
 
 
@@ -529,3 +565,39 @@ def test_plot_a_frame_aware_chain_with_the_recording_transforms(tmp_path):
     line = by_gid(result.figures[0], "shape:foot")
     assert np.allclose(line.get_xdata(), foot.x)
     assert result.timeline.changed[:, 0].tolist() == [3, 3, 3] and not result.timeline.dropped.any()
+
+
+@pytest.mark.parametrize(("family", "name"), [("mcap", "in.mcap"), ("rosbag1", "in.bag")])
+def test_the_lone_laserscan_topic_is_plotted_without_topic(run_cli, chain_file, tmp_path, family, name):
+    """No --topic: the recording's only LaserScan topic, whatever its name; in a filter output, the raw one."""
+    scans = scans_from_batch(simulate_scans(6, beams=90, fov=4.7, seed=2, rate=10.0))
+    detail = "cdr" if family == "mcap" else "none"
+    source = write_recording(tmp_path / name, family, detail, scans, topic="/laser_scanner/scan")
+    result = run_cli("plot", source, "--chain", chain_file, "--index", "2", "-o", tmp_path / "a.png")
+    assert result.exit_code == 0, result.output
+    assert result.output.startswith("/laser_scanner/scan: scan 2 at 0.200 s")
+    output = tmp_path / f"out{Path(name).suffix}"
+    assert run_cli("filter", source, output, "--chain", chain_file, "-q").exit_code == 0
+    result = run_cli("plot", output, "--index", "2", "-o", tmp_path / "b.png")
+    assert result.exit_code == 0, result.output
+    assert result.output.startswith("/laser_scanner/scan: scan 2 at 0.200 s")
+    if family == "mcap":  # from a pipe (no summary to read): the topics met before the first scan decide
+        result = subprocess.run(
+            [sys.executable, "-m", "scanbatch", "plot", "-", "--index", "2", "-o", str(tmp_path / "c.png")],
+            input=output.read_bytes(),
+            capture_output=True,
+        )
+        assert result.returncode == 0, result.stderr
+        assert result.stdout.startswith(b"/laser_scanner/scan: scan 2 at 0.200 s")
+
+
+def test_several_laserscan_topics_without_scan_are_named(run_cli, chain_file, tmp_path):
+    scans = scans_from_batch(simulate_scans(3, beams=90, fov=4.7, seed=2, rate=10.0))
+    source = write_recording(tmp_path / "in.mcap", "mcap", "cdr", scans, topic="/front", more_scans={"/rear": scans})
+    result = run_cli("plot", source, "--chain", chain_file, "-o", tmp_path / "a.png")
+    assert result.exit_code == 2
+    assert result.stderr == (
+        "scanbatch: error: the recording has several LaserScan topics (/front, /rear); choose one with --topic\n"
+    )
+    result = run_cli("plot", source, "--chain", chain_file, "--topic", "/rear", "-o", tmp_path / "a.png")
+    assert result.exit_code == 0 and result.output.startswith("/rear: scan 0 ")

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import difflib
 from collections.abc import Collection
 from dataclasses import dataclass
 
 import numpy as np
 
 from scanbatch.chain.config import ChainConfig
+from scanbatch.chain.notes import collected
 from scanbatch.chain.record import ChainRecorder
 from scanbatch.chain.registry import build_filter
 from scanbatch.errors import ScanbatchError
@@ -35,8 +37,10 @@ class FilterChain:
         self.flavour = flavour or config.flavour
         self.stats = [FilterStats(s.name, s.type, s.enabled and s.name not in disabled) for s in config.filters]
         self.stages: list[tuple[ScanFilter, FilterStats]] = []
-        for spec, stats in zip(config.filters, self.stats):
-            filt = build_filter(spec, self.flavour)  # disabled filters are still validated
+        with collected() as notes:
+            self.filters = [build_filter(spec, self.flavour) for spec in config.filters]  # disabled ones too
+        self.warnings = list(dict.fromkeys([*config.warnings, *notes]))  # where ROS reads the file otherwise
+        for filt, stats in zip(self.filters, self.stats):
             if stats.enabled:
                 self.stages.append((filt, stats))
         self.recorder: ChainRecorder | None = None  # per-scan counts (plots, reports); off by default
@@ -115,8 +119,11 @@ def check_disabled(configs: Collection[ChainConfig], disabled: Collection[str]) 
     """Refuse a ``--disable NAME`` that names no filter of any chain."""
     names = {spec.name for config in configs for spec in config.filters}
     if unknown := sorted(set(disabled) - names):
+        close = difflib.get_close_matches(unknown[0], sorted(names), n=1, cutoff=0.6)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
         raise ScanbatchError(
-            f"--disable {unknown[0]}: no filter of that name in the chain ({', '.join(map(repr, sorted(names)))})"
+            f"--disable {unknown[0]}: no filter of that name in the chain{hint} "
+            f"({', '.join(map(repr, sorted(names)))})"
         )
 
 
@@ -135,6 +142,35 @@ def changed_per_scan(before: ScanBatch, after: ScanBatch) -> np.ndarray:
     if changed is None:
         return np.where(after.ok, abs(before.beams - after.beams), 0).astype(np.int64)
     return np.where(after.ok, np.count_nonzero(changed, axis=1), 0).astype(np.int64)
+
+
+def chain_changed(raw: ScanBatch, out: ScanBatch) -> int:
+    """Beams the whole chain changed in the scans it output: ``out``'s scans against their raw scans (rows
+    ``out.index`` of ``raw``), bit by bit in range or intensity, plus the beams it cut away. A beam a later
+    filter set back to its raw bits counts as unchanged; a beam set to inf and filled in again counts once.
+
+    Cut scans (the angular bounds filter) are compared beam by beam at the same angle."""
+    if not len(out):
+        return 0
+    whole = len(out) == len(raw) and bool(np.all(out.index == np.arange(len(raw))))  # the usual case: no copy
+    before = raw if whole else raw.select(out.index)
+    if before.beams == out.beams:
+        changed = _changed(before, out)
+        return int(np.count_nonzero(changed)) if changed is not None else 0
+    increment = before.angle_increment.astype(np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        shift = (out.angle_min.astype(np.float64) - before.angle_min.astype(np.float64)) / increment
+    shift = np.where(np.isfinite(shift), np.round(shift), 0).astype(np.int64)
+    source = shift[:, None] + np.arange(out.beams)  # out's beam j is raw beam shift + j
+    inside = (source >= 0) & (source < before.beams)
+    rows = np.arange(len(out))[:, None]
+    kept = np.where(inside, source, 0)
+    differs = _differs(before.ranges[rows, kept], out.ranges)
+    same_intensities = before.intensities.shape[1] == before.beams and out.intensities.shape[1] == out.beams
+    if same_intensities:
+        differs |= _differs(before.intensities[rows, kept], out.intensities)
+    kept_count = np.count_nonzero(inside, axis=1)
+    return int(np.count_nonzero(differs & inside) + np.sum(before.beams - kept_count))
 
 
 def _changed(before: ScanBatch, after: ScanBatch) -> np.ndarray | None:

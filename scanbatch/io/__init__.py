@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import io
+import os
 import sys
 from pathlib import Path
+from typing import BinaryIO
 
 from scanbatch.errors import ScanbatchError, UnreadableInputError
 from scanbatch.io.inflate import DEFAULT_MAX_CHUNK
@@ -36,6 +39,7 @@ __all__ = [
     "open_reader",
     "open_writer",
     "output_family",
+    "reads_once",
 ]
 
 STDIO = "-"
@@ -55,9 +59,12 @@ def detect_input(path: str) -> tuple[str, Path]:
         if (target / "metadata.yaml").is_file() or storage_files(target):
             return ROSBAG2, target
         raise UnreadableInputError(f"{path}: a directory without metadata.yaml or .db3/.mcap files is not a ROS 2 bag")
+    if reads_once(path):
+        return MCAP, target  # checked for the MCAP magic when opened, as stdin: a second open would find nothing
     head = _head(target)
-    if (target.parent / "metadata.yaml").is_file() and (head.startswith(_SQLITE_MAGIC) or _is_mcap(head)):
-        return ROSBAG2, target.parent
+    folder = Path(os.path.realpath(target)).parent  # a storage file's bag, also when it is named through a link
+    if (folder / "metadata.yaml").is_file() and (head.startswith(_SQLITE_MAGIC) or _is_mcap(head)):
+        return ROSBAG2, folder
     if _is_mcap(head):
         return MCAP, target
     if head.startswith(b"#ROSBAG V2.0\n"):
@@ -70,6 +77,19 @@ def detect_input(path: str) -> tuple[str, Path]:
     if not head:
         raise UnreadableInputError(f"{path}: empty file, not a recording")
     raise UnreadableInputError(f"{path}: not an MCAP file, ROS1 bag or ROS 2 bag")
+
+
+def reads_once(path: str) -> bool:
+    """Whether INPUT can be read only once, from start to end: stdin, a FIFO, ``<(...)``, a character device."""
+    target = Path(path)
+    return path == STDIO or (target.exists() and not target.is_file() and not target.is_dir())
+
+
+class _Once(io.FileIO):
+    """A FIFO or device opened for reading, which the readers must not seek (a device may seem to allow it)."""
+
+    def seekable(self) -> bool:
+        return False
 
 
 def _head(path: Path) -> bytes:
@@ -94,7 +114,12 @@ def open_reader(path: str, strict: bool = False, max_chunk: int = DEFAULT_MAX_CH
         if family == MCAP:
             from scanbatch.io.mcap import McapReader
 
-            stream = sys.stdin.buffer if path == STDIO else target.open("rb")
+            if path == STDIO:
+                stream = sys.stdin.buffer
+            elif reads_once(path):
+                stream = io.BufferedReader(_Once(target, "rb"))
+            else:
+                stream = target.open("rb")
             return McapReader(stream, path, strict, max_chunk)
         if family == ROSBAG1:
             from scanbatch.io.rosbag1 import Rosbag1Reader
@@ -107,13 +132,14 @@ def open_reader(path: str, strict: bool = False, max_chunk: int = DEFAULT_MAX_CH
         raise ScanbatchError(f"{err.filename or path}: permission denied") from None
 
 
-def output_family(path: str, override: str | None) -> str:
-    """The family to write: ``override``, else by OUTPUT's extension (none: a ROS 2 bag directory)."""
+def output_family(path: str, override: str | None, stream: bool = False) -> str:
+    """The family to write: ``override``, else by OUTPUT's extension (none: a ROS 2 bag directory; MCAP for
+    ``-`` and for a ``stream``, a device or FIFO, unless its name ends in .bag)."""
     if override:
         return override
-    if path == STDIO:
-        return MCAP
     suffix = Path(path).suffix.lower()
+    if path == STDIO or (stream and suffix != ".bag"):
+        return MCAP
     by_suffix = {".mcap": MCAP, ".bag": ROSBAG1, "": ROSBAG2}
     if suffix not in by_suffix:
         raise ScanbatchError(
@@ -123,20 +149,31 @@ def output_family(path: str, override: str | None) -> str:
     return by_suffix[suffix]
 
 
-def open_writer(target: Path | None, family: str, source: SourceInfo, storage: str | None = None) -> Writer:
-    """A writer of ``family`` at ``target`` (None: an MCAP stream on stdout)."""
+def open_writer(
+    target: Path | None,
+    family: str,
+    source: SourceInfo,
+    storage: str | None = None,
+    stream: BinaryIO | None = None,
+    compression: str | None = None,
+) -> Writer:
+    """A writer of ``family`` at ``target`` (None: an MCAP stream into ``stream``, a device or FIFO opened for
+    it, else stdout). ``compression`` (none, lz4, zstd, bz2 as the family allows) recompresses what is copied
+    where it differs; None: like the input."""
     if family == MCAP:
         from scanbatch.io.mcap_writer import McapFileWriter
 
         if target is None:
-            return McapFileWriter(sys.stdout.buffer, source, owns_stream=False)
-        return McapFileWriter(target.open("wb"), source, owns_stream=True)
+            if stream is not None:
+                return McapFileWriter(stream, source, owns_stream=True, compression=compression)
+            return McapFileWriter(sys.stdout.buffer, source, owns_stream=False, compression=compression)
+        return McapFileWriter(target.open("wb"), source, owns_stream=True, compression=compression)
     if target is None:
         raise ScanbatchError("only MCAP can be written to stdout")
     if family == ROSBAG1:
         from scanbatch.io.rosbag1 import Rosbag1Writer
 
-        return Rosbag1Writer(target, source)
+        return Rosbag1Writer(target, source, compression)
     from scanbatch.io.rosbag2 import Rosbag2Writer
 
-    return Rosbag2Writer(target, source, storage or "mcap")
+    return Rosbag2Writer(target, source, storage or "mcap", compression)

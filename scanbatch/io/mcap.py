@@ -174,7 +174,8 @@ class McapReader:
         size = self._size()  # no record is larger than the file
         if not stream.seekable() and not stream.peek(len(MAGIC))[: len(MAGIC)].startswith(MAGIC):
             raise UnreadableInputError(
-                f"{path}: standard input must be an MCAP stream (bags can only be read from files)"
+                f"{path}: {'standard input' if path == '-' else 'a pipe or device'} must carry an MCAP stream "
+                "(bags can only be read from files)"
             )
         try:
             self._records = McapRecords(stream, size or 4 * 2**30, stored_limit(max_chunk))

@@ -20,7 +20,7 @@ from typing import BinaryIO
 
 import numpy as np
 
-from scanbatch.errors import DamagedInputError, ScanbatchError
+from scanbatch.errors import DamagedInputError, ScanbatchError, UnreadableInputError
 from scanbatch.io.bag1_format import (
     BAG_HEADER_SIZE,
     COMPRESSORS,
@@ -35,6 +35,7 @@ from scanbatch.io.bag1_format import (
     ZeroRecord,
     build_header,
     build_record,
+    message_records,
     op_of,
     parse_header,
     read_exactly,
@@ -49,6 +50,7 @@ from scanbatch.io.bag1_format import (
     u32,
     u64,
 )
+from scanbatch.io.bag1_pairing import HeldChunk, Pairing, merged
 from scanbatch.io.inflate import DEFAULT_MAX_CHUNK, format_size, inflate, stored_limit
 from scanbatch.io.recording import ROSBAG1, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo, zeros_from
 from scanbatch.io.worker import WriteWorker
@@ -102,6 +104,7 @@ class Bag1Chunk:
     max_chunk: int = DEFAULT_MAX_CHUNK  # --max-chunk-size: the most a chunk may decompress to
     _content: bytes | None = field(default=None, repr=False)
     _checked: bool = False  # its content decompressed (it may have been released since)
+    taken: list[tuple[int, RawMessage]] = field(default_factory=list, repr=False)  # messages_of's, by offset
 
     @property
     def compression(self) -> str:
@@ -155,26 +158,41 @@ class Bag1Chunk:
         if not wanted:
             return []
         content = self.content()
+        offsets = np.sort(np.concatenate(wanted))
+        if (fast := message_records(content, offsets)) is not None and set(fast[0].tolist()) <= self.connections.keys():
+            conns, times, starts, sizes = (a.tolist() for a in fast)
+            out = [
+                RawMessage(self.connections[c], t, t, content[a : a + n])
+                for c, t, a, n in zip(conns, times, starts, sizes, strict=True)
+            ]
+            self.taken.extend(zip(offsets.tolist(), out, strict=True))  # the writer puts their twins after them
+            return out
         out = []
-        for offset in np.sort(np.concatenate(wanted)).tolist():
+        for offset in offsets.tolist():
             try:
                 fields, start, size = record_at(content, offset)
                 t = time_ns(fields["time"])
                 out.append(RawMessage(self.connections[read_u32(fields["conn"])], t, t, content[start : start + size]))
             except (ValueError, KeyError, IndexError, struct.error) as err:
                 raise DamagedInputError(f"{self.path}: chunk index points at no message ({err})") from None
+            self.taken.append((offset, out[-1]))  # the writer puts their filtered twins after them
         return out
 
-    def record_parts(self) -> tuple[bytes, bytes]:
-        """The chunk record as stored, except lz4 frames ROS1 cannot read, which are recompressed as roslz4's.
+    def record_parts(self, compression: str | None = None) -> tuple[bytes, bytes]:
+        """The chunk record as stored, except lz4 frames ROS1 cannot read, which are recompressed as roslz4's,
+        and, given ``compression`` other than its own, recompressed with that (--compression).
 
         roslz4 reads only frames with independent blocks, a content checksum and no content size (FLG 0x64);
         rosbags writes lz4's defaults. The content (every message byte) is unchanged either way.
         """
-        data = self.data
-        if self._needs_recompression():
+        fields, data = self.fields, self.data
+        if compression is not None and compression != self.compression:
+            compress = COMPRESSORS[compression]
+            data = compress(self.content()) if compress else self.content()
+            fields = {**fields, "compression": compression.encode()}
+        elif self._needs_recompression():
             data = ros_lz4_compress(self.content())
-        return record_prefix(self.fields, len(data)), data
+        return record_prefix(fields, len(data)), data
 
 
 def _index_content(content: bytes) -> tuple[dict[int, np.ndarray], list[ConnectionRecord]]:
@@ -202,26 +220,27 @@ class Rosbag1Reader:
         self._file: BinaryIO = path.open("rb")
         self.damage = DamageLog(self.path, strict)
         self._chunk_positions: list[int] = []  # from the index: where to pick up after a damaged record
+        self.chunk_infos: list[ChunkInfo] = []  # from the index: each chunk's place, time span and counts
         self.connections: dict[int, Connection] = {}
         self._announced: list[Connection] = []
         try:
             self._open()
         except _FIELD_ERRORS as err:
             self._file.close()
-            raise DamagedInputError(f"{self.path}: the bag header or index is damaged ({_describe(err)})") from None
+            raise UnreadableInputError(f"{self.path}: the bag header or index is damaged ({_describe(err)})") from None
         except BaseException:
             self._file.close()
             raise
 
     def _open(self) -> None:
-        if self._file.read(len(MAGIC)) != MAGIC:
-            raise DamagedInputError(f"{self.path}: not a ROS1 bag v2.0")
+        if self._file.read(len(MAGIC)) != MAGIC:  # nothing of it can be read: not a recording (exit 3)
+            raise UnreadableInputError(f"{self.path}: not a ROS1 bag v2.0")
         try:
             fields, size = read_head(self._file, self.path)
-        except EOFError:
-            raise DamagedInputError(f"{self.path}: the bag header is cut off") from None
+        except (EOFError, DamagedInputError):
+            raise UnreadableInputError(f"{self.path}: the bag header is cut off or damaged") from None
         if op_of(fields) != OP_BAG_HEADER:
-            raise DamagedInputError(f"{self.path}: the bag header record is missing")
+            raise UnreadableInputError(f"{self.path}: the bag header record is missing")
         self._size = os.fstat(self._file.fileno()).st_size
         self._data_start = self._file.tell() + size
         self._index_pos = int.from_bytes(fields.get("index_pos", b""), "little")
@@ -251,8 +270,14 @@ class Rosbag1Reader:
             if op_of(fields) == OP_CONNECTION:
                 self._announce(ConnectionRecord(read_u32(fields["conn"]), fields["topic"].decode(), data))
             elif op_of(fields) == OP_CHUNK_INFO:
-                count += int(np.frombuffer(data, "<u4").reshape(-1, 2)[:, 1].sum())
-                self._chunk_positions.append(int.from_bytes(fields["chunk_pos"], "little"))
+                pairs = np.frombuffer(data, "<u4").reshape(-1, 2)
+                count += int(pairs[:, 1].sum())
+                position = int.from_bytes(fields["chunk_pos"], "little")
+                self._chunk_positions.append(position)
+                counts = {int(conn): int(n) for conn, n in pairs.tolist()}
+                self.chunk_infos.append(
+                    ChunkInfo(position, time_ns(fields["start_time"]), time_ns(fields["end_time"]), counts)
+                )
         self.info.message_count = count
         self.info.channel_ids = frozenset(self.connections)
         self.info.connections_first = True
@@ -400,8 +425,30 @@ class Rosbag1Reader:
             yield from self._flush()
         yield chunk
 
+    def chunk_at(self, position: int) -> Bag1Chunk | None:
+        """The chunk (with its index data) at ``position`` of the file, as the index gives it; None if it is
+        not a readable chunk there."""
+        self._file.seek(position)
+        record = self._next_record()
+        if record is None or op_of(record[0]) != OP_CHUNK:
+            return None
+        indexes: dict[int, np.ndarray] = {}
+        while (following := self._next_record()) is not None and op_of(following[0]) == OP_INDEX:
+            indexes[read_u32(following[0]["conn"])] = np.frombuffer(following[1], INDEX_ENTRY)
+        return Bag1Chunk(record[0], record[1], indexes, self.connections, self.path)
+
     def close(self) -> None:
         self._file.close()
+
+
+@dataclass(frozen=True)
+class ChunkInfo:
+    """A chunk as the bag's index describes it: where it starts, its time span, messages per connection."""
+
+    position: int
+    start_ns: int
+    end_ns: int
+    counts: dict[int, int]
 
 
 class _Parts:
@@ -447,11 +494,18 @@ def _message_record(size: int) -> np.dtype:
 class Rosbag1Writer:
     """Writes a ROS1 bag: copied input chunks, chunks of new messages (compressed like the input), index."""
 
-    def __init__(self, path: Path, source: SourceInfo) -> None:
+    def __init__(self, path: Path, source: SourceInfo, compression: str | None = None) -> None:
         self._file = path.open("wb")
-        self._compression = (source.compression or "none") if source.family == ROSBAG1 else "lz4"
+        # --compression: every chunk, copied ones recompressed where they differ (their content unchanged);
+        # else new chunks like the input's (lz4 for another family's messages) and copied ones as they are.
+        self._recompress = compression is not None
+        if compression is None:
+            compression = (source.compression or "none") if source.family == ROSBAG1 else "lz4"
+        self._compression = compression
         self._compress = COMPRESSORS[self._compression]
         self._mirror = source.family == ROSBAG1
+        # lz4: filtered scans go into the chunks of their originals (see bag1_pairing)
+        self._pairing = Pairing(set()) if self._mirror and compression == "lz4" else None
         self._connections: dict[int, ConnectionRecord] = {}
         taken = source.channel_ids
         self._next_id = (max(taken) + 1 if taken else 1 << 30) if self._mirror else 0
@@ -489,6 +543,8 @@ class Rosbag1Writer:
         if self._mirror and native is not None and topic == native.topic and native.conn not in self._connections:
             self._connections[native.conn] = native
             return native.conn
+        if self._pairing is not None and native is not None:  # a filtered twin of an input connection
+            self._pairing.sources.add(native.conn)
         while self._next_id in self._connections:
             self._next_id += 1
         conn = self._next_id
@@ -528,10 +584,39 @@ class Rosbag1Writer:
             self._finish_chunk()
 
     def write_block(self, handle: int, like: list[RawMessage], payloads: np.ndarray) -> None:
-        """One message data record per payload row, packed at once (the layout ``write`` builds)."""
+        """One message data record per payload row, packed at once (the layout ``write`` builds); with
+        pairing, those whose originals wait in a held chunk go there."""
+        if self._pairing is not None and self._pairing.holding:
+            records = self._records(handle, like, payloads)
+            rows = records.view(np.uint8).reshape(len(records), records.itemsize)
+            new = handle not in self._in_chunks
+            introduce = self._connection_record(self._connections[handle]) if new else b""
+            rest = self._pairing.place(like, handle, rows, introduce)
+            if not rest:  # else the new chunk below gets the connection record too (readers take either)
+                self._in_chunks.add(handle)
+            self._release()
+            if not rest:
+                return
+            like, payloads = [like[i] for i in rest], payloads[rest]
         if handle not in self._in_chunks:
             self._in_chunks.add(handle)
             self._buffer += self._connection_record(self._connections[handle])
+        count = len(payloads)
+        records = self._records(handle, like, payloads)
+        times = np.array([m.log_time for m in like], np.int64)
+        first = len(self._buffer)
+        offsets = range(first, first + count * records.itemsize, records.itemsize)
+        self._entries.setdefault(handle, []).extend(zip(times.tolist(), offsets, strict=True))
+        self._buffer += records
+        low, high = int(times.min()), int(times.max())
+        self._start = low if self._start is None else min(self._start, low)
+        self._end = max(self._end, high)
+        if len(self._buffer) >= CHUNK_THRESHOLD:
+            self._finish_chunk()
+
+    @staticmethod
+    def _records(handle: int, like: list[RawMessage], payloads: np.ndarray) -> np.ndarray:
+        """The message data records of ``payloads`` on connection ``handle`` at the times of ``like``."""
         count, size = payloads.shape
         records = np.empty(count, _message_record(size))
         records["header_size"] = _MESSAGE_HEADER_SIZE
@@ -543,15 +628,21 @@ class Rosbag1Writer:
         records["sec"], records["nsec"] = np.divmod(times, 1_000_000_000)
         records["data_size"] = size
         records["data"] = payloads
-        first = len(self._buffer)
-        offsets = range(first, first + count * records.itemsize, records.itemsize)
-        self._entries.setdefault(handle, []).extend(zip(times.tolist(), offsets, strict=True))
-        self._buffer += records
-        low, high = int(times.min()), int(times.max())
-        self._start = low if self._start is None else min(self._start, low)
-        self._end = max(self._end, high)
-        if len(self._buffer) >= CHUNK_THRESHOLD:
-            self._finish_chunk()
+        return records
+
+    def _release(self, force: bool = False) -> None:
+        """Pairing: write the held chunks that are ready (all of them with ``force``), in file order."""
+        for held in self._pairing.ready(force):
+            self._worker.submit(lambda held=held: self._write_held(held), held.size)
+
+    def _write_held(self, held: HeldChunk) -> None:
+        """Worker thread: a held chunk with its filtered scans beside their originals, compressed anew."""
+        content, indexes = merged(held)
+        data = self._compress(content)
+        fields = {"op": bytes([OP_CHUNK]), "compression": self._compression.encode(), "size": u32(len(content))}
+        times = [e["sec"].astype(np.int64) * 10**9 + e["nsec"] for e in indexes.values() if len(e)]
+        start, end = (int(min(t.min() for t in times)), int(max(t.max() for t in times))) if times else (0, 0)
+        self._write_chunk((record_prefix(fields, len(data)), data), indexes, start, end)
 
     @staticmethod
     def _connection_record(record: ConnectionRecord) -> bytes:
@@ -579,6 +670,10 @@ class Rosbag1Writer:
         if not (self._mirror and isinstance(chunk, Bag1Chunk) and chunk.channel_ids <= self._connections.keys()):
             return False
         self._in_chunks.update(chunk.channel_ids)
+        if self._pairing is not None and self._pairing.wants(chunk):
+            self._pairing.hold_chunk(chunk)
+            self._release()
+            return True
         chunk.release()  # its content, if it was read, is not needed to copy it
         self._worker.submit(lambda: self._copy(chunk), chunk.size)
         return True
@@ -589,7 +684,7 @@ class Rosbag1Writer:
         try:
             if chunk.compression != "none":
                 chunk.validate()
-            record = chunk.record_parts()
+            record = chunk.record_parts(self._compression if self._recompress else None)
         except DamagedInputError as err:
             self.lost.append(
                 (f"{err}: its {chunk.message_count} messages were left out of the output", chunk.message_count)
@@ -617,6 +712,8 @@ class Rosbag1Writer:
         """ROS1 bags have no attachments or metadata records."""
 
     def close(self) -> None:
+        if self._pairing is not None:
+            self._release(force=True)
         self._finish_chunk()
         self._worker.finish()
         index_pos = self._file.tell()
@@ -637,6 +734,8 @@ class Rosbag1Writer:
         self._file.close()
 
     def abort(self) -> None:
+        if self._pairing is not None:
+            self._pairing.clear()
         self._worker.cancel()
         with contextlib.suppress(Exception):
             self._file.close()

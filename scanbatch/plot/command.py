@@ -7,15 +7,26 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from scanbatch.chain.chain import FilterChain
 from scanbatch.chain.config import ChainConfig
 from scanbatch.errors import ScanbatchError
 from scanbatch.filters.base import FilterContext
-from scanbatch.io import Connection, open_reader
+from scanbatch.io import Connection, open_reader, reads_once
 from scanbatch.plot.shapes import Shape, chain_shapes
-from scanbatch.plot.source import NS, Picked, ScanPicker, TopicMessages, as_arrays, decode_one, pair_counts
+from scanbatch.plot.source import (
+    NS,
+    Picked,
+    ScanPicker,
+    TopicMessages,
+    as_arrays,
+    decode_one,
+    default_scan_topic,
+    pair_counts,
+)
 from scanbatch.plot.timeline import Timeline
-from scanbatch.plot.trace import ScanTrace, trace_chain, trace_pair
+from scanbatch.plot.trace import NONE, ScanTrace, trace_chain, trace_pair
 from scanbatch.scan import ScanBatch
 
 SUFFIXES = (".png", ".svg")
@@ -27,7 +38,7 @@ _NEAR = 512  # filtered scans kept while looking for the picked raw scan's twin
 class PlotRequest:
     input: str
     output: str
-    topic: str = "/scan"
+    topic: str | None = None  # None: the recording's only LaserScan topic, else /scan (set once read)
     chain: ChainConfig | None = None
     disabled: tuple[str, ...] = ()
     compat: str | None = None
@@ -43,6 +54,7 @@ class PlotResult:
     trace: ScanTrace
     shapes: list[Shape]
     timeline: Timeline | None = None
+    topic: str = ""
     written: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
     figures: list[Any] = field(default_factory=list)  # the matplotlib Figures saved (scan, then timeline)
@@ -52,21 +64,50 @@ def result_lines(result: PlotResult) -> list[str]:
     """What the plot shows, as text: the scan, per filter what it did to it, the files written."""
     picked, trace = result.picked, result.trace
     lines = [
-        f"scan {picked.number} at {picked.seconds:.3f} s: {picked.scan.beams} beams, "
+        f"{result.topic}: scan {picked.number} at {picked.seconds:.3f} s: {picked.scan.beams} beams, "
         f"{int(trace.raw_points.sum())} raw points, {int(trace.final_points.sum())} filtered"
     ]
-    removed, moved = trace.removed, trace.moved
     for stage, (name, kind) in enumerate(zip(trace.names, trace.types)):
-        failed = ", failed the scan" if trace.failed_by == stage else ""
-        lines.append(
-            f"  {name} [{kind}]: changed {trace.counts[stage] if stage < len(trace.counts) else 0} beams, "
-            f"removed {int((removed & (trace.removed_by == stage)).sum())} points, "
-            f"moved {int((moved & (trace.changed_by == stage)).sum())}, "
-            f"filled in {int((trace.final_points & (trace.filled_by == stage)).sum())}{failed}"
-        )
+        changed = trace.counts[stage] if stage < len(trace.counts) else 0
+        lines.append(f"  {name} [{kind}]: changed {changed} beams: {', '.join(stage_words(trace, stage))}")
     lines += [f"  note: {note}" for note in result.notes + [s.note for s in result.shapes if s.note]]
     lines += [f"wrote {path}" for path in result.written]
     return lines
+
+
+def stage_words(trace: ScanTrace, stage: int) -> list[str]:
+    """What one filter did to the points of the scan, in words that stay true when a later filter undid it:
+    points it removed for good, output points it moved or gave a new intensity (the first filter that changed
+    them), points it removed that a later filter filled in again, and points it filled in itself."""
+    final = trace.final_points
+    first = final & (trace.changed_by == stage)
+    refilled = first & (trace.filled_by != NONE) & (trace.filled_by != stage)
+    kept = first & (trace.filled_by == NONE)  # a point the filter filled in itself counts as filled in
+    moved = kept & _range_changed(trace)
+    words = [f"removed {int((trace.removed & (trace.removed_by == stage)).sum())} points"]
+    if moved.any():
+        words.append(f"moved {int(moved.sum())}")
+    if (kept & ~moved).any():
+        words.append(f"gave {int((kept & ~moved).sum())} a new intensity")
+    for filler in sorted(set(trace.filled_by[refilled].tolist())):
+        count = int((refilled & (trace.filled_by == filler)).sum())
+        words.append(f"removed {count} that {trace.names[filler]} filled in again")
+    words.append(f"filled in {int((final & (trace.filled_by == stage)).sum())}")
+    if trace.failed_by == stage:
+        words.append("failed the scan")
+    return words
+
+
+def _range_changed(trace: ScanTrace) -> np.ndarray:
+    """Raw beam i is in the output with another range (bit for bit) than it came in with."""
+    out = np.zeros(trace.raw.beams, bool)
+    if trace.final is None:
+        return out
+    mapped = np.flatnonzero(trace.final_beam >= 0)
+    raw = trace.raw.ranges[0, mapped].astype(np.float32).view(np.uint32)
+    final = trace.final.ranges[0, trace.final_beam[mapped]].astype(np.float32).view(np.uint32)
+    out[mapped] = raw != final
+    return out
 
 
 def timeline_path(output: str) -> str:
@@ -80,8 +121,8 @@ def check_output(output: str, timeline: bool, input_path: str) -> None:
         raise ScanbatchError(f"-o {output}: write a .png or .svg file")
     if not Path(output).parent.is_dir():
         raise ScanbatchError(f"-o {output}: no such directory {Path(output).parent}")
-    if timeline and input_path == "-":
-        raise ScanbatchError("--timeline reads INPUT a second time: give a file, not -")
+    if timeline and reads_once(input_path):
+        raise ScanbatchError(f"--timeline reads INPUT a second time: give a file, not {input_path}")
 
 
 def run_plot(request: PlotRequest) -> PlotResult:
@@ -95,7 +136,8 @@ def run_plot(request: PlotRequest) -> PlotResult:
         title = f"{request.topic} through {Path(request.chain.source).name}"
     else:
         result = _with_output(request)
-        title = f"{request.topic} against {request.filtered_topic or request.topic + '_filtered'}"
+        title = f"{request.topic} against {_filtered_topic(request)}"
+    result.topic = request.topic
     from scanbatch.plot.figures import save, scan_figure, timeline_figure
 
     result.figures.append(scan_figure(result.trace, _scan_title(request, result), result.shapes, result.notes))
@@ -114,7 +156,7 @@ def run_plot(request: PlotRequest) -> PlotResult:
 def _scan_title(request: PlotRequest, result: PlotResult) -> str:
     picked, trace = result.picked, result.trace
     scan = picked.scan
-    source = Path(request.chain.source).name if request.chain else request.filtered_topic or request.topic + "_filtered"
+    source = Path(request.chain.source).name if request.chain else _filtered_topic(request)
     kept = int(trace.final_points.sum())
     return (
         f"{request.topic}, scan {picked.number} at {picked.seconds:.3f} s "
@@ -133,7 +175,9 @@ def _with_chain(request: PlotRequest) -> PlotResult:
     history = _History(chain, context) if chain.stateful else None
     reader = open_reader(request.input)
     try:
-        messages = TopicMessages(reader, lambda c: c.topic == request.topic or (feed is not None and c.is_tf))
+        messages = TopicMessages(
+            reader, lambda c: c.topic == request.topic or (feed is not None and c.is_tf), _topic_chooser(request)
+        )
         if feed is not None:
             messages.on_connection = feed.watch
         picker = ScanPicker(request.index, request.at)
@@ -168,6 +212,21 @@ def _with_chain(request: PlotRequest) -> PlotResult:
     frame = str(picked.scan.frame_id[0])
     shapes = chain_shapes(chain, frame, _stamp(picked.scan), context.tf)
     return PlotResult(picked, trace, shapes, notes=notes)
+
+
+def _topic_chooser(request: PlotRequest, outputs: bool = False) -> Any:
+    """Without --topic: set ``request.topic`` from the recording's connections, once they are known."""
+    if request.topic is not None:
+        return None
+
+    def choose(seen: dict[str, Connection]) -> None:
+        request.topic = default_scan_topic(seen, outputs, request.filtered_topic)
+
+    return choose
+
+
+def _filtered_topic(request: PlotRequest) -> str:
+    return request.filtered_topic or f"{request.topic}_filtered"
 
 
 class _History:
@@ -256,10 +315,11 @@ class _NoOutput:
 
 
 def _with_output(request: PlotRequest) -> PlotResult:
-    filtered_topic = request.filtered_topic or f"{request.topic}_filtered"
     reader = open_reader(request.input)
     try:
-        messages = TopicMessages(reader, lambda c: c.topic in (request.topic, filtered_topic))
+        messages = TopicMessages(
+            reader, lambda c: c.topic in (request.topic, _filtered_topic(request)), _topic_chooser(request, True)
+        )
         picker = ScanPicker(request.index, request.at)
         near: dict[tuple[str, int], ScanBatch] = {}  # recent filtered scans by log time and by stamp
         twin: ScanBatch | None = None
@@ -267,7 +327,7 @@ def _with_output(request: PlotRequest) -> PlotResult:
             scan = decode_one(message)
             if scan is None:
                 continue
-            if message.connection.topic == filtered_topic:
+            if message.connection.topic == _filtered_topic(request):
                 keys = (("log", message.log_time), ("stamp", _stamp(scan)))
                 if picker.picked is not None:
                     if keys[0] == _log_key(picker.picked) or keys[1] == _stamp_key(picker.picked):
@@ -286,6 +346,7 @@ def _with_output(request: PlotRequest) -> PlotResult:
                         break
         if picker.picked is None or twin is None:
             messages.check_scan_topic(request.topic)
+        filtered_topic = _filtered_topic(request)
         if twin is None and filtered_topic not in messages.seen:
             raise ScanbatchError(
                 f"topic {filtered_topic} is not in the recording: give --chain to run a chain, "
@@ -308,7 +369,7 @@ def _stamp_key(picked: Picked) -> tuple[str, int]:
 
 
 def _pair_timeline(request: PlotRequest) -> Timeline:
-    filtered_topic = request.filtered_topic or f"{request.topic}_filtered"
+    filtered_topic = _filtered_topic(request)
     reader = open_reader(request.input)
     try:
         messages = TopicMessages(reader, lambda c: c.topic in (request.topic, filtered_topic))
