@@ -32,12 +32,15 @@ GiB = 1 << 30
 # -- compression bombs ------------------------------------------------------------------------------
 
 
-def zstd_zeros(size: int) -> bytes:
-    """A zstd frame of ``size`` zero bytes (rounded up to 128 KiB) made of RLE blocks: 4 bytes per 128 KiB,
-    with no content size in its header, so only decompressing it tells how large it is."""
+def zstd_zeros(size: int, prefix: bytes = b"") -> bytes:
+    """A zstd frame of ``prefix`` (at most 128 KiB, stored raw) and then ``size`` zero bytes (rounded up to 128
+    KiB) made of RLE blocks: 4 bytes per 128 KiB, with no content size in its header, so only decompressing
+    it tells how large it is."""
     block = 128 * 1024
     count = max(1, -(-size // block))
     frame = bytearray(b"\x28\xb5\x2f\xfd\x00\x38")  # magic; no content size; window 128 KiB
+    if prefix:
+        frame += (len(prefix) << 3).to_bytes(3, "little") + prefix  # a raw block
     for k in range(count):
         frame += ((block << 3) | (1 << 1) | (k == count - 1)).to_bytes(3, "little") + b"\x00"
     return bytes(frame)

@@ -24,6 +24,7 @@ from hostile import (
     mcap_bytes,
     message,
     message_indexes,
+    records_bytes,
     run_limited,
     scan_channel,
     scan_payload,
@@ -62,14 +63,18 @@ def _filtered(output) -> list[int]:
 
 
 def test_an_mcap_cut_off_inside_a_zstd_bomb_is_salvaged_within_bounds(tmp_path, chain):
-    """The recovery path for a cut chunk decompressed everything there was: 7.6 GB from 122 KB."""
+    """The recovery path for a cut chunk decompressed everything there was: 7.6 GB from 122 KB. The whole
+    records at the start of the cut chunk are still recovered."""
+    whole_records = records_bytes(message(scan_payload(), 3 * 10**9))
+    bomb = bomb_chunk(2 * GiB)
+    bomb.data = zstd_zeros(2 * GiB, prefix=whole_records)
     source = tmp_path / "cut.mcap"
-    source.write_bytes(_mcap_around(bomb_chunk(2 * GiB), footer=False)[:-1000])
+    source.write_bytes(_mcap_around(bomb, footer=False)[:-1000])
     for command in (["filter", source, tmp_path / "out.mcap", "--chain", chain], ["info", source]):
         code, stderr, _ = run_limited(command, LIMIT_MB)
         assert code == 1, stderr
-        assert "cut off or damaged" in stderr and "internal error" not in stderr, stderr
-    assert len(_filtered(tmp_path / "out.mcap")) == 6
+        assert "cut off or damaged" in stderr and "1 whole records were recovered" in stderr, stderr
+    assert len(_filtered(tmp_path / "out.mcap")) == 7
 
 
 @pytest.mark.parametrize("channel", [1, 2], ids=["scan chunk", "copied chunk"])
