@@ -520,6 +520,7 @@ def _write(
         writer.abort()
         raise
     for note, messages in writer.lost:  # chunks the writer found damaged while copying them
+        note = note.removeprefix(f"{reader.info.path}: ")  # printed after the input's path, as every note is
         if reader.damage.strict:
             raise DamagedInputError(f"{reader.info.path}: {note} (refused: --strict)")
         summary.damage.append(note)

@@ -158,16 +158,18 @@ class _TopicRun:
         """Filter the pending run (its first ``count`` scans) and emit one payload per scan that passed."""
         take = self.pending if count is None else self.pending[:count]
         self.pending = [] if count is None else self.pending[count:]
-        versions = self.gate.taken(len(take)) if self.gate is not None else None  # tf: when each was released
-        start = 0
+        if self.gate is None:  # one batch: add() flushes at a new layout and at the batch's size
+            if take:
+                self._filter(take, emit)
+            return
+        versions = self.gate.taken(len(take))  # tf: when each was released
+        start, rows = 0, self._rows(take[0][1], len(take[0][0].data)) if take else 0
         for end in range(1, len(take) + 1):  # held (tf) scans may mix beam counts: one batch per run of equals
-            if (
-                end == len(take)
-                or end - start == self._rows(take[start][1], len(take[start][0].data))
-                or _batch_key(take[end][1]) != _batch_key(take[start][1])
-            ):
-                self._filter(take[start:end], emit, None if versions is None else versions[start:end])
+            if end == len(take) or end - start == rows or _batch_key(take[end][1]) != _batch_key(take[start][1]):
+                self._filter(take[start:end], emit, versions[start:end])
                 start = end
+                if start < len(take):
+                    rows = self._rows(take[start][1], len(take[start][0].data))
 
     def _filter(self, take: list[tuple[RawMessage, Layout]], emit: Emit, versions: np.ndarray | None = None) -> None:
         messages = [m for m, _ in take]
@@ -296,6 +298,11 @@ class _FilterJob:
         if self.feed is not None:
             self.feed.watch(connection)  # tf
         if _selected(connection, self.options):
+            try:
+                transcoder = transcoder_for(connection)  # decided once per connection, never per scan
+            except DefinitionError as err:
+                self.damage.note(str(err), "its scans are copied, not filtered", lost=False)
+                return
             run = self.runs.get(connection.topic)
             new = run is None
             if new:
@@ -309,11 +316,6 @@ class _FilterJob:
                 _attach_tf(run, connection, self.options, self.feed, self.writer, self.seen_topics, self.runs)
                 if run.gate is not None:
                     self.gated.append(run)
-            try:
-                transcoder = transcoder_for(connection)  # decided once per connection, never per scan
-            except DefinitionError as err:
-                self.damage.note(str(err), "its scans are copied, not filtered", lost=False)
-                return
             if transcoder is not None:
                 self.transcoders[connection.id] = transcoder
             self.scan_runs[connection.id] = run

@@ -47,6 +47,8 @@ def transcoder_for(connection: Connection) -> Transcoder | None:
     if not connection.msgdef.strip():
         return None  # nothing but the name to go on
     ros1 = connection.encoding == "ros1"
+    if connection.schema_encoding != "ros2idl" and _plainly_standard(connection.msgdef, ros1):
+        return None  # the usual case, told from the text (rosbags' parser and typestore cost a quarter second)
     standard = _standard_store(ros1)
     try:
         own = _own_store(connection.msgdef, connection.schema_encoding, ros1)
@@ -104,6 +106,44 @@ class Transcoder:
         scan = self._read(self._standard, filtered)
         changes = {f: _like(getattr(own, f), getattr(scan, f)) for f in FILTERED_FIELDS}
         return self._write(self._own, dataclasses.replace(own, **changes))
+
+
+_STANDARD_TEXT = {
+    "scan": (
+        ("Header", "header"),
+        *(("float32", f) for f in FILTERED_FIELDS[:7]),
+        ("float32[]", "ranges"),
+        ("float32[]", "intensities"),
+    ),
+    "ros1 header": (("uint32", "seq"), ("time", "stamp"), ("string", "frame_id")),
+    "ros2 header": (("Time", "stamp"), ("string", "frame_id")),
+    "time": (("int32", "sec"), ("uint32", "nanosec")),
+}
+
+
+def _plainly_standard(definition: str, ros1: bool) -> bool:
+    """True when a .msg-style definition (with its dependencies after ``===`` lines, as ROS1 bags and MCAP
+    schemas carry them) lists exactly the standard fields; False when it is not plainly so (then rosbags
+    decides)."""
+    sections: dict[str, tuple] = {}
+    name = "scan"
+    fields: list[tuple[str, str]] = []
+    for raw in [*definition.splitlines(), "==="]:
+        line = raw.split("#", 1)[0].strip()
+        if line and set(line) == {"="}:
+            sections[name] = tuple(fields)
+            name, fields = "", []
+        elif line.startswith("MSG:") and not fields:
+            name = line[4:].strip().split("/")[-1]
+        elif line and "=" not in line:  # a field (constants have '=')
+            kind, field = [*line.split(), ""][:2]
+            fields.append((kind.split("/")[-1] if kind.endswith(("Header", "Time")) else kind, field))
+    header = sections.get("Header")
+    if sections.get("scan") != _STANDARD_TEXT["scan"]:
+        return False
+    if ros1:
+        return header == _STANDARD_TEXT["ros1 header"]
+    return header == _STANDARD_TEXT["ros2 header"] and sections.get("Time") == _STANDARD_TEXT["time"]
 
 
 def _as_standard(value: Any) -> Any:

@@ -216,40 +216,42 @@ class McapReader:
 
     def _next(self) -> Any:
         """The next record; at a cut-off or unreadable tail, a damage note and None (the end, from then on)."""
-        if self._ended:
-            return None
-        good = self._records.offset  # bytes consumed by the records read so far
-        try:
-            record = self._records.next()
+        skipped = False  # a chunk too large to read was passed over: its own indexes go with it
+        while not self._ended:
+            good = self._records.offset  # bytes consumed by the records read so far
+            try:
+                record = self._records.next()
+            except Oversized as err:
+                self.damage.note(
+                    f"{err} is larger than --max-chunk-size {format_size(self.max_chunk)}",
+                    "its messages could not be read (raise --max-chunk-size to read it)",
+                    lost=True,
+                )
+                skipped = True
+                continue
+            except _READ_ERRORS as err:
+                self._ended = True
+                self._unreadable(good, err)
+                return None
             self._ended = record is None
-            return record
-        except Oversized as err:
-            self.damage.note(
-                f"{err} is larger than --max-chunk-size {format_size(self.max_chunk)}",
-                "its messages could not be read (raise --max-chunk-size to read it)",
-                lost=True,
-            )
-            while isinstance(record := self._next(), MessageIndex):
-                pass  # the skipped chunk's own indexes
-            return record
-        except ZeroFilled:
-            self._ended = True
+            if not (skipped and isinstance(record, MessageIndex)):
+                return record
+        return None
+
+    def _unreadable(self, good: int, err: BaseException) -> None:
+        """The record at byte ``good`` cannot be read: a zero-filled tail, or a file cut off or damaged there."""
+        if isinstance(err, ZeroFilled):
             self._zero_tail(good)
-            return None
-        except _READ_ERRORS as err:
-            self._ended = True
-            reason = (
-                "it ends in the middle of a record" if isinstance(err, EndOfFile) else str(err or type(err).__name__)
-            )
-            size = self._size()
-            tail = f"the last {size - good} bytes" if size is not None else f"everything after byte {good}"
-            self._salvaged = self._salvage(good)
-            if self._salvaged:
-                remedy = f"{len(self._salvaged)} whole records were recovered from the cut chunk, the rest is lost"
-            else:
-                remedy = f"{tail} could not be read"
-            self.damage.note(f"MCAP cut off or damaged after byte {good} ({reason})", remedy, lost=True)
-            return None
+            return
+        reason = "it ends in the middle of a record" if isinstance(err, EndOfFile) else str(err or type(err).__name__)
+        size = self._size()
+        tail = f"the last {size - good} bytes" if size is not None else f"everything after byte {good}"
+        self._salvaged = self._salvage(good)
+        if self._salvaged:
+            remedy = f"{len(self._salvaged)} whole records were recovered from the cut chunk, the rest is lost"
+        else:
+            remedy = f"{tail} could not be read"
+        self.damage.note(f"MCAP cut off or damaged after byte {good} ({reason})", remedy, lost=True)
 
     def _zero_tail(self, start: int) -> None:
         """Zeros where a record should start: a tail the file system zero-filled (power lost while recording),
