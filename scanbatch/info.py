@@ -15,10 +15,11 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from scanbatch.codec import CodecError, decode_scans, layout_of
+from scanbatch.codec import CodecError, decode_scans, frame_bytes, layout_of
 from scanbatch.errors import DamagedInputError
 from scanbatch.io import ROSBAG2, STDIO, Connection, Extra, RawMessage, Reader, SourceInfo, open_reader
 from scanbatch.io.inflate import DEFAULT_MAX_CHUNK
+from scanbatch.scan_definition import DefinitionError, transcoder_for
 
 _FRAME_AT = 16  # header.frame_id's bytes start here in ros1 and cdr LaserScans alike
 
@@ -136,7 +137,7 @@ def inspect_recording(reader: Reader) -> RecordingInfo:
         t = record.log_time
         topic.first_ns = t if topic.first_ns is None else min(topic.first_ns, t)
         topic.last_ns = t if topic.last_ns is None else max(topic.last_ns, t)
-        if record.connection.is_laserscan:
+        if record.connection.is_laserscan and (record := _standard(record)) is not None:
             with contextlib.suppress(CodecError):  # a damaged scan still counts as a message
                 layout = layout_of(record.data, record.connection.encoding)
                 beams.setdefault(topic.topic, set()).add(layout.beams)
@@ -164,14 +165,25 @@ def _finish(result: RecordingInfo) -> RecordingInfo:
     return result
 
 
+def _standard(message: RawMessage) -> RawMessage | None:
+    """A scan in the standard LaserScan layout: as it is, or read from its recording's own definition (None
+    when that definition cannot be read, or the scan does not decode by it)."""
+    try:
+        transcoder = transcoder_for(message.connection)  # cached by definition
+        return message if transcoder is None else message._replace(data=transcoder.to_standard(message.data))
+    except (DefinitionError, ValueError):
+        return None
+
+
 def _shape(message: RawMessage) -> ScanShape | None:
-    """The first scan's frame, geometry and intensities (None when it is not a well-formed LaserScan)."""
+    """The first scan's frame, geometry and intensities (None when it is not a well-formed LaserScan); the scan
+    in the standard layout (see ``_standard``)."""
     try:
         scan = decode_scans([message.data], [layout_of(message.data, message.connection.encoding)])
     except CodecError:
         return None
     return ScanShape(
-        frame_id=str(scan.frame_id[0]),
+        frame_id=frame_bytes(str(scan.frame_id[0])).decode("utf-8", "replace"),
         beams=scan.beams,
         angle_min=float(scan.angle_min[0]),
         angle_max=float(scan.angle_max[0]),
@@ -229,6 +241,7 @@ def _from_summary(reader: Reader) -> RecordingInfo | None:
         )
         if connection.is_laserscan and topic.first_scan is None:
             message = first_scan(connection.topic)
+            message = _standard(message) if message is not None else None
             topic.first_scan = _shape(message) if message is not None else None
     for name, topic in topics.items():
         count = counts.get(name, TopicCount())

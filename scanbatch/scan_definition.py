@@ -121,6 +121,7 @@ _STANDARD_TEXT = {
 }
 
 
+@functools.lru_cache(maxsize=64)
 def _plainly_standard(definition: str, ros1: bool) -> bool:
     """True when a .msg-style definition (with its dependencies after ``===`` lines, as ROS1 bags and MCAP
     schemas carry them) lists exactly the standard fields; False when it is not plainly so (then rosbags

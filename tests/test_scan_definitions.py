@@ -165,3 +165,22 @@ def test_frame_id_bytes_come_out_as_they_went_in(tmp_path, chain, run_cli, famil
     for k, original in enumerate(payloads):
         size = int.from_bytes(original[12:16], "little")  # frame_id follows its length, at byte 16 in both encodings
         assert filtered[10**9 + k][12 : 16 + size] == original[12 : 16 + size]
+
+
+@pytest.mark.parametrize("full", [True, False], ids=["full pass", "summary"])
+def test_info_reads_another_definition_from_its_fields_and_prints_any_frame_id(tmp_path, run_cli, full):
+    """info measured scans by the standard offsets too (intensities taken for ranges), and printed frame_id text
+    that is not UTF-8 to a strict stdout."""
+    own, definition = _odd_store(
+        "cdr", "float32[] ranges|float32[] intensities -> float32[] intensities|float32[] ranges"
+    )
+    standard = ROS2_STORE.deserialize_cdr(serialize_scan(Scan(ranges=RANGES, intensities=[1.0, 2.0, 3.0]), "cdr"), SCAN)
+    odd = own.types[SCAN](**{f.name: getattr(standard, f.name) for f in dataclasses.fields(standard)})
+    source = _mcap(tmp_path / "odd.mcap", "cdr", definition, [bytes(own.serialize_cdr(odd, SCAN))])
+    result = run_cli("info", source, *(["--full"] if full else []))
+    assert result.exit_code == 0, result.output
+    assert "4 beams" in result.stdout, result.stdout
+    frames = tmp_path / "frames.mcap"
+    _mcap(frames, "cdr", None, [_with_frame("cdr", b"las\xe9r")])
+    result = run_cli("info", frames, "--full")
+    assert result.exit_code == 0 and "las\ufffdr" in result.stdout, result.output
