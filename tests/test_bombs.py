@@ -231,3 +231,19 @@ def test_a_ros2_file_bomb_is_refused(tmp_path, chain):
     assert code == 1, stderr
     assert "can plausibly hold" in stderr and stderr.count("\n") == 1, stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_an_oversized_bag_chunk_is_skipped_unread_with_its_index(tmp_path, chain):
+    """ROS1 likewise: the chunk is passed over by a seek, and so is its index data."""
+    scans, entries = _bag_scans()
+    big = bag_connection(1, "/big", "std_msgs/String")
+    big_entries = [(10**9, len(big))]
+    big += bag_message(1, b"\x00\x00\x10\x00" + b"x" * (1 << 20))  # a 1 MiB string
+    chunks = [bag_chunk(scans) + bag_index(0, entries), bag_chunk(big) + bag_index(1, big_entries), bag_chunk(scans)]
+    source = tmp_path / "big.bag"
+    source.write_bytes(bag_bytes(*chunks))
+    output = tmp_path / "out.bag"
+    code, stderr, _ = run_limited(["filter", source, output, "--chain", chain, "--max-chunk-size", "64K"], LIMIT_MB)
+    assert code == 1 and "is larger than --max-chunk-size 64K" in stderr, stderr
+    assert len(_filtered(output)) == 6
+    assert {m.topic for m in read_back(output)} == {"/scan", "/scan_filtered"}
