@@ -4,7 +4,8 @@ standard one.
 The fast codec (scanbatch.codec) reads payloads by fixed offsets, which holds only for the standard
 ``sensor_msgs/LaserScan`` fields in their standard order. A recording may carry another definition under
 the same name (intensities before ranges, float64 ranges, an extra field): the name says nothing, the
-fields do. So each scan connection's definition is compared, once, with the standard one of its encoding;
+fields do. So each scan connection's definition is compared, once, with the standard one of its encoding
+(from its text when it plainly lists the standard fields, else field by field through rosbags' parser);
 a connection whose definition differs gets a ``Transcoder``, which decodes each scan with rosbags from the
 recording's own definition into the standard layout for the chain, and writes each filtered scan back in
 the recording's own definition (every field the chain does not touch kept from the original message). A

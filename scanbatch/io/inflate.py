@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import bz2
 import re
-import zlib
 from collections.abc import Callable, Iterator
 from typing import BinaryIO
 
@@ -183,11 +182,6 @@ _DECOMPRESS: dict[str, Callable[[bytes, int], bytes]] = {
     "bz2": _stream(bz2.BZ2Decompressor),
     "lz4": _stream(lz4.frame.LZ4FrameDecompressor),
 }
-
-
-def crc_matches(content: bytes, crc: int) -> bool:
-    """MCAP: a CRC of 0 means none was computed."""
-    return crc == 0 or zlib.crc32(content) == crc
 
 
 def parse_size(text: str) -> int:
