@@ -15,7 +15,7 @@ import click
 
 from scanbatch import __version__
 from scanbatch.chain.config import FLAVOURS, ChainConfig, load_chain
-from scanbatch.errors import EXIT_DAMAGED, EXIT_INTERRUPTED, EXIT_USAGE, DamagedInputError, Interrupted, ScanbatchError
+from scanbatch.errors import EXIT_DAMAGED, EXIT_INTERRUPTED, EXIT_USAGE, Interrupted, RefusedDamageError, ScanbatchError
 from scanbatch.io import FAMILIES, STDIO, Reader, Writer, detect_input, open_reader, open_writer, output_family
 from scanbatch.io.atomic import atomic_output, check_output
 from scanbatch.pipeline import FilterOptions, RunSummary, run_filter
@@ -320,7 +320,7 @@ def _write(
         raise
     for note, messages in writer.lost:  # chunks the writer found damaged while copying them
         if reader.damage.strict:
-            raise DamagedInputError(f"{reader.info.path}: {note} (refused: --strict)")
+            raise RefusedDamageError(f"{reader.info.path}: {note} (refused: --strict)")
         summary.damage.append(note)
         summary.messages_written -= messages
         summary.data_lost = True

@@ -33,6 +33,14 @@ class DamagedInputError(ScanbatchError):
     exit_code = EXIT_DAMAGED
 
 
+class RefusedDamageError(ScanbatchError):
+    """--strict and the input is damaged: nothing is written, exit code 1.
+
+    Not a DamagedInputError, so that the readers' code that reads around damage lets it through unchanged."""
+
+    exit_code = EXIT_DAMAGED
+
+
 class OutputError(ScanbatchError):
     """Writing the output failed (disk full, file too large, output folder gone): exit code 1."""
 

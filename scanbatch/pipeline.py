@@ -17,6 +17,7 @@ from scanbatch.codec import CodecError, Layout, decode_scans, encode_groups, lay
 from scanbatch.errors import DamagedInputError, ScanbatchError
 from scanbatch.filters.base import FilterContext
 from scanbatch.io import Connection, Extra, RawMessage, Reader, Writer
+from scanbatch.io.definitions import modern_laserscan
 from scanbatch.io.recording import Chunk, DamageLog
 from scanbatch.scan import ScanBatch
 from scanbatch.tf.gate import DEFAULT_WAIT_NS, TfGate
@@ -186,7 +187,7 @@ def run_filter(
         if isinstance(record, RawMessage):
             job.message(record)
         elif isinstance(record, Extra):
-            writer.copy_extra(record)
+            job.extra(record)
         else:
             job.chunk(record)
         if progress and job.summary.messages_in >= job.reported + 1000:
@@ -223,6 +224,7 @@ class _FilterJob:
             raise _taken(connection.topic)
         self.seen_topics.setdefault(connection.topic, connection)
         self.handles[connection.id] = self.writer.add_connection(connection, connection.topic)
+        self._note_unkept(connection)
         if self.feed is not None:
             self.feed.watch(connection)  # tf
         if _selected(connection, self.options):
@@ -233,13 +235,36 @@ class _FilterJob:
                 if not self.options.replace and run.summary.output_topic in self.seen_topics:
                     raise _taken(run.summary.output_topic)
             if not self.options.replace:  # like its source connection (the writer merges alike ones)
-                self.filtered[connection.id] = self.writer.add_connection(connection, run.summary.output_topic)
+                like = modern_laserscan(connection)  # a 2010 bag's definition, which modern readers cannot read
+                self.filtered[connection.id] = self.writer.add_connection(like, run.summary.output_topic)
                 run.output_handle = run.output_handle or self.filtered[connection.id]
             if new and self.feed is not None:  # tf
                 _attach_tf(run, connection, self.options, self.feed, self.writer, self.seen_topics, self.runs)
                 if run.gate is not None:
                     self.gated.append(run)
             self.scan_runs[connection.id] = run
+
+    def _note_unkept(self, connection: Connection) -> None:
+        """A word for each connection metadata key the output has no place for."""
+        kept = self.writer.kept_metadata
+        unkept = [key for key in connection.metadata if kept is not None and key not in kept]
+        if unkept:
+            self.damage.note(
+                f"{connection.topic}: its connection metadata {', '.join(unkept)} was not copied "
+                "(the output format has no place for it)",
+                "write MCAP to keep it",
+                lost=False,
+            )
+
+    def extra(self, extra: Extra) -> None:
+        """Copy an attachment or metadata record, or say that the output has no place for it."""
+        why = self.writer.copy_extra(extra)
+        if why is not None:
+            self.damage.note(
+                f"{extra.kind} {getattr(extra.native, 'name', '')!r} was not copied: {why}",
+                "write MCAP or a ROS 2 bag in mcap storage to keep it",
+                lost=False,
+            )
 
     def transforms(self, message: RawMessage) -> None:
         """tf: release the held scans whose wait ended before this message, then take its transforms (if TF)."""

@@ -49,11 +49,11 @@ def detect_input(path: str) -> tuple[str, Path]:
     if not target.exists():
         raise ScanbatchError(f"{path}: no such file or directory")
     if target.is_dir():
-        from scanbatch.io.rosbag2 import storage_files
+        from scanbatch.io.folders import check_one_bag
 
-        if (target / "metadata.yaml").is_file() or storage_files(target):
-            return ROSBAG2, target
-        raise UnreadableInputError(f"{path}: a directory without metadata.yaml or .db3/.mcap files is not a ROS 2 bag")
+        if not (target / "metadata.yaml").is_file():
+            check_one_bag(target)
+        return ROSBAG2, target
     head = _head(target)
     if (target.parent / "metadata.yaml").is_file() and (head.startswith(_SQLITE_MAGIC) or _is_mcap(head)):
         return ROSBAG2, target.parent
@@ -98,9 +98,9 @@ def open_reader(path: str, strict: bool = False) -> Reader:
             from scanbatch.io.rosbag1 import Rosbag1Reader
 
             return Rosbag1Reader(target, strict)
-        from scanbatch.io.rosbag2 import Rosbag2Reader
+        from scanbatch.io.rosbag2 import open_rosbag2
 
-        return Rosbag2Reader(target, strict)
+        return open_rosbag2(target, strict)
     except PermissionError as err:
         raise ScanbatchError(f"{err.filename or path}: permission denied") from None
 
@@ -135,6 +135,10 @@ def open_writer(target: Path | None, family: str, source: SourceInfo, storage: s
         from scanbatch.io.rosbag1 import Rosbag1Writer
 
         return Rosbag1Writer(target, source)
+    if (storage or "mcap") == "mcap":
+        from scanbatch.io.rosbag2_mcap import Rosbag2McapWriter
+
+        return Rosbag2McapWriter(target, source)
     from scanbatch.io.rosbag2 import Rosbag2Writer
 
-    return Rosbag2Writer(target, source, storage or "mcap")
+    return Rosbag2Writer(target, source, "sqlite3")

@@ -18,13 +18,22 @@ from typing import IO, Any
 
 import lz4.frame
 import zstandard
-from mcap.exceptions import EndOfFile, McapError
+from mcap.exceptions import DecoderNotFoundError, EndOfFile, McapError
 from mcap.reader import make_reader
-from mcap.records import Attachment, Channel, Chunk, Header, Message, MessageIndex, Metadata, Schema
+from mcap.records import Attachment, Channel, Chunk, DataEnd, Header, Message, MessageIndex, Metadata, Schema
 from mcap.stream_reader import StreamReader, get_chunk_data_stream
 
 from scanbatch.errors import DamagedInputError, UnreadableInputError
-from scanbatch.io.recording import MCAP, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo
+from scanbatch.io.recording import (
+    MCAP,
+    Connection,
+    DamageLog,
+    Extra,
+    RawMessage,
+    Record,
+    SourceInfo,
+    check_promised,
+)
 
 MAGIC = b"\x89MCAP0\r\n"
 _MESSAGE_OPCODE = 0x05
@@ -75,7 +84,7 @@ class McapChunk:
             try:
                 stream, _ = get_chunk_data_stream(record, validate_crc=True)
             except _READ_ERRORS as err:
-                raise DamagedInputError(f"{self.path}: damaged MCAP chunk: {err}") from None
+                raise DamagedInputError(f"{self.path}: damaged MCAP chunk ({_explain(err)})") from None
             self._content = stream.read(self.record.uncompressed_size) if self.record.uncompressed_size else b""
         return self._content
 
@@ -144,24 +153,33 @@ def _records_in(content: bytes) -> Iterator[tuple[Any, int]]:
 
 
 class McapReader:
-    """Reads every record of an MCAP file or stream in file order; chunks come whole."""
+    """Reads every record of an MCAP file or stream in file order; chunks come whole.
 
-    def __init__(self, stream: IO[bytes], path: str, strict: bool = False) -> None:
+    A channel is announced once its schema is known, wherever the schema's record is (summary, data section,
+    chunk) and whichever comes first, so that a file whose summary repeats its channels but not its schemas
+    (mcap's ``Writer(repeat_schemas=False)``) is read as well as one that repeats both.
+    ``damage``: a bag's shared log (the reader is then one of its storage files, named in each note).
+    """
+
+    def __init__(self, stream: IO[bytes], path: str, strict: bool = False, damage: DamageLog | None = None) -> None:
         self._stream = stream
         self.path = path
-        self.damage = DamageLog(path, strict)
-        self.info = SourceInfo(family=MCAP, path=path, compression="zstd")
+        self.damage = damage or DamageLog(path, strict)
+        self._in_bag = damage is not None  # then the bag names the file in each note and checks the counts
+        self._where = f"{os.path.basename(path)}: " if self._in_bag else ""
+        self.info = SourceInfo(family=MCAP, path=path, compression="", mcap_channels=True)
         self.schemas: dict[int, Schema] = {}
         self.connections: dict[int, Connection] = {}
+        self._waiting: dict[int, Channel] = {}  # channels whose schema was not seen yet
         self._announced: list[Connection] = []
         self._salvaged: list[Schema | Channel | Message] = []  # whole records from a chunk the file cuts off
+        self._data_ended = False  # the DataEnd record was read: every message is behind us
+        self.promised: int | None = None  # the statistics' message count
+        self.delivered = 0  # messages yielded, loose or in chunks
+        _check_magic(stream, path)
         if stream.seekable():
             self._read_summary()
         size = self._size()  # no record is larger than the file
-        if not stream.seekable() and not stream.peek(len(MAGIC))[: len(MAGIC)].startswith(MAGIC):
-            raise UnreadableInputError(
-                f"{path}: standard input must be an MCAP stream (bags can only be read from files)"
-            )
         self._reader = StreamReader(stream, emit_chunks=True, record_size_limit=size or 4 * 2**30)
         self._records = iter(self._reader.records)
         try:
@@ -185,20 +203,50 @@ class McapReader:
             return
         self.schemas.update(summary.schemas)
         self.info.channel_ids = frozenset(summary.channels)
-        self.info.connections_first = True
         self.info.schema_ids = frozenset(summary.schemas)
         for channel in summary.channels.values():
             self._announce(channel)
+        self.info.connections_first = not self._waiting
         if summary.statistics is not None:
-            self.info.message_count = summary.statistics.message_count
+            self.info.message_count = self.promised = summary.statistics.message_count
         if summary.chunk_indexes:
-            self.info.compression = summary.chunk_indexes[0].compression
+            self.info.compression = self.info.chunk_compression = summary.chunk_indexes[0].compression
+
+    # -- schemas and channels, in whatever order their records come ------------------------------------
+
+    def _add_schema(self, schema: Schema) -> None:
+        self.schemas.setdefault(schema.id, schema)
+        for channel in [c for c in self._waiting.values() if c.schema_id == schema.id]:
+            del self._waiting[channel.id]
+            self._define(channel)
 
     def _announce(self, channel: Channel) -> None:
-        if channel.id not in self.connections:
-            connection = _connection(channel, self.schemas.get(channel.schema_id))
-            self.connections[channel.id] = connection
-            self._announced.append(connection)
+        if channel.id in self.connections or channel.id in self._waiting:
+            return
+        if channel.schema_id and channel.schema_id not in self.schemas:
+            self._waiting[channel.id] = channel  # announced with its schema, once that is read
+        else:
+            self._define(channel)
+
+    def _define(self, channel: Channel) -> None:
+        connection = _connection(channel, self.schemas.get(channel.schema_id))
+        self.connections[channel.id] = connection
+        self._announced.append(connection)
+
+    def _settle(self, channel_ids: Iterable[int]) -> None:
+        """Channels whose messages come now although their schema was never read: announced without it."""
+        for channel_id in channel_ids:
+            channel = self._waiting.pop(channel_id, None)
+            if channel is not None:
+                self.damage.note(
+                    f"{self._where}channel {channel.topic} names schema {channel.schema_id}, which the file does not "
+                    "hold",
+                    "its messages are copied without a schema",
+                    lost=False,
+                )
+                self._define(channel)
+
+    # -- records ---------------------------------------------------------------------------------------
 
     def _next(self) -> Any:
         """The next record; at a cut-off or unreadable tail, a damage note and None (the end)."""
@@ -208,18 +256,28 @@ class McapReader:
         except StopIteration:
             return None
         except _READ_ERRORS as err:
-            reason = (
-                "it ends in the middle of a record" if isinstance(err, EndOfFile) else str(err or type(err).__name__)
-            )
-            size = self._size()
-            tail = f"the last {size - good} bytes" if size is not None else f"everything after byte {good}"
-            self._salvaged = self._salvage(good)
-            if self._salvaged:
-                remedy = f"{len(self._salvaged)} whole records were recovered from the cut chunk, the rest is lost"
-            else:
-                remedy = f"{tail} could not be read"
-            self.damage.note(f"MCAP cut off or damaged after byte {good} ({reason})", remedy, lost=True)
+            self._note_tail(good, err)
             return None
+
+    def _note_tail(self, good: int, err: BaseException) -> None:
+        """What a read error after byte ``good`` cost: nothing past the data section, else the rest of the file."""
+        reason = _explain(err)
+        size = self._size()
+        if self._data_ended or size == good:
+            where = "the summary section" if self._data_ended else "the file"
+            self.damage.note(
+                f"{self._where}{where} is cut off or damaged after byte {good} ({reason})",
+                "every message was read from the data section (nothing is lost)",
+                lost=False,
+            )
+            return
+        tail = f"the last {size - good} bytes" if size is not None else f"everything after byte {good}"
+        self._salvaged = self._salvage(good)
+        if self._salvaged:
+            remedy = f"{len(self._salvaged)} whole records were recovered from the cut chunk, the rest is lost"
+        else:
+            remedy = f"{tail} could not be read"
+        self.damage.note(f"{self._where}MCAP cut off or damaged after byte {good} ({reason})", remedy, lost=True)
 
     def _salvage(self, offset: int) -> list[Schema | Channel | Message]:
         """The whole records at the start of a chunk the file cuts off (decompressing what is there)."""
@@ -265,46 +323,62 @@ class McapReader:
                     indexes.append(following)
                 yield from self._chunk(record, indexes)
             elif isinstance(record, Schema):
-                self.schemas.setdefault(record.id, record)
+                self._add_schema(record)
+                yield from self._flush_announced()
             elif isinstance(record, Channel):
                 self._announce(record)
                 yield from self._flush_announced()
             elif isinstance(record, Message):
-                connection = self.connections.get(record.channel_id)
-                if connection is None:
-                    raise DamagedInputError(f"{self.path}: message on channel {record.channel_id}, never defined")
-                yield RawMessage(connection, record.log_time, record.publish_time, record.data, record.sequence)
+                yield from self._message(record)
             elif isinstance(record, Attachment):
                 yield Extra(MCAP, "attachment", record)
             elif isinstance(record, Metadata):
                 yield Extra(MCAP, "metadata", record)
+            elif isinstance(record, DataEnd):
+                self._data_ended = True
             record = following if following is not None else self._next()
         yield from self._salvaged_records()
+        self._settle(list(self._waiting))  # channels without messages are originals too
+        yield from self._flush_announced()
+        if not self._in_bag:
+            check_promised(self.damage, self.promised, self.delivered, "the file's statistics")
+
+    def _message(self, record: Message) -> Iterator[Record]:
+        self._settle([record.channel_id])
+        yield from self._flush_announced()
+        connection = self.connections.get(record.channel_id)
+        if connection is None:
+            raise DamagedInputError(f"{self.path}: message on channel {record.channel_id}, never defined")
+        self.delivered += 1
+        yield RawMessage(connection, record.log_time, record.publish_time, record.data, record.sequence)
 
     def _salvaged_records(self) -> Iterator[Record]:
         for item in self._salvaged:
             if isinstance(item, Schema):
-                self.schemas.setdefault(item.id, item)
+                self._add_schema(item)
+                yield from self._flush_announced()
             elif isinstance(item, Channel):
                 self._announce(item)
                 yield from self._flush_announced()
-            elif item.channel_id in self.connections:
-                yield RawMessage(
-                    self.connections[item.channel_id], item.log_time, item.publish_time, item.data, item.sequence
-                )
+            elif item.channel_id in self.connections or item.channel_id in self._waiting:
+                yield from self._message(item)
 
     def _chunk(self, record: Chunk, indexes: list[MessageIndex]) -> Iterator[Record]:
         chunk = McapChunk(record, indexes, self.path, self.connections)
+        if not self.info.compression:  # a file without chunk index: its chunks say
+            self.info.compression = self.info.chunk_compression = record.compression
         if not indexes or not chunk.channel_ids <= self.connections.keys():
             found, definitions = _index_chunk(chunk.content())
             for item in definitions:
                 if isinstance(item, Schema):
-                    self.schemas.setdefault(item.id, item)
+                    self._add_schema(item)
                 else:
                     self._announce(item)
             if not indexes:
                 chunk.indexes = found
+            self._settle(chunk.channel_ids)
             yield from self._flush_announced()
+        self.delivered += chunk.message_count
         yield chunk
 
     def _flush_announced(self) -> Iterator[Connection]:
@@ -313,6 +387,36 @@ class McapReader:
 
     def close(self) -> None:
         self._stream.close()
+
+
+def _check_magic(stream: IO[bytes], path: str) -> None:
+    """Refuse what is not MCAP before reading it: standard input redirected from a bag file and piped from one get
+    the same words."""
+    if stream.seekable():
+        start = stream.tell()
+        head = stream.read(len(MAGIC))
+        stream.seek(start)
+    else:
+        head = stream.peek(len(MAGIC))[: len(MAGIC)]
+    if not head.startswith(MAGIC):
+        if path == "-":
+            raise UnreadableInputError("standard input must be an MCAP stream (bags can only be read from files)")
+        raise UnreadableInputError(f"{path}: not an MCAP file")
+
+
+def _explain(err: BaseException) -> str:
+    """A read error in the file's terms (never a Python library's internals)."""
+    if isinstance(err, EndOfFile | EOFError):
+        return "it ends in the middle of a record"
+    if isinstance(err, MemoryError | OverflowError):
+        return "a record states an impossible length"
+    if isinstance(err, zstandard.ZstdError | zlib.error | RuntimeError):
+        return "a chunk does not decompress"
+    if "crc" in str(err).lower():
+        return "a record fails its CRC check"
+    if isinstance(err, McapError) and not isinstance(err, DecoderNotFoundError):
+        return str(err)
+    return "a record is malformed"
 
 
 def _connection(channel: Channel, schema: Schema | None) -> Connection:

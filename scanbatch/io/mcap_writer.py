@@ -15,6 +15,7 @@ import functools
 import struct
 import threading
 import zlib
+from collections.abc import Callable
 from typing import IO
 
 import lz4.frame
@@ -31,6 +32,7 @@ from mcap.records import (
     Footer,
     Header,
     MessageIndex,
+    Metadata,
     MetadataIndex,
     Schema,
     Statistics,
@@ -57,6 +59,14 @@ def _compressor(compression: str):
     if compression == "lz4":
         return lz4.frame.compress
     return None
+
+
+def _chunk_compression(source: SourceInfo) -> str:
+    """Like the input's chunks when it has MCAP chunks (known by the time a chunk of new messages is finished,
+    which follows the input chunks its scans came from); zstd (the MCAP default) for a bag's messages."""
+    if source.mcap_channels and source.chunk_compression in ("zstd", "lz4", ""):
+        return source.chunk_compression
+    return "zstd"
 
 
 class _CountingStream:
@@ -139,16 +149,17 @@ class _NewChunk:
 class McapFileWriter:
     """Writes an MCAP file: copied input chunks plus chunks of new messages, then a full summary."""
 
-    def __init__(self, stream: IO[bytes], source: SourceInfo, owns_stream: bool) -> None:
+    kept_metadata = None  # channel metadata holds every key
+
+    def __init__(self, stream: IO[bytes], source: SourceInfo, owns_stream: bool, profile: str | None = None) -> None:
+        """``profile``: the header's (default: the input's, or the ROS version of a bag's messages)."""
         self._raw = stream
         self._owns_stream = owns_stream
         self._out = _CountingStream(stream)
-        # Like the input when it is MCAP; zstd (the MCAP default) for a bag's messages.
-        self._compression = (
-            source.compression if source.family == MCAP and source.compression in ("zstd", "lz4", "") else "zstd"
-        )
-        self._compress = _compressor(self._compression)
-        self._mirror = source.family == MCAP  # input ids are kept; new channels count down from the top
+        self._source = source
+        self._compression: str | None = None  # new chunks' compression: decided when the first one is finished
+        self._compress = None
+        self._mirror = source.mcap_channels  # input ids are kept; new channels count down from the top
         self._schemas: dict[int, Schema] = {}
         self._channels: dict[int, Channel] = {}
         self._schema_ids: dict[tuple[str, str, bytes], int] = {}
@@ -165,7 +176,10 @@ class McapFileWriter:
         self._stats_lock = threading.Lock()
         self.lost: list[tuple[str, int]] = []  # copied chunks found damaged (left out) on the worker, and their sizes
         self._worker = WriteWorker("mcap-writer")
-        profile = source.profile if source.family == MCAP else ("ros1" if source.family == ROSBAG1 else "ros2")
+        # Called on the worker once every message is written: a metadata record to end the data section with.
+        self.closing_metadata: Callable[[Statistics], Metadata] | None = None
+        if profile is None:
+            profile = source.profile if source.family == MCAP else ("ros1" if source.family == ROSBAG1 else "ros2")
         self._emit(lambda builder: Header(profile, LIBRARY).write(builder), magic=True)
 
     # -- connections -------------------------------------------------------------------------------
@@ -203,7 +217,8 @@ class McapFileWriter:
         if native is not None:  # an input MCAP channel: its schema keeps its id
             self._add_schema(native[1])
             return native[1].id
-        key = (like.msgtype, like.schema_encoding or _SCHEMA_ENCODING.get(like.encoding, ""), like.msgdef.encode())
+        encoding = like.schema_encoding or (_SCHEMA_ENCODING.get(like.encoding, "") if like.msgdef else "")
+        key = (like.msgtype, encoding, like.msgdef.encode())
         if key not in self._schema_ids:
             name, encoding, data = key
             schema = Schema(id=self._new_id(schema=True), data=data, encoding=encoding, name=name)
@@ -300,10 +315,15 @@ class McapFileWriter:
         indexes = [MessageIndex(channel_id=channel, records=records) for channel, records in builder.index.items()]
         self._chunk = _NewChunk()
 
+        if self._compression is None:
+            self._compression = _chunk_compression(self._source)
+            self._compress = _compressor(self._compression)
+        compression, compress = self._compression, self._compress
+
         def job() -> None:
-            data = self._compress(content) if self._compress else content
+            data = compress(content) if compress else content
             record = Chunk(
-                compression=self._compression,
+                compression=compression,
                 data=data,
                 message_end_time=end,
                 message_start_time=start,
@@ -357,9 +377,12 @@ class McapFileWriter:
             )
         )
 
-    def copy_extra(self, extra: Extra) -> None:
-        if extra.family != MCAP:
-            return
+    @property
+    def statistics(self) -> Statistics:
+        """What was written (complete once ``close`` returns)."""
+        return self._stats
+
+    def copy_extra(self, extra: Extra) -> str | None:
         record = extra.native
         if extra.kind == "attachment":
             self._stats.attachment_count += 1
@@ -383,6 +406,17 @@ class McapFileWriter:
                 self._metadata_indexes.append(MetadataIndex(offset, length, record.name))
 
         self._emit(record.write, indexed=index)
+        return None
+
+    def _write_closing_metadata(self) -> None:
+        """Worker thread: the ``closing_metadata`` record, with its index entry."""
+        record = self.closing_metadata(self._stats)
+        self._stats.metadata_count += 1
+        builder = RecordBuilder()
+        record.write(builder)
+        data = builder.end()
+        self._metadata_indexes.append(MetadataIndex(self._out.position, len(data), record.name))
+        self._out.write(data)
 
     # -- plumbing -----------------------------------------------------------------------------------
 
@@ -412,6 +446,8 @@ class McapFileWriter:
 
     def _write_summary(self) -> None:
         """Worker thread: data end, the summary (schemas, channels, statistics, indexes), footer."""
+        if self.closing_metadata is not None:
+            self._write_closing_metadata()
         builder = RecordBuilder()
         DataEnd(0).write(builder)
         self._out.write(builder.end())

@@ -103,6 +103,8 @@ class SourceInfo:
     channel_ids: frozenset[int] = frozenset()  # MCAP: every channel id the summary lists (new ids avoid them)
     schema_ids: frozenset[int] = frozenset()  # MCAP: likewise for schemas
     connections_first: bool = False  # every connection comes before the first other record (an index has them)
+    mcap_channels: bool = False  # connections are MCAP channels keeping their file's ids (chunks can be copied)
+    chunk_compression: str = ""  # MCAP chunks (mcap_channels): their compression, once the first one is seen
 
 
 class DamageLog:
@@ -120,11 +122,22 @@ class DamageLog:
 
     def note(self, problem: str, remedy: str, lost: bool) -> None:
         if self.strict:
-            from scanbatch.errors import DamagedInputError
+            from scanbatch.errors import RefusedDamageError
 
-            raise DamagedInputError(f"{self.path}: {problem} (refused: --strict)")
+            raise RefusedDamageError(f"{self.path}: {problem.removeprefix(f'{self.path}: ')} (refused: --strict)")
         self.notes.append(f"{problem.removeprefix(f'{self.path}: ')}; {remedy}")
         self.lost = self.lost or lost
+
+
+def check_promised(damage: DamageLog, promised: int | None, read: int, counter: str) -> None:
+    """Data lost that no read error showed: the recording's own count (``counter``: MCAP statistics, metadata.yaml,
+    a bag's index) promises more messages than were read."""
+    if promised is not None and read < promised:
+        damage.note(
+            f"{counter} count {promised} messages, but {read} could be read",
+            f"{promised - read} messages are lost",
+            lost=True,
+        )
 
 
 class Reader(Protocol):
@@ -140,6 +153,7 @@ class Reader(Protocol):
 
 class Writer(Protocol):
     lost: list[tuple[str, int]]  # after close(): copied chunks found damaged and left out (note, messages)
+    kept_metadata: frozenset[str] | None  # the connection metadata keys the output can hold (None: every one)
 
     def add_connection(self, like: Connection, topic: str) -> Any:
         """Register a connection like ``like`` under ``topic``; returns the handle ``write`` takes."""
@@ -152,7 +166,9 @@ class Writer(Protocol):
         numbers of the messages in ``like``."""
         ...
 
-    def copy_extra(self, extra: Extra) -> None: ...
+    def copy_extra(self, extra: Extra) -> str | None:
+        """Copy an attachment or metadata record; returns why it could not be (the output has no place for it)."""
+        ...
 
     def copy_chunk(self, chunk: Chunk) -> bool:
         """Copy a chunk whole if this writer can (same family, same connection ids); else False."""

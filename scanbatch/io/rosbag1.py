@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import os
 import struct
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
@@ -48,7 +49,16 @@ from scanbatch.io.bag1_format import (
     u32,
     u64,
 )
-from scanbatch.io.recording import ROSBAG1, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo
+from scanbatch.io.recording import (
+    ROSBAG1,
+    Connection,
+    DamageLog,
+    Extra,
+    RawMessage,
+    Record,
+    SourceInfo,
+    check_promised,
+)
 from scanbatch.io.worker import WriteWorker
 
 CHUNK_THRESHOLD = 768 * 1024  # rosbag record's default chunk size
@@ -57,7 +67,18 @@ _FIELD_ERRORS = (KeyError, struct.error, ValueError, IndexError, UnicodeDecodeEr
 
 
 def _describe(err: BaseException) -> str:
-    return f"no {err.args[0]!r} field" if isinstance(err, KeyError) else str(err) or type(err).__name__
+    """A damaged record's fault in the bag's terms (never a Python library's internals)."""
+    if isinstance(err, KeyError):
+        return f"no {err.args[0]!r} field"
+    if isinstance(err, struct.error | IndexError):
+        return "a field is shorter than its type"
+    if isinstance(err, UnicodeDecodeError):
+        return "a name that is not UTF-8 text"
+    if isinstance(err, OverflowError):
+        return "a field states an impossible value"
+    if str(err) in ("malformed record header", "record runs past the end of its chunk"):  # bag1_format's words
+        return str(err)
+    return "a malformed record"
 
 
 @dataclass(frozen=True)
@@ -177,6 +198,7 @@ class Rosbag1Reader:
         self._file: BinaryIO = path.open("rb")
         self.damage = DamageLog(self.path, strict)
         self._chunk_positions: list[int] = []  # from the index: where to pick up after a damaged record
+        self._promised: int | None = None  # messages the index counts
         self.connections: dict[int, Connection] = {}
         self._announced: list[Connection] = []
         try:
@@ -199,7 +221,10 @@ class Rosbag1Reader:
             raise DamagedInputError(f"{self.path}: the bag header record is missing")
         self._data_start = self._file.tell() + size
         self._index_pos = int.from_bytes(fields.get("index_pos", b""), "little")
+        # The data section ends where the index begins, even when the index itself cannot be read.
+        self._data_end = self._index_pos if 0 < self._index_pos <= os.fstat(self._file.fileno()).st_size else 0
         self.info = SourceInfo(family=ROSBAG1, path=self.path)
+        self._delivered = 0  # messages yielded, loose or in chunks
         if self._index_pos:
             self._read_index(read_u32(fields["conn_count"]), read_u32(fields["chunk_count"]))
         else:
@@ -217,8 +242,9 @@ class Rosbag1Reader:
                 fields, size = read_head(self._file, self.path)
                 records.append((fields, read_exactly(self._file, size)))
         except (EOFError, DamagedInputError):
-            self.damage.note("the index section is cut off or damaged", "read chunk by chunk", lost=False)
-            self._index_pos = 0
+            self.damage.note(
+                "the index section is cut off or damaged", "the chunks were read one by one instead", lost=False
+            )
             return
         count = 0
         for fields, data in records:
@@ -227,7 +253,7 @@ class Rosbag1Reader:
             elif op_of(fields) == OP_CHUNK_INFO:
                 count += int(np.frombuffer(data, "<u4").reshape(-1, 2)[:, 1].sum())
                 self._chunk_positions.append(int.from_bytes(fields["chunk_pos"], "little"))
-        self.info.message_count = count
+        self.info.message_count = self._promised = count
         self.info.channel_ids = frozenset(self.connections)
         self.info.connections_first = True
 
@@ -260,6 +286,7 @@ class Rosbag1Reader:
                 "the records before it were read, the rest could not be",
                 lost=True,
             )
+        check_promised(self.damage, self._promised, self._delivered, "the bag's index records")
 
     def _records(self) -> Iterator[Record]:
         yield from self._flush()
@@ -280,13 +307,14 @@ class Rosbag1Reader:
                 yield from self._flush()
             elif op == OP_MESSAGE and (connection := self.connections.get(read_u32(fields["conn"]))) is not None:
                 t = time_ns(fields["time"])
+                self._delivered += 1
                 yield RawMessage(connection, t, t, data)
 
     def _next_record(self) -> tuple[dict[str, bytes], bytes] | None:
         """The next record of the data section, or None at its end (a cut-off tail is noted as damage)."""
         stream = self._file
         start = stream.tell()
-        if self._index_pos and start >= self._index_pos:
+        if self._data_end and start >= self._data_end:
             return None
         try:
             fields, size = read_head(stream, self.path)
@@ -335,12 +363,15 @@ class Rosbag1Reader:
             try:
                 found, records = _index_content(chunk.content())
             except (ValueError, KeyError) as err:
-                self.damage.note(f"a chunk's records are damaged ({err})", "its messages could not be read", lost=True)
+                self.damage.note(
+                    f"a chunk's records are damaged ({_describe(err)})", "its messages could not be read", lost=True
+                )
                 return
             for record in records:
                 self._announce(record)
             chunk.indexes = indexes or found
             yield from self._flush()
+        self._delivered += chunk.message_count
         yield chunk
 
     def close(self) -> None:
@@ -389,6 +420,8 @@ def _message_record(size: int) -> np.dtype:
 
 class Rosbag1Writer:
     """Writes a ROS1 bag: copied input chunks, chunks of new messages (compressed like the input), index."""
+
+    kept_metadata = frozenset({"callerid", "latching", "md5sum"})  # connection metadata a connection header keeps
 
     def __init__(self, path: Path, source: SourceInfo) -> None:
         self._file = path.open("wb")
@@ -555,8 +588,8 @@ class Rosbag1Writer:
         self._file.write(b"".join(parts))
         self._chunk_infos.append((position, start, end, {conn: len(e) for conn, e in indexes.items()}))
 
-    def copy_extra(self, extra: Extra) -> None:
-        """ROS1 bags have no attachments or metadata records."""
+    def copy_extra(self, extra: Extra) -> str | None:
+        return f"a ROS1 bag has no {extra.kind} records"
 
     def close(self) -> None:
         self._finish_chunk()

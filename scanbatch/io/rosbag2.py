@@ -12,27 +12,40 @@ from typing import Any
 import apsw
 import numpy as np
 import yaml
-from rosbags.interfaces import MessageDefinitionFormat
+from rosbags.interfaces import Connection as Bag2Connection
+from rosbags.interfaces import ConnectionExtRosbag2, MessageDefinition, MessageDefinitionFormat
 from rosbags.rosbag2 import Reader as Bag2Reader
 from rosbags.rosbag2 import ReaderError, StoragePlugin
 from rosbags.rosbag2 import Writer as Bag2Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 from rosbags.rosbag2.metadata import dump_qos_v8, parse_qos
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-from rosbags.typesys.store import Typestore
 
-from scanbatch.errors import DamagedInputError, ScanbatchError
-from scanbatch.io.recording import ROSBAG2, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo
+from scanbatch.errors import DamagedInputError
+from scanbatch.io.definitions import Ros2Definition, check_ros2_topic, ros2_definition
+from scanbatch.io.folders import STORAGE_SUFFIXES, storage_files
+from scanbatch.io.recording import (
+    ROSBAG2,
+    Connection,
+    DamageLog,
+    Extra,
+    RawMessage,
+    Reader,
+    Record,
+    SourceInfo,
+    check_promised,
+)
 from scanbatch.io.sqlite_copy import FileAdoption, Spans, copy_table, has_log, read_only, same_schema, writing
 
 _SCHEMA_ENCODING = {MessageDefinitionFormat.MSG: "ros2msg", MessageDefinitionFormat.IDL: "ros2idl"}
+_DEFINITION_FORMAT = {encoding: format for format, encoding in _SCHEMA_ENCODING.items()}
 _READ_ERRORS = (ReaderError, AssertionError, KeyError, ValueError, TypeError, OSError, yaml.YAMLError, apsw.Error)
-STORAGE_SUFFIXES = {".db3": "sqlite3", ".mcap": "mcap"}
 
 
 def bag_metadata(directory: Path) -> dict:
     """The ``rosbag2_bagfile_information`` of a bag directory's metadata.yaml."""
     path = directory / "metadata.yaml"
+    if not path.is_file():
+        raise DamagedInputError(f"{directory}: no metadata.yaml")
     try:
         info = yaml.safe_load(path.read_text())["rosbag2_bagfile_information"]
     except (OSError, yaml.YAMLError, TypeError, KeyError) as err:
@@ -42,8 +55,59 @@ def bag_metadata(directory: Path) -> dict:
     return info
 
 
-def storage_files(directory: Path) -> list[Path]:
-    return sorted(p for p in directory.iterdir() if p.suffix in STORAGE_SUFFIXES and p.is_file())
+def open_rosbag2(path: Path, strict: bool = False) -> Reader:
+    """A ROS 2 bag directory (or a lone .db3): uncompressed mcap storage is read with scanbatch's own MCAP reader,
+    the rest (sqlite3, compressed bags) with rosbags'."""
+    if path.is_dir():
+        damage = DamageLog(str(path), strict)
+        try:
+            meta: dict | None = bag_metadata(path)
+        except DamagedInputError as err:
+            meta, problem = None, err
+        storage = str(meta.get("storage_identifier") or "") if meta else ""
+        files = _listed_files(path, meta) if meta else None
+        if files is None:
+            files = storage_files(path)
+            if meta is None:
+                damage.note(
+                    str(problem).removeprefix(f"{path}: "),
+                    f"read {', '.join(f.name for f in files)} on their own (`ros2 bag reindex {path}` rebuilds "
+                    "metadata.yaml)",
+                    lost=False,
+                )
+            else:
+                damage.note(
+                    "metadata.yaml lists storage files that are not there",
+                    f"read {', '.join(f.name for f in files)} instead",
+                    lost=False,
+                )
+        plain = not (meta or {}).get("compression_mode")
+        if files and plain and (storage or "mcap") == "mcap" and all(f.suffix == ".mcap" for f in files):
+            from scanbatch.io.rosbag2_mcap import McapBagReader
+
+            info = SourceInfo(
+                family=ROSBAG2,
+                path=str(path),
+                storage="mcap",
+                custom_data={str(k): str(v) for k, v in ((meta or {}).get("custom_data") or {}).items()},
+                message_count=_count(meta),
+            )
+            return McapBagReader(files, damage, info, _count(meta))
+    return Rosbag2Reader(path, strict)
+
+
+def _listed_files(directory: Path, meta: dict) -> list[Path] | None:
+    """The storage files metadata.yaml lists, in its order; None when one of them is not there."""
+    names = meta.get("relative_file_paths")
+    if not isinstance(names, list) or not names:
+        return None
+    files = [directory / str(name) for name in names]
+    return files if all(f.is_file() for f in files) else None
+
+
+def _count(meta: dict | None) -> int | None:
+    count = (meta or {}).get("message_count")
+    return count if isinstance(count, int) and not isinstance(count, bool) else None
 
 
 class Rosbag2Reader:
@@ -73,6 +137,8 @@ class Rosbag2Reader:
             self.close()
             raise
         bags = self._bags
+        self._promised = _count(meta) if meta and not self.damage.notes else None  # metadata.yaml's, when it was read
+        self._delivered = 0
         storage = meta.get("storage_identifier") or STORAGE_SUFFIXES[_first_file(path, bags).suffix]
         self.info = SourceInfo(
             family=ROSBAG2,
@@ -112,18 +178,24 @@ class Rosbag2Reader:
         return bag
 
     def records(self) -> Iterator[Record]:
+        yield from self._records()
+        check_promised(self.damage, self._promised, self._delivered, "metadata.yaml's message counts")
+
+    def _records(self) -> Iterator[Record]:
         merged: dict[tuple[str, str], Connection] = {}  # storage files read on their own number topics anew
         per_bag = []
         for bag in self._bags:
             mapping = {}
+            stored = _stored_topics(bag)
             for conn in bag.connections:
                 key = (conn.topic, conn.msgtype)
                 if key not in merged:
-                    merged[key] = _connection(conn, len(merged) + 1)
+                    merged[key] = _connection(conn, len(merged) + 1, stored.get(key))
                     yield merged[key]
                 mapping[conn.id] = merged[key]
             per_bag.append(mapping)
         if (table := SqliteTable.of(self._bags, per_bag, self.info)) is not None:
+            self._delivered += table.message_count
             yield table
             return
         for bag, mapping in zip(self._bags, per_bag, strict=True):
@@ -137,6 +209,7 @@ class Rosbag2Reader:
                     )
             try:
                 for conn, timestamp, data in bag.messages():
+                    self._delivered += 1
                     yield RawMessage(mapping[conn.id], timestamp, timestamp, data)
             except _READ_ERRORS as err:
                 self.damage.note(f"{bag.path}: {_explain(err)}", "the messages before the damage were read", True)
@@ -249,7 +322,31 @@ def _explain(err: BaseException) -> str:
     return text
 
 
-def _connection(conn, connection_id: int) -> Connection:
+def _stored_topics(bag: Bag2Reader) -> dict[tuple[str, str], tuple[str, str]]:
+    """(topic, type) -> (QoS text, type hash) as the bag's sqlite3 topics tables hold them, byte for byte."""
+    out: dict[tuple[str, str], tuple[str, str]] = {}
+    for storage in getattr(bag.storage, "storages", [bag.storage]):
+        db = Path(str(getattr(storage, "path", "")))
+        if db.suffix != ".db3" or not db.is_file():
+            continue
+        try:
+            with contextlib.closing(read_only(db)) as conn:
+                columns = {row[1] for row in conn.execute("PRAGMA table_info(topics)")}
+                digest = "type_description_hash" if "type_description_hash" in columns else "''"
+                for name, msgtype, qos, type_hash in conn.execute(
+                    f"SELECT name, type, offered_qos_profiles, {digest} FROM topics"
+                ):
+                    out.setdefault((name, msgtype), (qos or "", type_hash or ""))
+        except sqlite3.Error:
+            continue  # rosbags' reading reports a damaged database
+    return out
+
+
+def _connection(conn, connection_id: int, stored: tuple[str, str] | None = None) -> Connection:
+    """``stored``: the topic's QoS text and type hash as its database holds them (else rosbags' parse of them)."""
+    qos, type_hash = stored or (dump_qos_v8(conn.ext.offered_qos_profiles), "")
+    digest = conn.digest or type_hash
+    metadata = {"offered_qos_profiles": qos} | ({"topic_type_hash": digest} if digest else {})
     return Connection(
         id=connection_id,
         topic=conn.topic,
@@ -257,8 +354,8 @@ def _connection(conn, connection_id: int) -> Connection:
         encoding=conn.ext.serialization_format,
         msgdef=conn.msgdef.data,
         schema_encoding=_SCHEMA_ENCODING.get(conn.msgdef.format, ""),
-        digest=conn.digest,
-        metadata={"offered_qos_profiles": dump_qos_v8(conn.ext.offered_qos_profiles)},
+        digest=digest,
+        metadata=metadata,
         native=conn,
     )
 
@@ -270,9 +367,8 @@ class _NewTopic:
 
     topic: str
     msgtype: str
-    msgdef: str
-    rihs01: str
-    qos: list
+    definition: Ros2Definition
+    qos: str  # offered_qos_profiles as the input's storage holds it
     connection: Any = None
 
 
@@ -284,6 +380,7 @@ class Rosbag2Writer:
     slower than one. The file copy of an adopted input database is the exception (see ``FileAdoption``).
     """
 
+    kept_metadata = frozenset({"offered_qos_profiles", "topic_type_hash"})  # what its topics table holds
     BLOCK = 512
     HOLD = 64 << 20  # bytes of rows held back while an adopted input database is still being copied
 
@@ -306,38 +403,57 @@ class Rosbag2Writer:
         self.lost: list[tuple[str, int]] = []  # an adopted database found damaged: what could not be copied
 
     def add_connection(self, like: Connection, topic: str):
-        if like.encoding != "cdr":
-            raise ScanbatchError(
-                f"{like.topic} holds {like.encoding} messages; a ROS 2 bag holds cdr messages only"
-                + (
-                    " (converting between ROS1 and ROS 2 serialisation is not supported)"
-                    if like.encoding == "ros1"
-                    else ""
-                )
-            )
-        msgdef, rihs01 = _definition(like)
-        if like.native is not None and hasattr(like.native, "ext"):
-            qos = like.native.ext.offered_qos_profiles
-        else:
-            try:
-                qos = parse_qos(like.metadata.get("offered_qos_profiles") or [])
-            except Exception:  # an MCAP channel's malformed QoS text: ROS 2 takes a topic without profiles
-                qos = []
+        check_ros2_topic(like)
+        new = _NewTopic(topic, like.msgtype, ros2_definition(like), like.metadata.get("offered_qos_profiles", ""))
         if topic != like.topic or like.id < 0:  # not a copy of an input topic (clouds have no input id)
-            self._new_topics.append(_NewTopic(topic, like.msgtype, msgdef, rihs01, qos))
-            return self._new_topics[-1]
+            self._new_topics.append(new)
+            return new
         self._send()
-        connection = self._create(topic, like.msgtype, msgdef, rihs01, qos)
+        connection = self._create(new)
         self._mirrors[like.id] = connection
         return connection
 
-    def _create(self, topic: str, msgtype: str, msgdef: str, rihs01: str, qos: list):
-        return self._bag.add_connection(topic, msgtype, msgdef=msgdef, rihs01=rihs01, offered_qos_profiles=qos)
+    def _create(self, topic: _NewTopic):
+        """A topic as rosbags' Writer.add_connection stores it, but with the input's definition text, type hash and
+        QoS text as they are: rosbags would parse the definition (refusing what its parser does not take) and
+        re-serialise the QoS profiles."""
+        bag, definition = self._bag, topic.definition
+        try:
+            qos = parse_qos(topic.qos)
+        except Exception:  # a malformed QoS text: stored as it is, metadata.yaml lists no profiles
+            qos = []
+        connection = Bag2Connection(
+            id=len(bag.connections) + 1,
+            topic=topic.topic,
+            msgtype=topic.msgtype,
+            msgdef=MessageDefinition(
+                _DEFINITION_FORMAT.get(definition.encoding, MessageDefinitionFormat.NONE), definition.text
+            ),
+            digest=definition.type_hash,
+            msgcount=0,
+            ext=ConnectionExtRosbag2(serialization_format="cdr", offered_qos_profiles=qos),
+            owner=bag,
+        )
+        cursor = bag.storage.cursor
+        if topic.msgtype not in bag.added_types:
+            cursor.execute(
+                "INSERT INTO message_definitions (topic_type, encoding, encoded_message_definition, "
+                "type_description_hash) VALUES(?, ?, ?, ?)",
+                (topic.msgtype, definition.encoding, definition.text, definition.type_hash),
+            )
+            bag.added_types.add(topic.msgtype)
+        cursor.execute(
+            "INSERT INTO topics VALUES(?, ?, ?, ?, ?, ?)",
+            (connection.id, topic.topic, topic.msgtype, "cdr", topic.qos, definition.type_hash),
+        )
+        bag.connections.append(connection)
+        bag.counts[connection.id] = 0
+        return connection
 
     def _connection(self, handle):
         if isinstance(handle, _NewTopic):
             if handle.connection is None:
-                handle.connection = self._create(handle.topic, handle.msgtype, handle.msgdef, handle.rihs01, handle.qos)
+                handle.connection = self._create(handle)
             return handle.connection
         return handle
 
@@ -369,8 +485,12 @@ class Rosbag2Writer:
             with writing():
                 self._store(self._bag, block)
 
-    def copy_extra(self, extra: Extra) -> None:
-        """ROS 2 bags keep no attachments or metadata records."""
+    def copy_extra(self, extra: Extra) -> str | None:
+        """A sqlite3 bag keeps no attachments or metadata records; rosbag2's own description of an mcap-storage bag
+        (its ``rosbag2`` metadata record) is what this bag's metadata table holds anew."""
+        if extra.kind == "metadata" and getattr(extra.native, "name", "") == "rosbag2":
+            return None
+        return f"a ROS 2 bag in sqlite3 storage has no {extra.kind} records"
 
     def copy_chunk(self, chunk) -> bool:
         """Copy a whole uncompressed sqlite3 bag's messages: as a file copy when nothing was written yet and
@@ -423,18 +543,3 @@ def _insert_rows(bag: Bag2Writer, rows: list[tuple[Any, int, Any]]) -> None:
     times = [t for _, t, _ in rows]
     bag.min_timestamp = min(bag.min_timestamp, *times)
     bag.max_timestamp = max(bag.max_timestamp, *times)
-
-
-def _definition(like: Connection) -> tuple[str, str]:
-    """The message definition and RIHS01 hash rosbags' writer needs, derived when the input lacks them."""
-    if like.msgdef and like.digest.startswith("RIHS01_"):
-        return like.msgdef, like.digest
-    try:
-        if like.msgdef and like.schema_encoding in ("", "ros2msg"):
-            store = Typestore()
-            store.register(get_types_from_msg(like.msgdef, like.msgtype))
-            return like.msgdef, store.hash_rihs01(like.msgtype)
-        store = get_typestore(Stores.LATEST)
-        return store.generate_msgdef(like.msgtype, ros_version=2)[0], store.hash_rihs01(like.msgtype)
-    except Exception as err:
-        raise ScanbatchError(f"{like.topic}: no usable message definition for {like.msgtype}: {err}") from None

@@ -229,6 +229,7 @@ class _NoOutput:
     """A Writer that keeps nothing: the pipeline then reads only the scans out of whole chunks."""
 
     lost: tuple = ()  # it copies nothing, so it finds nothing damaged
+    kept_metadata = None  # and has nothing to say about what it does not keep
 
     def add_connection(self, like: Connection, topic: str) -> None:
         return None
@@ -240,7 +241,7 @@ class _NoOutput:
         pass
 
     def copy_extra(self, extra: Any) -> None:
-        pass
+        return None
 
     def copy_chunk(self, chunk: Any) -> bool:
         return True

@@ -1,0 +1,261 @@
+"""ROS 2 bags in mcap storage, read and written with scanbatch's own MCAP reader and writer.
+
+Their storage files are MCAP files, so they are read as MCAP is read (chunks whole, schemas and channels
+wherever their records are, every channel metadata key and QoS text as stored) and written as MCAP is
+written (input chunks copied, attachments and metadata records kept), with a metadata.yaml beside them.
+rosbags' reader misses the messages of files written by other tools (the Go mcap library's, for one) and
+its writer keeps neither channel metadata nor attachments.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import os
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import zstandard
+from mcap.records import Channel, Metadata, Schema, Statistics
+
+from scanbatch.errors import DamagedInputError, ScanbatchError
+from scanbatch.io.bag2_metadata import TopicEntry, bag_information, dump, write_metadata
+from scanbatch.io.definitions import check_ros2_topic, ros2_definition
+from scanbatch.io.mcap import McapChunk, McapReader, _connection
+from scanbatch.io.mcap_writer import McapFileWriter
+from scanbatch.io.recording import (
+    MCAP,
+    ROSBAG2,
+    Connection,
+    DamageLog,
+    Extra,
+    RawMessage,
+    Record,
+    SourceInfo,
+    check_promised,
+)
+
+BAG_RECORD = "rosbag2"  # the metadata record rosbag2's mcap storage describes its bag with
+
+
+class McapBagReader:
+    """The storage files of one ROS 2 bag, read one after the other as one recording.
+
+    Split files number their channels and schemas on their own: a channel of a later file that is one the
+    bag already has (same topic, schema and metadata) is that connection; another takes the file's id if
+    it is free, else a new one. A chunk is passed on whole when its channels keep their ids (rosbag2's
+    splits do), else message by message.
+    """
+
+    def __init__(self, files: list[Path], damage: DamageLog, info: SourceInfo, promised: int | None) -> None:
+        self.damage = damage
+        self.info = info
+        self._files = files
+        self._promised = promised  # metadata.yaml's count (None: without metadata.yaml, the files' statistics)
+        self._connections: dict[int, Connection] = {}  # the bag's, by id
+        self._by_key: dict[tuple, Connection] = {}
+        self._schemas: dict[tuple, Schema] = {}  # (name, encoding, data) -> the bag's schema
+        self._schema_ids: set[int] = set()
+        self._first = self._open(files[0]) if files else None
+        if self._first is not None:
+            first = self._first.info
+            info.profile = first.profile
+            info.mcap_channels = True
+            info.chunk_compression = first.chunk_compression
+            info.channel_ids, info.schema_ids = first.channel_ids, first.schema_ids
+            info.connections_first = first.connections_first and len(files) == 1
+            if info.message_count is None:
+                info.message_count = first.message_count if len(files) == 1 else None
+
+    def _open(self, file: Path) -> McapReader | None:
+        try:
+            stream = file.open("rb")
+        except OSError as err:
+            self.damage.note(f"{file.name}: cannot be opened ({err.strerror})", "its messages are lost", lost=True)
+            return None
+        try:
+            return McapReader(stream, str(file), damage=self.damage)
+        except ScanbatchError as err:
+            stream.close()
+            text = str(err).removeprefix(f"{file}: ")
+            self.damage.note(f"{file.name}: {text}", "its messages are lost", lost=True)
+            return None
+
+    def records(self) -> Iterator[Record]:
+        delivered, promised = 0, 0
+        for number, file in enumerate(self._files):
+            reader = self._first if number == 0 else self._open(file)
+            if reader is None:
+                promised = None
+                continue
+            try:
+                yield from self._file_records(reader)
+            finally:
+                reader.close()
+            delivered += reader.delivered
+            promised = None if promised is None or reader.promised is None else promised + reader.promised
+            if not self.info.chunk_compression:
+                self.info.chunk_compression = reader.info.chunk_compression
+        counter = "metadata.yaml's message counts" if self._promised is not None else "the files' statistics"
+        check_promised(self.damage, self._promised if self._promised is not None else promised, delivered, counter)
+
+    def _file_records(self, reader: McapReader) -> Iterator[Record]:
+        mapping: dict[int, Connection] = {}  # the file's channel id -> the bag's connection
+        for record in reader.records():
+            if isinstance(record, Connection):
+                connection, new = self._adopt(record)
+                mapping[record.id] = connection
+                if new:
+                    yield connection
+            elif isinstance(record, RawMessage):
+                yield record._replace(connection=mapping[record.connection.id])
+            elif isinstance(record, McapChunk):
+                if _keeps_ids(record, reader, mapping):
+                    record.connections = self._connections
+                    yield record
+                else:
+                    for message in record.messages():
+                        yield message._replace(connection=mapping[message.connection.id])
+            else:
+                yield record
+
+    def _adopt(self, connection: Connection) -> tuple[Connection, bool]:
+        """The bag's connection for a file's channel, and whether it is new."""
+        channel, schema = connection.native
+        schema = self._schema(schema) if schema is not None else None
+        schema_id = schema.id if schema is not None else 0
+        key = (channel.topic, channel.message_encoding, schema_id, tuple(channel.metadata.items()))
+        if key in self._by_key:
+            return self._by_key[key], False
+        channel_id = channel.id if channel.id not in self._connections else max(self._connections) + 1
+        if channel_id > 0xFFFF:
+            raise DamagedInputError(f"{self.info.path}: more channels than one MCAP file can number")
+        ours = Channel(
+            id=channel_id,
+            schema_id=schema_id,
+            topic=channel.topic,
+            message_encoding=channel.message_encoding,
+            metadata=channel.metadata,
+        )
+        adopted = _connection(ours, schema)
+        self._connections[channel_id] = self._by_key[key] = adopted
+        return adopted, True
+
+    def _schema(self, schema: Schema) -> Schema:
+        key = (schema.name, schema.encoding, schema.data)
+        if key not in self._schemas:
+            schema_id = schema.id if schema.id not in self._schema_ids else max(self._schema_ids) + 1
+            self._schemas[key] = dataclasses.replace(schema, id=schema_id) if schema_id != schema.id else schema
+            self._schema_ids.add(schema_id)
+        return self._schemas[key]
+
+    def close(self) -> None:
+        if self._first is not None:
+            with contextlib.suppress(Exception):
+                self._first.close()
+
+
+def _keeps_ids(chunk: McapChunk, reader: McapReader, mapping: dict[int, Connection]) -> bool:
+    """Whether the chunk's channels (and their schemas) have the same ids in the bag as in their file."""
+    for channel_id in chunk.channel_ids:
+        ours, theirs = mapping[channel_id].native[0], reader.connections[channel_id].native[0]
+        if ours.id != theirs.id or ours.schema_id != theirs.schema_id:
+            return False
+    return True
+
+
+class Rosbag2McapWriter:
+    """A ROS 2 bag directory in mcap storage: ``<bag>_0.mcap`` as McapFileWriter writes MCAP (input chunks copied
+    whole, schemas and channel metadata as the input has them, attachments and metadata records kept) with
+    rosbag2's ``rosbag2`` metadata record, and metadata.yaml.
+
+    The input's own ``rosbag2`` records describe the input bag: this bag's replaces them. A bag compressed
+    per message or per file is written compressed the same way.
+    """
+
+    kept_metadata = None  # channel metadata holds every key
+
+    def __init__(self, directory: Path, source: SourceInfo) -> None:
+        directory.mkdir()
+        self._directory = directory
+        self._name = f"{directory.name}_0.mcap"
+        self._mode = source.compression_mode if source.family == ROSBAG2 else ""
+        self._custom_data = dict(source.custom_data)
+        self._mcap = McapFileWriter((directory / self._name).open("wb"), source, owns_stream=True, profile="ros2")
+        self._mcap.closing_metadata = self._bag_record
+        self._topics: dict[int, TopicEntry] = {}  # by channel id
+        self._zstd = zstandard.ZstdCompressor() if self._mode == "message" else None
+        self.lost = self._mcap.lost
+
+    # -- connections -----------------------------------------------------------------------------------
+
+    def add_connection(self, like: Connection, topic: str) -> int:
+        check_ros2_topic(like)
+        definition = ros2_definition(like)
+        if not (isinstance(like.native, tuple) and isinstance(like.native[0], Channel)):
+            like = dataclasses.replace(like, msgdef=definition.text, schema_encoding=definition.encoding)
+        handle = self._mcap.add_connection(like, topic)
+        if handle not in self._topics:
+            qos = like.metadata.get("offered_qos_profiles", "")
+            self._topics[handle] = TopicEntry(topic, like.msgtype, "cdr", qos, definition.type_hash)
+        return handle
+
+    # -- messages --------------------------------------------------------------------------------------
+
+    def write(self, handle: int, log_time: int, publish_time: int, data: bytes, sequence: int = 0) -> None:
+        if self._zstd is not None:
+            data = self._zstd.compress(data)
+        self._mcap.write(handle, log_time, publish_time, data, sequence)
+
+    def write_block(self, handle: int, like: list[RawMessage], payloads: np.ndarray) -> None:
+        if self._zstd is None:
+            self._mcap.write_block(handle, like, payloads)
+            return
+        for message, payload in zip(like, payloads, strict=True):
+            self.write(handle, message.log_time, message.publish_time, payload.tobytes(), message.sequence)
+
+    def copy_chunk(self, chunk) -> bool:
+        return self._zstd is None and self._mcap.copy_chunk(chunk)
+
+    def copy_extra(self, extra: Extra) -> str | None:
+        if extra.family == MCAP and extra.kind == "metadata" and extra.native.name == BAG_RECORD:
+            return None  # the input bag's description: this bag's own replaces it
+        return self._mcap.copy_extra(extra)
+
+    # -- the end ---------------------------------------------------------------------------------------
+
+    def _information(self, stats: Statistics) -> dict:
+        for channel_id, topic in self._topics.items():
+            topic.message_count = stats.channel_message_counts.get(channel_id, 0)
+        name = self._name + (".zstd" if self._mode == "file" else "")
+        compression = ("zstd", self._mode) if self._mode else ("", "")
+        return bag_information(
+            list(self._topics.values()),
+            [(name, stats.message_count)],
+            stats.message_start_time,
+            stats.message_end_time,
+            "mcap",
+            compression,
+            self._custom_data,
+        )
+
+    def _bag_record(self, stats: Statistics) -> Metadata:
+        """Worker thread, once every message is written: rosbag2's description of the bag, inside the file."""
+        return Metadata(name=BAG_RECORD, metadata={"serialized_metadata": dump(self._information(stats))})
+
+    def close(self) -> None:
+        self._mcap.close()
+        if self._mode == "file":
+            self._compress_file()
+        write_metadata(self._directory, self._information(self._mcap.statistics))
+
+    def _compress_file(self) -> None:
+        plain = self._directory / self._name
+        packed = plain.with_name(plain.name + ".zstd")
+        with plain.open("rb") as source, packed.open("wb") as target:
+            zstandard.ZstdCompressor().copy_stream(source, target)
+        os.unlink(plain)
+
+    def abort(self) -> None:
+        self._mcap.abort()
