@@ -4,18 +4,15 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import shutil
 import subprocess
 from pathlib import Path
 
 import pytest
+from node_tools import FOXGLOVE, node_script
 from recordings import read_back, scans_from_batch, write_recording
 
 from scanbatch.simulate import simulate_scans
 
-FOXGLOVE = Path(__file__).parent / "foxglove"
-CACHE = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "scanbatch-tests"
 SYSTEM_PYTHON = "/usr/bin/python3"
 CHAIN = "scan_filter_chain:\n- {name: r, type: laser_filters/LaserScanRangeFilter, params: {upper_threshold: 4.0}}\n"
 
@@ -29,26 +26,8 @@ def chain(tmp_path):
 
 @pytest.fixture(scope="session")
 def foxglove_reader() -> Path:
-    """tests/foxglove with its npm packages installed (once, cached by the hash of package.json)."""
-    if not shutil.which("node") or not shutil.which("npm"):
-        pytest.skip("node and npm are not installed: Foxglove's @mcap/core cannot run here")
-    digest = hashlib.sha256((FOXGLOVE / "package.json").read_bytes()).hexdigest()[:12]
-    target = CACHE / f"foxglove-{digest}"
-    if not (target / "node_modules" / "@mcap" / "core").exists():
-        target.mkdir(parents=True, exist_ok=True)
-        for name in ("package.json", "read_mcap.mjs"):
-            shutil.copy(FOXGLOVE / name, target / name)
-        done = subprocess.run(
-            ["npm", "install", "--no-audit", "--no-fund", "--silent"],
-            cwd=target,
-            capture_output=True,
-            text=True,
-            timeout=300,
-        )
-        if done.returncode != 0:
-            pytest.skip(f"npm could not install @mcap/core (no registry?): {done.stderr.strip()[:200]}")
-    shutil.copy(FOXGLOVE / "read_mcap.mjs", target / "read_mcap.mjs")
-    return target / "read_mcap.mjs"
+    """tests/foxglove/read_mcap.mjs beside its installed npm packages."""
+    return node_script(FOXGLOVE / "read_mcap.mjs")
 
 
 def _foxglove(script: Path, path: Path) -> dict:

@@ -130,6 +130,25 @@ def _index_chunk(content: bytes) -> tuple[list[MessageIndex], list[Schema | Chan
     return list(indexes.values()), definitions
 
 
+def _definitions_in(content: bytes) -> list[Schema | Channel]:
+    """The schema and channel records of a chunk's content, stepping over every other record by its length."""
+    from io import BytesIO
+
+    from mcap.data_stream import ReadDataStream
+
+    found: list[Schema | Channel] = []
+    offset, end = 0, len(content)
+    while offset + 9 <= end:
+        opcode, length = _RECORD_HEADER.unpack_from(content, offset)
+        if offset + 9 + length > end:
+            break  # a record cut off at the end (salvaged chunks)
+        if opcode in (0x03, 0x04):
+            stream = ReadDataStream(BytesIO(content[offset + 9 : offset + 9 + length]))
+            found.append(Schema.read(stream) if opcode == 0x03 else Channel.read(stream))
+        offset += 9 + length
+    return found
+
+
 def _records_in(content: bytes) -> Iterator[tuple[Any, int]]:
     from io import BytesIO
 
@@ -367,8 +386,13 @@ class McapReader:
         chunk = McapChunk(record, indexes, self.path, self.connections)
         if not self.info.compression:  # a file without chunk index: its chunks say
             self.info.compression = self.info.chunk_compression = record.compression
-        if not indexes or not chunk.channel_ids <= self.connections.keys():
-            found, definitions = _index_chunk(chunk.content())
+        # Without a summary that lists every channel, any chunk may hold a schema or channel record (even one
+        # without messages, or one of a channel whose messages come in later chunks): look inside each.
+        unsure = not self.info.connections_first
+        if not indexes or unsure or not chunk.channel_ids <= self.connections.keys():
+            found, definitions = (
+                _index_chunk(chunk.content()) if not indexes else ([], _definitions_in(chunk.content()))
+            )
             for item in definitions:
                 if isinstance(item, Schema):
                     self._add_schema(item)

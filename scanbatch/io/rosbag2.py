@@ -435,13 +435,13 @@ class Rosbag2Writer:
             owner=bag,
         )
         cursor = bag.storage.cursor
-        if topic.msgtype not in bag.added_types:
+        if topic.msgtype not in bag.added_types and definition.encoding:  # none for a type without definition:
             cursor.execute(
                 "INSERT INTO message_definitions (topic_type, encoding, encoded_message_definition, "
                 "type_description_hash) VALUES(?, ?, ?, ?)",
                 (topic.msgtype, definition.encoding, definition.text, definition.type_hash),
             )
-            bag.added_types.add(topic.msgtype)
+            bag.added_types.add(topic.msgtype)  # rosbags cannot read a row of encoding '' (rosbag2's way)
         cursor.execute(
             "INSERT INTO topics VALUES(?, ?, ?, ?, ?, ?)",
             (connection.id, topic.topic, topic.msgtype, "cdr", topic.qos, definition.type_hash),
