@@ -14,6 +14,7 @@ from collections import Counter
 from pathlib import Path
 
 import pytest
+import zstandard
 from corpus import (
     VARIANTS_SCRIPT,
     Entry,
@@ -234,7 +235,10 @@ def _check_readers(output: Path, out: View, target: str) -> None:
     if target == "mcap":
         assert check_indexed(output) == out.total
     elif target == "rosbag2":
-        storage = sorted(output.glob("*.mcap"))
+        for packed in output.glob("*.mcap.zstd"):  # a bag compressed per file: its MCAP, unpacked
+            with packed.open("rb") as stream:
+                (output.parent / packed.stem).write_bytes(zstandard.ZstdDecompressor().stream_reader(stream).read())
+        storage = sorted(output.glob("*.mcap")) or sorted(output.parent.glob("*.mcap"))
         assert sum(check_indexed(f) for f in storage) == out.total
     if target.startswith("rosbag2"):
         from rosbags.rosbag2 import Reader
