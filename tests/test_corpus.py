@@ -206,6 +206,8 @@ def _metadata_kept(connection: ConnectionView, stored: set[ConnectionView], targ
     and nothing else but what the family adds."""
     kept, added = KEPT_METADATA[target], ADDED_METADATA.get(target, set())
     want = {k: v for k, v in connection.metadata if kept is None or k in kept}
+    if target == "rosbag2-sqlite3" and want.get("topic_type_hash") == "":
+        del want["topic_type_hash"]  # its column holds '' for a hash the input does not know
     return any(
         {k: v for k, v in other.metadata if k in want} == want and set(other.meta()) - set(want) <= added
         for other in stored

@@ -37,15 +37,15 @@ def check_ros2_topic(like: Connection) -> None:
 
 
 def ros2_definition(like: Connection) -> Ros2Definition:
-    """The input's definition of ``like`` as it is, with its type hash: the input's, else computed when the
-    definition is ROS 2 message text that rosbags parses, else ''."""
+    """The input's definition of ``like`` as it is, with its type hash: the input's (even when it says ''), else
+    computed when the definition is ROS 2 message text that rosbags parses, else ''."""
     encoding = like.schema_encoding if like.schema_encoding in _SCHEMA_ENCODINGS else ""
     if not encoding and like.msgdef and like.encoding == "cdr":
         encoding = "ros2msg"  # an MCAP channel that names no schema encoding for its text
     text = like.msgdef if encoding else ""
-    digest = like.digest if like.digest.startswith("RIHS01_") else like.metadata.get("topic_type_hash", "")
-    if not digest and encoding == "ros2msg":
-        digest = _rihs01(like.msgtype, text)
+    digest = like.digest if like.digest.startswith("RIHS01_") else like.metadata.get("topic_type_hash")
+    if digest is None:  # the input names no hash (one that says '' keeps it)
+        digest = _rihs01(like.msgtype, text) if encoding == "ros2msg" else ""
     return Ros2Definition(text, encoding, digest)
 
 

@@ -109,7 +109,9 @@ class McapChunk:
                 opcode, length, channel, sequence, log_time, publish_time = _MESSAGE_HEADER.unpack_from(content, offset)
             except struct.error:
                 raise DamagedInputError(f"{self.path}: message index points past the end of its chunk") from None
-            if opcode != _MESSAGE_OPCODE or channel not in connections or offset + 9 + length > len(content):
+            if opcode == _MESSAGE_OPCODE and channel not in connections:
+                raise DamagedInputError(f"{self.path}: a message of channel {channel}, which the file never defines")
+            if opcode != _MESSAGE_OPCODE or offset + 9 + length > len(content):
                 raise DamagedInputError(f"{self.path}: message index points at no message of channel {channel}")
             data = content[offset + _MESSAGE_HEADER.size : offset + 9 + length]
             out.append(RawMessage(connections[channel], log_time, publish_time, data, sequence))
@@ -225,7 +227,9 @@ class McapReader:
         self.info.schema_ids = frozenset(summary.schemas)
         for channel in summary.channels.values():
             self._announce(channel)
-        self.info.connections_first = not self._waiting
+        stats = summary.statistics
+        listed = len(summary.channels) == stats.channel_count if stats is not None else bool(summary.channels)
+        self.info.connections_first = listed and not self._waiting  # else chunks may hold more definitions
         if summary.statistics is not None:
             self.info.message_count = self.promised = summary.statistics.message_count
         if summary.chunk_indexes:
