@@ -78,5 +78,6 @@ def inspect_recording(reader: Reader) -> RecordingInfo:
     ends = [t.last_ns for t in topics.values() if t.last_ns is not None]
     result.start_ns, result.end_ns = (min(starts), max(ends)) if starts else (None, None)
     result.topics = sorted(topics.values(), key=lambda t: t.topic)
+    result.compression = info.compression  # an MCAP without chunk index: known once its chunks were read
     result.damage = list(reader.damage.notes)
     return result

@@ -14,6 +14,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from scanbatch.cli import cli
 
 SHARED = Path(os.environ.get("SCANBATCH_SHARED", Path(__file__).resolve().parents[2] / "shared"))
+DATA = Path(__file__).parent / "data"  # recordings of other tools kept in the repository (see its README)
 
 
 def needs_shared(sub: str) -> Path:

@@ -299,12 +299,13 @@ def mcap_variants() -> list[tuple[str, str, dict]]:
     return out
 
 
-def write_mcap_variants(script: Path, folder: Path) -> dict[str, Path]:
-    """Every @mcap/core variant, written by one node process; name -> file."""
+def write_mcap_files(script: Path, folder: Path, files: dict[str, tuple[str, dict]]) -> dict[str, Path]:
+    """MCAP files laid out by tests/corpus/mcap_variants.mjs, all by one node process: name -> (content kind,
+    layout) in, name -> file out."""
     folder.mkdir(parents=True, exist_ok=True)
-    contents = {kind: mcap_content(kind) for kind in ("ros2", "ros1", "foreign", "empty")}
+    contents = {kind: mcap_content(kind) for kind in {kind for kind, _ in files.values()}}
     jobs, paths = [], {}
-    for name, kind, layout in mcap_variants():
+    for name, (kind, layout) in files.items():
         paths[name] = folder / f"{name}.mcap"
         profile, records = contents[kind]
         jobs.append({"path": str(paths[name]), "profile": profile, "records": records, "layout": layout})
@@ -313,6 +314,11 @@ def write_mcap_variants(script: Path, folder: Path) -> dict[str, Path]:
     done = subprocess.run(["node", str(script), str(spec)], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     return paths
+
+
+def write_mcap_variants(script: Path, folder: Path) -> dict[str, Path]:
+    """Every @mcap/core variant of the corpus; name -> file."""
+    return write_mcap_files(script, folder, {name: (kind, layout) for name, kind, layout in mcap_variants()})
 
 
 def mcap_variant_entries(written: Callable[[], dict[str, Path]]) -> list[Entry]:

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import needs_shared
+from conftest import DATA
 from recordings import (
     FORMATS,
     Scan,
@@ -341,8 +341,7 @@ def test_stdin_to_stdout_pipeline_as_real_processes(tmp_path, chain):
 
 
 def test_real_psen_recording_with_changing_beam_counts(tmp_path, chain, run_cli):
-    real = needs_shared("data/real")
-    source = real / "psen_scan_v2_template_success.bag"
+    source = DATA / "real" / "psen_scan_v2_template_success.bag"
     output = tmp_path / "psen.bag"
     result = run_cli("filter", source, output, "--chain", chain, "--json")
     assert result.exit_code == 0, result.output

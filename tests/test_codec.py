@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import needs_shared
+from conftest import DATA
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from recordings import ROS1_STORE, ROS2_STORE, SCAN, Scan, scans_from_batch, serialize_scan
@@ -126,7 +126,7 @@ def test_real_hokuyo_and_psen_scans_round_trip():
     """Every scan of the real ROS1 recordings decodes and re-encodes to the same bytes."""
     from rosbags.rosbag1 import Reader
 
-    real = needs_shared("data/real")
+    real = DATA / "real"
     for name in ("psen_scan_v2_template_success.bag",):
         with Reader(real / name) as reader:
             conns = [c for c in reader.connections if c.msgtype == SCAN]

@@ -8,7 +8,7 @@ import sqlite3
 import struct
 
 import pytest
-from conftest import needs_shared
+from conftest import DATA
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from recordings import read_back, scans_from_batch, write_recording
@@ -161,7 +161,7 @@ def test_rosbag1_with_a_corrupt_chunk(tmp_path, chain, run_cli):
 
 def test_real_bag_with_a_misstated_index_is_read_whole(tmp_path, chain, run_cli):
     """scan_tools' 2010 Hokuyo bag, which rosbags refuses: its IndexData states 5560 bytes for 278 entries."""
-    source = needs_shared("data/real") / "scan_tools_laser_scan_matcher_demo.bag"
+    source = DATA / "real" / "scan_tools_laser_scan_matcher_demo.bag"
     output = tmp_path / "demo.bag"
     result = run_cli("filter", source, output, "--chain", chain, "--json")
     assert result.exit_code == 0, result.output

@@ -159,7 +159,7 @@ class Bag1Chunk:
                 t = time_ns(fields["time"])
                 out.append(RawMessage(self.connections[read_u32(fields["conn"])], t, t, content[start : start + size]))
             except (ValueError, KeyError, IndexError, struct.error) as err:
-                raise DamagedInputError(f"{self.path}: chunk index points at no message ({err})") from None
+                raise DamagedInputError(f"{self.path}: chunk index points at no message ({_describe(err)})") from None
         return out
 
     def record_parts(self) -> tuple[bytes, bytes]:
@@ -225,8 +225,14 @@ class Rosbag1Reader:
         self._data_end = self._index_pos if 0 < self._index_pos <= os.fstat(self._file.fileno()).st_size else 0
         self.info = SourceInfo(family=ROSBAG1, path=self.path)
         self._delivered = 0  # messages yielded, loose or in chunks
-        if self._index_pos:
+        if self._data_end:
             self._read_index(read_u32(fields["conn_count"]), read_u32(fields["chunk_count"]))
+        elif self._index_pos:
+            self.damage.note(
+                f"the bag header places its index at byte {self._index_pos}, past the end of the file (cut off?)",
+                "the chunks were read one by one instead",
+                lost=False,
+            )
         else:
             self.damage.note(
                 "the bag is not indexed (a recording that was not closed)", "read chunk by chunk", lost=False

@@ -15,6 +15,7 @@
 //     summaryOffsets  the optional records and indexes
 //     pad             extra bytes at the end of every record that may have them (readers must skip them)
 //     noCrcs          0 instead of the data section, summary, chunk and attachment CRCs
+//     statisticsExtra messages the statistics count beyond those written (a file that lost some)
 import { writeFile } from "node:fs/promises";
 import { crc32, crc32Final, crc32Init, crc32Update } from "@foxglove/crc";
 import { McapChunkBuilder, McapRecordBuilder, Opcode } from "@mcap/core";
@@ -195,7 +196,10 @@ class Layout {
       const s = this.stats;
       group(Opcode.STATISTICS, () =>
         out.writeStatistics({
-          ...s, messageStartTime: s.messageStartTime ?? 0n, messageEndTime: s.messageEndTime ?? 0n,
+          ...s,
+          messageCount: s.messageCount + BigInt(this.o.statisticsExtra ?? 0),
+          messageStartTime: s.messageStartTime ?? 0n,
+          messageEndTime: s.messageEndTime ?? 0n,
         }),
       );
     }
