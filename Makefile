@@ -5,7 +5,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install test lint demo bench clean
+.PHONY: install test corpus lint demo bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -19,6 +19,10 @@ lint: $(STAMP)
 
 test: lint
 	$(BIN)/python -m pytest -n 2 -q
+
+# The whole corpus of other tools' recordings (tests/test_corpus.py; `make test` runs its fast part).
+corpus: $(STAMP)
+	$(BIN)/python -m pytest -n 2 -q -m corpus tests/test_corpus.py
 
 demo: $(STAMP)
 	mkdir -p examples/out

@@ -76,7 +76,6 @@ _FAST_DATA = {
     "only_services.mcap",
     "rosbag.js-example-lz4.bag",
     "rosbag.js-no-messages.bag",
-    "sick_scan_xd-rms_1xxx_lms_1xx_movement_off.bag",
     "scan_tools_laser_scan_matcher_demo.bag",
 }
 

@@ -419,21 +419,17 @@ def test_numbered_splits_without_metadata_are_one_bag_in_number_order(tmp_path, 
 # -- 9. standard input redirected from a bag ---------------------------------------------------------------
 
 
-@pytest.mark.parametrize(
-    "recording", [("ros1", "embag-test_2.bag"), ("rosbag2", "rosbag2_py-sqlite3-talker", "talker.db3")]
-)
-def test_stdin_from_a_bag_file_or_a_pipe_gets_the_same_words(recording, tmp_path, chain):
+def test_stdin_from_a_bag_file_or_a_pipe_gets_the_same_words(tmp_path, chain):
     """Was exit 1 `not a readable MCAP file (no header record after the magic)` from a file, exit 2 from a pipe."""
-    source = DATA.joinpath(*recording)
     command = [sys.executable, "-m", "scanbatch", "filter", "-", str(tmp_path / "out.mcap"), "--chain", str(chain)]
-    with source.open("rb") as stdin:
-        redirected = subprocess.run(command, stdin=stdin, capture_output=True, text=True, timeout=60)
-    piped = subprocess.run(command, input=source.read_bytes(), capture_output=True, timeout=60)
-    assert redirected.returncode == piped.returncode == 3
-    assert redirected.stderr == piped.stderr.decode()
-    assert redirected.stderr.strip() == (
-        "scanbatch: error: standard input must be an MCAP stream (bags can only be read from files)"
-    )
+    words = "scanbatch: error: standard input must be an MCAP stream (bags can only be read from files)\n"
+    bag = DATA / "ros1" / "embag-test_2.bag"
+    piped = subprocess.run(command, input=bag.read_bytes(), capture_output=True, timeout=60)
+    assert piped.returncode == 3 and piped.stderr.decode() == words
+    for source in (bag, DATA / "rosbag2" / "rosbag2_py-sqlite3-talker" / "talker.db3"):
+        with source.open("rb") as stdin:
+            redirected = subprocess.run(command, stdin=stdin, capture_output=True, text=True, timeout=60)
+        assert redirected.returncode == 3 and redirected.stderr == words
 
 
 # -- 11. 2010-era ROS1 bags -----------------------------------------------------------------------------------

@@ -367,8 +367,9 @@ class McapReader:
             check_promised(self.damage, self.promised, self.delivered, "the file's statistics")
 
     def _message(self, record: Message) -> Iterator[Record]:
-        self._settle([record.channel_id])
-        yield from self._flush_announced()
+        if record.channel_id in self._waiting:
+            self._settle([record.channel_id])
+            yield from self._flush_announced()
         connection = self.connections.get(record.channel_id)
         if connection is None:
             raise DamagedInputError(f"{self.path}: message on channel {record.channel_id}, never defined")
