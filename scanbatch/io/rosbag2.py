@@ -58,42 +58,46 @@ def bag_metadata(directory: Path) -> dict:
 def open_rosbag2(path: Path, strict: bool = False) -> Reader:
     """A ROS 2 bag directory (or a lone .db3): uncompressed mcap storage is read with scanbatch's own MCAP reader,
     the rest (sqlite3, compressed bags) with rosbags'."""
-    if path.is_dir():
-        damage = DamageLog(str(path), strict)
-        try:
-            meta: dict | None = bag_metadata(path)
-        except DamagedInputError as err:
-            meta, problem = None, err
-        storage = str(meta.get("storage_identifier") or "") if meta else ""
-        files = _listed_files(path, meta) if meta else None
-        if files is None:
-            files = storage_files(path)
-            if meta is None:
-                damage.note(
-                    str(problem).removeprefix(f"{path}: "),
-                    f"read {', '.join(f.name for f in files)} on their own (`ros2 bag reindex {path}` rebuilds "
-                    "metadata.yaml)",
-                    lost=False,
-                )
-            else:
-                damage.note(
-                    "metadata.yaml lists storage files that are not there",
-                    f"read {', '.join(f.name for f in files)} instead",
-                    lost=False,
-                )
-        plain = not (meta or {}).get("compression_mode")
-        if files and plain and (storage or "mcap") == "mcap" and all(f.suffix == ".mcap" for f in files):
-            from scanbatch.io.rosbag2_mcap import McapBagReader
+    found = _mcap_storage(path) if path.is_dir() else None
+    if found is None:
+        return Rosbag2Reader(path, strict)
+    from scanbatch.io.rosbag2_mcap import McapBagReader
 
-            info = SourceInfo(
-                family=ROSBAG2,
-                path=str(path),
-                storage="mcap",
-                custom_data={str(k): str(v) for k, v in ((meta or {}).get("custom_data") or {}).items()},
-                message_count=_count(meta),
-            )
-            return McapBagReader(files, damage, info, _count(meta))
-    return Rosbag2Reader(path, strict)
+    meta, files, problem = found
+    damage = DamageLog(str(path), strict)
+    if problem:
+        damage.note(
+            problem,
+            f"read {', '.join(f.name for f in files)} on their own (`ros2 bag reindex {path}` rebuilds metadata.yaml)",
+            lost=False,
+        )
+    custom = (meta or {}).get("custom_data") or {}
+    info = SourceInfo(
+        family=ROSBAG2,
+        path=str(path),
+        storage="mcap",
+        custom_data={str(k): str(v) for k, v in custom.items()} if isinstance(custom, dict) else {},
+        message_count=_count(meta),
+    )
+    return McapBagReader(files, damage, info, _count(meta))
+
+
+def _mcap_storage(directory: Path) -> tuple[dict | None, list[Path], str] | None:
+    """For a bag in uncompressed mcap storage: its metadata (None when unreadable), the storage files to read, and
+    what is wrong with its metadata ('' when nothing); None for any other bag."""
+    try:
+        meta, problem = bag_metadata(directory), ""
+    except DamagedInputError as err:
+        meta, problem = None, str(err).removeprefix(f"{directory}: ")
+    files = _listed_files(directory, meta) if meta else None
+    if files is None:
+        files = storage_files(directory)
+        problem = problem or "metadata.yaml lists storage files that are not there"
+    if (meta or {}).get("compression_mode") or ((meta or {}).get("storage_identifier") or "mcap") != "mcap":
+        return None
+    if not files or any(f.suffix != ".mcap" for f in files):
+        return None
+    return meta, files, problem
 
 
 def _listed_files(directory: Path, meta: dict) -> list[Path] | None:
