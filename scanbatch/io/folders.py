@@ -40,6 +40,8 @@ def check_one_bag(directory: Path) -> list[Path]:
     one_kind = len(found) == len(files) and len({p.suffix for p in files}) == 1  # no .bag, no mix of storages
     if one_kind and (len(files) == 1 or (len(stems) == 1 and None not in stems)):
         return files
+    if len(found) == 1:
+        raise UnreadableInputError(f"{directory}: holds {found[0].name}, which is not a ROS 2 bag; give the file itself")
     raise UnreadableInputError(
         f"{directory}: a folder of {len(found)} separate recordings ({_listing(found)}), not one ROS 2 bag "
         "(which has a metadata.yaml, or storage files name_0, name_1, ... of one name); give them one at a time"
