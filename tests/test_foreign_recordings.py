@@ -422,7 +422,7 @@ def test_numbered_splits_without_metadata_are_one_bag_in_number_order(tmp_path, 
 def test_stdin_from_a_bag_file_or_a_pipe_gets_the_same_words(tmp_path, chain):
     """Was exit 1 `not a readable MCAP file (no header record after the magic)` from a file, exit 2 from a pipe."""
     command = [sys.executable, "-m", "scanbatch", "filter", "-", str(tmp_path / "out.mcap"), "--chain", str(chain)]
-    words = "scanbatch: error: standard input must be an MCAP stream (bags can only be read from files)\n"
+    words = "scanbatch: error: -: standard input must carry an MCAP stream (bags can only be read from files)\n"
     bag = DATA / "ros1" / "embag-test_2.bag"
     piped = subprocess.run(command, input=bag.read_bytes(), capture_output=True, timeout=60)
     assert piped.returncode == 3 and piped.stderr.decode() == words

@@ -420,7 +420,7 @@ class McapReader:
 
 def _check_magic(stream: IO[bytes], path: str) -> None:
     """Refuse what is not MCAP before reading it: standard input redirected from a bag file and piped from one get
-    the same words."""
+    the same words, and so does a FIFO or device."""
     if stream.seekable():
         start = stream.tell()
         head = stream.read(len(MAGIC))
@@ -428,8 +428,9 @@ def _check_magic(stream: IO[bytes], path: str) -> None:
     else:
         head = stream.peek(len(MAGIC))[: len(MAGIC)]
     if not head.startswith(MAGIC):
-        if path == "-":
-            raise UnreadableInputError("standard input must be an MCAP stream (bags can only be read from files)")
+        if path == "-" or not stream.seekable():
+            what = "standard input" if path == "-" else "a pipe or device"
+            raise UnreadableInputError(f"{path}: {what} must carry an MCAP stream (bags can only be read from files)")
         raise UnreadableInputError(f"{path}: not an MCAP file")
 
 
