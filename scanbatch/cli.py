@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import json
+import math
 import os
 import sys
 from collections.abc import Callable, Iterator
@@ -15,16 +16,29 @@ import click
 
 from scanbatch import __version__
 from scanbatch.chain.config import FLAVOURS, ChainConfig, load_chain
-from scanbatch.errors import EXIT_DAMAGED, EXIT_INTERRUPTED, EXIT_USAGE, Interrupted, RefusedDamageError, ScanbatchError
-from scanbatch.io import FAMILIES, MCAP, STDIO, Reader, Writer, detect_input, open_reader, open_writer, output_family
+from scanbatch.errors import (
+    EXIT_DAMAGED,
+    EXIT_TOO_CHANGED,
+    EXIT_USAGE,
+    Interrupted,
+    RefusedDamageError,
+    ScanbatchError,
+)
+from scanbatch.io import FAMILIES, MCAP, STDIO, Reader, Writer, detect_input, open_reader, open_writer
 from scanbatch.io.atomic import atomic_output
 from scanbatch.io.destination import Destination, check_output, check_stdout, input_guards, stdout_guard
+from scanbatch.output_choice import ALL_COMPRESSIONS, OutputChoice, choose_output
 from scanbatch.pipeline import FilterOptions, RunSummary, run_filter
-
-
-def _fail(message: str, code: int) -> None:
-    click.echo(f"scanbatch: error: {message}", err=True)
-    sys.exit(code)
+from scanbatch.shell import (
+    ScanbatchGroup,
+    command_line,
+    emit_json,
+    fail,
+    json_mode,
+    pipe_closed,
+    refuse_terminals,
+    warn,
+)
 
 
 def handles_errors(command: Callable) -> Callable:
@@ -35,23 +49,26 @@ def handles_errors(command: Callable) -> Callable:
         try:
             return command(*args, **kwargs)
         except ScanbatchError as err:
-            _fail(str(err), err.exit_code)
-        except (KeyboardInterrupt, Interrupted):
-            _fail("interrupted; nothing is left half-written", EXIT_INTERRUPTED)
+            fail(str(err), err.exit_code)
+        except (KeyboardInterrupt, Interrupted) as err:
+            stop = err if isinstance(err, Interrupted) else Interrupted()
+            fail(f"interrupted ({stop.name}); {stop.detail or 'nothing is left half-written'}", stop.exit_code)
+        except BrokenPipeError:  # whoever read stdout stopped reading (`| head`)
+            pipe_closed()
         except PermissionError as err:
-            _fail(f"{err.filename or 'a file'}: permission denied", EXIT_USAGE)
+            fail(f"{err.filename or 'a file'}: permission denied", EXIT_USAGE)
         except OSError as err:
             where = f"{err.filename}: " if err.filename else ""
-            _fail(f"{where}{err.strerror or err}", EXIT_DAMAGED)
+            fail(f"{where}{err.strerror or err}", EXIT_DAMAGED)
         except Exception as err:
             if os.environ.get("SCANBATCH_DEBUG"):
                 raise
-            _fail(f"internal error ({type(err).__name__}: {err}); SCANBATCH_DEBUG=1 shows where", EXIT_DAMAGED)
+            fail(f"internal error ({type(err).__name__}: {err}); SCANBATCH_DEBUG=1 shows where", EXIT_DAMAGED)
 
     return wrapper
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(name="scanbatch", cls=ScanbatchGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="scanbatch")
 def cli() -> None:
     """Clean the LaserScans in MCAP, ROS1 bag and ROS 2 bag recordings with laser_filters chains."""
@@ -99,16 +116,15 @@ def _parse_chains(
     return chains
 
 
-def _chain_warnings(chains: list[Any], strict: bool) -> list[str]:
-    """Print each warning of the chains once (or, with --strict, refuse the first); returns them all."""
+def _chain_warnings(chains: list[Any], strict: bool) -> None:
+    """Say each warning of the chains once (or, with --strict, refuse the first)."""
     notes = list(dict.fromkeys(note for chain in chains for note in chain.warnings))
     if strict and notes:
         more = len(notes) - 1
         more = f"; {more} more warning{'s' if more > 1 else ''}" if more else ""
         raise ScanbatchError(f"{notes[0]} (refused: --strict{more})")
     for note in notes:
-        click.echo(f"scanbatch: warning: {note}", err=True)
-    return notes
+        warn(note)
 
 
 _NODE_HELP = "The node whose chain to read, in a file with chains for several nodes."
@@ -135,8 +151,6 @@ def _parse_tf_options(
     cloud_frame: str | None,
 ) -> dict[str, Any]:
     """tf: the transform and point-cloud options of ``filter`` as FilterOptions fields."""
-    import math
-
     records = []
     for parent, child, *numbers in static_transforms:
         from scanbatch.tf.buffer import static_transform  # loads scipy: only when transforms are given
@@ -167,10 +181,25 @@ def _parse_tf_options(
     }
 
 
+def _percent(ctx: click.Context, param: click.Parameter, value: str | None) -> float | None:
+    """``--max-changed 20%`` (or ``20``): a percentage from 0 to 100."""
+    if value is None:
+        return None
+    try:
+        percent = float(value.strip().removesuffix("%"))
+    except ValueError:
+        percent = math.nan
+    if not 0 <= percent <= 100:
+        raise click.BadParameter(f"{value!r}: give a percentage from 0 to 100, e.g. 20%")
+    return percent
+
+
 @cli.command("filter")
 @click.argument("input_path", metavar="INPUT")
-@click.argument("output_path", metavar="OUTPUT")
+@click.argument("output_path", metavar="OUTPUT", required=False)
+@click.option("-o", "--output", "output_option", metavar="OUTPUT", help="OUTPUT, as an option (as mcap filter -o).")
 @click.option(
+    "-c",
     "--chain",
     "chains",
     multiple=True,
@@ -180,6 +209,7 @@ def _parse_tf_options(
 )
 @click.option("--node", "nodes", multiple=True, metavar="[TOPIC=]NODE", help=f"{_NODE_HELP} Repeatable: one per topic.")
 @click.option(
+    "-t",
     "--topic",
     "topics",
     multiple=True,
@@ -196,6 +226,11 @@ def _parse_tf_options(
 @click.option("--replace", is_flag=True, help="Put the filtered scans on the original topic instead of the originals.")
 @click.option("--format", "fmt", type=click.Choice(FAMILIES), help="Output format (default: by OUTPUT's extension).")
 @click.option("--storage", type=click.Choice(["mcap", "sqlite3"]), help="ROS 2 bag storage (default mcap).")
+@click.option(
+    "--compression",
+    type=click.Choice(ALL_COMPRESSIONS),
+    help="Output compression: MCAP none/lz4/zstd, ROS1 none/bz2/lz4, ROS 2 none/zstd (default: like INPUT).",
+)
 @click.option(
     "--compat",
     type=click.Choice(FLAVOURS),
@@ -242,7 +277,10 @@ def _parse_tf_options(
 )
 @click.option("--cloud-frame", metavar="FRAME", help="The frame of the --cloud-topic clouds.")
 @click.option(
-    "--force", is_flag=True, help="Replace OUTPUT (and the --report page) if it exists: a file, or a folder of one bag."
+    "-f",
+    "--force",
+    is_flag=True,
+    help="Replace OUTPUT (and the --report page) if it exists: a file, or a folder of one bag.",
 )
 @click.option(
     "--strict",
@@ -250,16 +288,26 @@ def _parse_tf_options(
     help="Any damage in INPUT, or a chain ROS reads otherwise than it seems to say, is an error.",
 )
 @click.option(
-    "--json", "as_json", is_flag=True, help="Print the summary as JSON (on stdout, or stderr when OUTPUT is -)."
+    "--json",
+    "as_json",
+    is_flag=True,
+    help="Print the summary, warnings and errors as one JSON document (on stdout, or stderr when OUTPUT is -).",
 )
-@click.option("--quiet", "-q", is_flag=True, help="No progress bar and no summary.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary (warnings and errors still).")
+@click.option(
+    "--max-changed",
+    callback=_percent,
+    metavar="PCT",
+    help="Exit 4 when the chain changed more than PCT % of a topic's beams (changed, cut or dropped).",
+)
 @click.option(
     "--report", "report_path", metavar="FILE", help="Also write the run as a page: .html or .md, with figures."
 )
 @handles_errors
 def filter_command(
     input_path: str,
-    output_path: str,
+    output_path: str | None,
+    output_option: str | None,
     chains: tuple[str, ...],
     nodes: tuple[str, ...],
     topics: tuple[str, ...],
@@ -267,6 +315,7 @@ def filter_command(
     replace: bool,
     fmt: str | None,
     storage: str | None,
+    compression: str | None,
     compat: str | None,
     disabled: tuple[str, ...],
     batch_size: int,
@@ -280,6 +329,7 @@ def filter_command(
     strict: bool,
     as_json: bool,
     quiet: bool,
+    max_changed: float | None,
     report_path: str | None,
 ) -> None:
     """Filter the scans of INPUT and write OUTPUT: every original message plus the filtered scans.
@@ -289,8 +339,12 @@ def filter_command(
     be - for an MCAP stream on stdin/stdout, or a FIFO or device (read once, written in place).
     """
     from scanbatch.chain.chain import FilterChain, check_disabled
-    from scanbatch.report import summary_dict, summary_text
+    from scanbatch.report import over_limit, summary_dict, summary_text
 
+    output_path = _one_output(output_path, output_option)
+    if as_json:
+        json_mode(err=output_path == STDIO)
+    refuse_terminals(input_path, output_path)
     options = FilterOptions(
         chains=_parse_chains(chains, compat, nodes),
         topics=topics,
@@ -305,15 +359,16 @@ def filter_command(
         raise ScanbatchError("--replace and --output-topic exclude each other")
     check_disabled(options.chains.values(), disabled)
     # every parameter checked before any output exists
-    notes = _chain_warnings([FilterChain(c, disabled, compat) for c in options.chains.values()], strict)
+    _chain_warnings([FilterChain(c, disabled, compat) for c in options.chains.values()], strict)
     guards = input_guards(
         input_path, detect_input(input_path)[1], [c.source for c in options.chains.values()], input_path == STDIO
     )
     destination = None if output_path == STDIO else check_output(output_path, guards, force)
     if destination is None:
         check_stdout(guards)
-    family = output_family(output_path, fmt, stream=destination is not None and destination.stream)
-    if destination is not None and destination.stream and family != MCAP:
+    stream = destination is not None and destination.stream
+    choice = choose_output(output_path, fmt, storage, compression, stream=stream)
+    if stream and choice.family != MCAP:
         raise ScanbatchError(f"{output_path}: a device or pipe takes only MCAP (--format mcap)")
     report = None
     if report_path:  # plot: per-scan counts for the report's figures
@@ -325,38 +380,52 @@ def filter_command(
         )
         options.recorders = {}
     try:
-        summary = _run(input_path, destination, family, storage, strict, options, quiet)
-        summary.chain_warnings = notes
-        if as_json:
-            to_stdout = destination is not None and not destination.writes_stdout()
-            click.echo(json.dumps(summary_dict(summary), indent=2), err=not to_stdout)
-        elif not quiet:
+        summary = _run(input_path, destination, choice, strict, options, quiet or as_json)
+        if not as_json and not quiet:
             click.echo(summary_text(summary), err=True)
         if report is not None:
             from scanbatch.report_page import write_report
 
-            write_report(report, summary, options, options.recorders or {})
+            for note in write_report(report, summary, options, options.recorders or {}, command_line()):
+                warn(f"--report {report_path}: {note}")
     except (KeyboardInterrupt, Interrupted):
         done = [d.label for d in (destination, report) if d is not None and d.complete]
         if done:  # the interrupt came after the rename: say what is whole
             click.echo(f"scanbatch: {' and '.join(done)} complete before the interrupt, and kept", err=True)
         raise
     for note in summary.damage:
-        click.echo(f"scanbatch: warning: {summary.input}: {note}", err=True)
+        warn(f"{summary.input}: {note}")
+    error, code = None, 0
     if summary.data_lost:
-        click.echo(
-            "scanbatch: error: part of the input could not be read; OUTPUT holds everything that could "
-            "(--strict refuses damaged input instead)",
-            err=True,
+        error = (
+            "part of the input could not be read; OUTPUT holds everything that could "
+            "(--strict refuses damaged input instead)"
         )
-        sys.exit(EXIT_DAMAGED)
+        code = EXIT_DAMAGED
+    elif max_changed is not None and (too_changed := over_limit(summary, max_changed)):
+        error, code = "; ".join(too_changed) + " (OUTPUT is written)", EXIT_TOO_CHANGED
+    if as_json:
+        emit_json(summary_dict(summary), error, code)
+    elif error:
+        click.echo(f"scanbatch: error: {error}", err=True)
+    sys.exit(code)
+
+
+def _one_output(positional: str | None, option: str | None) -> str:
+    """OUTPUT, given as the second argument or as -o OUTPUT (not both, not neither)."""
+    if positional is not None and option is not None:
+        raise ScanbatchError(f"OUTPUT given twice ({positional} and -o {option}): give one")
+    if positional is None and option is None:
+        raise ScanbatchError(
+            "missing OUTPUT: give it after INPUT or as -o OUTPUT, - for stdout (see 'scanbatch filter --help')"
+        )
+    return positional if positional is not None else option
 
 
 def _run(
     input_path: str,
     destination: Destination | None,
-    family: str,
-    storage: str | None,
+    choice: OutputChoice,
     strict: bool,
     options: FilterOptions,
     quiet: bool,
@@ -364,7 +433,7 @@ def _run(
     reader = open_reader(input_path, strict)
     try:
         with _progress(reader.info.message_count, quiet) as progress:
-            return _filter_into(reader, destination, family, storage, options, progress)
+            return _filter_into(reader, destination, choice, options, progress)
     finally:
         reader.close()
 
@@ -372,8 +441,7 @@ def _run(
 def _filter_into(
     reader: Reader,
     destination: Destination | None,
-    family: str,
-    storage: str | None,
+    choice: OutputChoice,
     options: FilterOptions,
     progress: Callable[[int], None] | None,
 ) -> RunSummary:
@@ -381,11 +449,21 @@ def _filter_into(
     output_path = STDIO if destination is None else destination.path
     if destination is None or destination.stream:
         stream = None if destination is None else destination.open_stream()
-        writer = open_writer(None, family, reader.info, storage, stream)
-        return _write(reader, writer, options, output_path, family, progress)
+        writer = open_writer(None, choice.family, reader.info, choice.storage, stream, choice.compression)
+        try:
+            return _write(reader, writer, options, output_path, choice.family, progress)
+        except (KeyboardInterrupt, Interrupted) as err:
+            stop = err if isinstance(err, Interrupted) else Interrupted()
+            sent = getattr(writer, "bytes_written", 0) / 1e6
+            where = "on stdout" if destination is None else f"into {output_path}"
+            raise Interrupted(
+                stop.signum,
+                f"the MCAP stream {where} stops short after {sent:.1f} MB: whoever reads it has an incomplete "
+                "recording (no summary or index; `mcap recover` can read what arrived)",
+            ) from None
     with atomic_output(destination) as temporary:
-        writer = open_writer(temporary, family, reader.info, storage)
-        return _write(reader, writer, options, output_path, family, progress)
+        writer = open_writer(temporary, choice.family, reader.info, choice.storage, compression=choice.compression)
+        return _write(reader, writer, options, output_path, choice.family, progress)
 
 
 def _write(
@@ -428,42 +506,36 @@ def _progress(total: int | None, quiet: bool) -> Iterator[Callable[[int], None] 
 
 
 @cli.command("info")
-@click.argument("input_path", metavar="INPUT")
-@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+@click.argument("input_paths", metavar="INPUT...", nargs=-1, required=True)
+@click.option("--full", is_flag=True, help="Read every message (default: the recording's summary where it has one).")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output (a list with several INPUTs).")
 @handles_errors
-def info_command(input_path: str, as_json: bool) -> None:
-    """Show INPUT's format, time span and topics (for scan topics: beams per scan and rate)."""
-    import dataclasses
+def info_command(input_paths: tuple[str, ...], full: bool, as_json: bool) -> None:
+    """Show each INPUT's format, compression, time span and topics; per scan topic its rate and first scan
+    (frame, beams, angles, ranges, intensities), as a chain author needs them."""
+    from scanbatch.info import info_dict, info_lines, inspect
 
-    from scanbatch.info import inspect_recording
-
-    reader = open_reader(input_path)
-    try:
-        info = inspect_recording(reader)
-    finally:
-        reader.close()
+    documents, code = [], 0
+    for path in input_paths:
+        try:
+            info, lost = inspect(path, full)
+        except ScanbatchError as err:  # one bad INPUT among several: say so, go on with the others
+            if len(input_paths) == 1:
+                raise
+            documents.append({"path": path, "error": str(err), "exit_code": err.exit_code})
+            if not as_json:
+                click.echo(f"scanbatch: error: {err}", err=True)
+            code = max(code, err.exit_code)
+            continue
+        code = max(code, EXIT_DAMAGED if lost else 0)
+        documents.append(info_dict(info))
+        if not as_json:
+            click.echo("\n".join(info_lines(info)))
+        for note in info.damage:  # on stderr either way (and in the JSON's "damage")
+            warn(f"{info.path}: {note}")
     if as_json:
-        click.echo(json.dumps(dataclasses.asdict(info) | {"duration_s": info.duration_s}, indent=2))
-        sys.exit(EXIT_DAMAGED if reader.damage.lost else 0)
-    storage = f", storage {info.storage}" if info.storage else ""
-    compression = f", {info.compression} compression" if info.compression else ""
-    click.echo(f"{info.path}: {info.format}{storage}{compression}")
-    if info.start_ns is not None:
-        click.echo(
-            f"  {info.messages} messages, {info.duration_s:.3f} s "
-            f"({info.start_ns / 1e9:.3f} .. {info.end_ns / 1e9:.3f})"
-        )
-    for topic in info.topics:
-        line = f"  {topic.topic}: {topic.type} [{topic.encoding}], {topic.messages} messages"
-        if topic.beams:
-            span = str(topic.beams[0]) if len(topic.beams) == 1 else f"{topic.beams[0]}..{topic.beams[-1]}"
-            rate = f", {topic.rate_hz:.2f} Hz" if topic.rate_hz else ""
-            line += f", {span} beams{rate}"
-        click.echo(line)
-    for note in info.damage:
-        click.echo(f"scanbatch: warning: {info.path}: {note}", err=True)
-    if reader.damage.lost:
-        sys.exit(EXIT_DAMAGED)
+        click.echo(json.dumps(documents[0] if len(input_paths) == 1 else documents, indent=2))
+    sys.exit(code)
 
 
 @cli.command("filters")
@@ -505,8 +577,10 @@ def check_command(chain_path: str, compat: str | None, node: str | None, strict:
 
 @cli.command("plot")
 @click.argument("input_path", metavar="INPUT")
-@click.option("--topic", help="The LaserScan topic to plot (default: the recording's only one, else /scan).")
-@click.option("--chain", "chain_path", metavar="FILE", help="Run this chain (default: compare with TOPIC_filtered).")
+@click.option("-t", "--topic", help="The LaserScan topic to plot (default: the recording's only one, else /scan).")
+@click.option(
+    "-c", "--chain", "chain_path", metavar="FILE", help="Run this chain (default: compare with TOPIC_filtered)."
+)
 @click.option("--node", metavar="NODE", help=_NODE_HELP)
 @click.option("--filtered-topic", metavar="TOPIC", help="Without --chain: the filtered scans' topic.")
 @click.option(

@@ -134,7 +134,7 @@ def test_filter(entry, target, source, run_cli, tmp_path):
     _check_messages(view, out, target, filtered)
     _check_filtered(view, out, scan_topics, summary)
     _check_connections(view, out, target)
-    _check_extras(view, out, target, result.stderr)
+    _check_extras(view, out, target, "\n".join([result.stderr, *summary.get("warnings", [])]))
     _check_readers(output, out, target)
 
 

@@ -365,11 +365,27 @@ def test_info_says_what_compression_the_file_holds(tmp_path, run_cli):
     files["zstd"] = _mcap_python({"compression": CompressionType.ZSTD})(tmp_path)
     files["zstd-no-index"] = write_recording(tmp_path / "z.mcap", "mcap", "cdr", scans_from_batch(simulate_scans(5)))
     first = {name: run_cli("info", path).stdout.splitlines()[0] for name, path in files.items()}
-    assert first["lz4-no-index"].endswith(": mcap, lz4 compression")
-    assert first["plain-chunks"].endswith(": mcap") and first["unchunked"].endswith(": mcap")
-    assert first["zstd"].endswith(": mcap, zstd compression")
+    assert ": mcap, lz4 chunks" in first["lz4-no-index"]
+    assert ": mcap, uncompressed" in first["plain-chunks"] and ": mcap, uncompressed" in first["unchunked"]
+    assert ": mcap, zstd chunks" in first["zstd"] and ": mcap, zstd chunks" in first["zstd-no-index"]
     python_bare = _mcap_python({"index_types": IndexType.NONE, "compression": CompressionType.LZ4})
-    assert run_cli("info", python_bare(tmp_path)).stdout.splitlines()[0].endswith("lz4 compression")
+    assert ": mcap, lz4 chunks" in run_cli("info", python_bare(tmp_path)).stdout.splitlines()[0]
+    stats_only = _node_files(
+        tmp_path,
+        {
+            "s": (
+                "ros2",
+                {
+                    "chunkMessages": 4,
+                    "compression": "lz4",
+                    "statistics": True,
+                    "repeatSchemas": True,
+                    "repeatChannels": True,
+                },
+            )
+        },
+    )["s"]
+    assert ": mcap, lz4 chunks" in run_cli("info", stats_only).stdout.splitlines()[0]  # from its summary alone
 
 
 # -- 8. a folder of several recordings -----------------------------------------------------------------------

@@ -523,7 +523,7 @@ def test_cli_clamped_angles_run_as_noetic_with_a_warning_and_strict_refuses(tmp_
         "max_angle: 200, window: 2, neighbors: 3}}\n"
     )
     output = tmp_path / "out.mcap"
-    result = run_cli("filter", source, output, "--chain", chain, "--json")
+    result = run_cli("filter", source, output, "--chain", chain)
     assert result.exit_code == 0, result.output
     warnings = [line for line in result.stderr.splitlines() if line.startswith("scanbatch: warning:")]
     assert warnings == [
@@ -532,7 +532,8 @@ def test_cli_clamped_angles_run_as_noetic_with_a_warning_and_strict_refuses(tmp_
         f"scanbatch: warning: {chain}:2: filter 'shadows': max_angle 200 is taken as 180.0: the C++ clamps "
         "max_angle into [90, 180]",
     ]
-    assert json.loads(result.stdout)["chain_warnings"] == [w.removeprefix("scanbatch: warning: ") for w in warnings]
+    in_json = run_cli("filter", source, tmp_path / "json.mcap", "--chain", chain, "--json")
+    assert json.loads(in_json.stdout)["warnings"] == [w.removeprefix("scanbatch: warning: ") for w in warnings]
     got = output_scans(output, "mcap", "cdr")
     assert len(got) == 4
     for (_, scan), r in zip(got, ranges):

@@ -234,6 +234,30 @@ class McapReader:
             self.info.message_count = self.promised = summary.statistics.message_count
         if summary.chunk_indexes:
             self.info.compression = self.info.chunk_compression = summary.chunk_indexes[0].compression
+        elif stats is None or stats.chunk_count:  # chunks the summary does not index: the first one says
+            self.info.compression = self.info.chunk_compression = self._first_chunk_compression(start)
+
+    def _first_chunk_compression(self, start: int, limit: int = 4096) -> str:
+        """The compression of the first chunk among the first ``limit`` records ('' when none is found)."""
+        stream, position = self._stream, start + len(MAGIC)
+        try:
+            for _ in range(limit):
+                stream.seek(position)
+                head = stream.read(_RECORD_HEADER.size + 32)
+                if len(head) < _RECORD_HEADER.size:
+                    break
+                opcode, length = _RECORD_HEADER.unpack_from(head)
+                if opcode == 0x06 and len(head) == _RECORD_HEADER.size + 32:
+                    (size,) = struct.unpack_from("<I", head, _RECORD_HEADER.size + 28)
+                    return stream.read(min(size, 64)).decode("utf-8", "replace")
+                if opcode == 0x0F:  # data end
+                    break
+                position += _RECORD_HEADER.size + length
+        except (OSError, OverflowError, ValueError):
+            pass
+        finally:
+            stream.seek(start)
+        return ""
 
     # -- schemas and channels, in whatever order their records come ------------------------------------
 

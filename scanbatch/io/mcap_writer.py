@@ -11,6 +11,7 @@ thread, in order, so compression overlaps the filtering.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import struct
 import threading
@@ -151,14 +152,25 @@ class McapFileWriter:
 
     kept_metadata = None  # channel metadata holds every key
 
-    def __init__(self, stream: IO[bytes], source: SourceInfo, owns_stream: bool, profile: str | None = None) -> None:
+    def __init__(
+        self,
+        stream: IO[bytes],
+        source: SourceInfo,
+        owns_stream: bool,
+        compression: str | None = None,
+        profile: str | None = None,
+    ) -> None:
         """``profile``: the header's (default: the input's, or the ROS version of a bag's messages)."""
         self._raw = stream
         self._owns_stream = owns_stream
         self._out = _CountingStream(stream)
         self._source = source
-        self._compression: str | None = None  # new chunks' compression: decided when the first one is finished
-        self._compress = None
+        # --compression: every chunk, copied ones recompressed where they differ (their content unchanged).
+        # Else like the input's chunks when it has some, copied chunks as they are (decided when the first chunk
+        # of new messages is finished); zstd (the MCAP default) for a bag's.
+        self._recompress = compression is not None
+        self._compression: str | None = None if compression is None else "" if compression == "none" else compression
+        self._compress = _compressor(self._compression) if self._compression is not None else None
         self._mirror = source.mcap_channels  # input ids are kept; new channels count down from the top
         self._schemas: dict[int, Schema] = {}
         self._channels: dict[int, Channel] = {}
@@ -181,6 +193,11 @@ class McapFileWriter:
         if profile is None:
             profile = source.profile if source.family == MCAP else ("ros1" if source.family == ROSBAG1 else "ros2")
         self._emit(lambda builder: Header(profile, LIBRARY).write(builder), magic=True)
+
+    @property
+    def bytes_written(self) -> int:
+        """Bytes handed to the stream so far (what a reader of stdout has, once they are flushed)."""
+        return self._out.position
 
     # -- connections -------------------------------------------------------------------------------
 
@@ -291,6 +308,10 @@ class McapFileWriter:
             )
             return
         record = chunk.record
+        if self._recompress and record.compression != self._compression:
+            content = chunk.content()
+            data = self._compress(content) if self._compress else content
+            record = dataclasses.replace(record, compression=self._compression, data=data)
         for index in chunk.indexes:
             if index.records:
                 self._count(index.channel_id, len(index.records), record.message_start_time, record.message_end_time)

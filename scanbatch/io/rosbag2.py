@@ -20,7 +20,7 @@ from rosbags.rosbag2 import Writer as Bag2Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 from rosbags.rosbag2.metadata import dump_qos_v8, parse_qos
 
-from scanbatch.errors import DamagedInputError
+from scanbatch.errors import DamagedInputError, UnreadableInputError
 from scanbatch.io.definitions import Ros2Definition, check_ros2_topic, ros2_definition
 from scanbatch.io.folders import STORAGE_SUFFIXES, storage_files
 from scanbatch.io.recording import (
@@ -159,7 +159,7 @@ class Rosbag2Reader:
         """The storage files of a directory whose metadata.yaml is missing or wrong, each read on its own."""
         files = storage_files(directory)
         if not files:
-            raise DamagedInputError(f"{err}; and no .db3 or .mcap storage file is there to read") from None
+            raise UnreadableInputError(f"{err}; and no .db3 or .mcap storage file is there to read") from None
         self.damage.note(
             str(err).removeprefix(f"{directory}: "),
             f"read {', '.join(f.name for f in files)} on their own (`ros2 bag reindex {directory}` rebuilds "
@@ -388,18 +388,19 @@ class Rosbag2Writer:
     BLOCK = 512
     HOLD = 64 << 20  # bytes of rows held back while an adopted input database is still being copied
 
-    def __init__(self, directory: Path, source: SourceInfo, storage: str) -> None:
+    def __init__(self, directory: Path, source: SourceInfo, storage: str, compression: str | None = None) -> None:
         plugin = StoragePlugin.SQLITE3 if storage == "sqlite3" else StoragePlugin.MCAP
         self._bag = Bag2Writer(directory, version=Bag2Writer.VERSION_LATEST, storage_plugin=plugin)
-        if source.family == ROSBAG2 and source.compression_mode:
-            self._bag.set_compression(CompressionMode[source.compression_mode.upper()], CompressionFormat.ZSTD)
+        mode = compression_mode(source, storage, compression)
+        if mode:
+            self._bag.set_compression(CompressionMode[mode.upper()], CompressionFormat.ZSTD)
         for key, value in source.custom_data.items():
             self._bag.set_custom_data(str(key), str(value))
         self._bag.open()
         self._pending: list[tuple[Any, int, Any]] = []
         self._held = 0  # bytes in _pending
-        self._store = _insert_rows if storage == "sqlite3" and not source.compression_mode else _write_rows
-        self._table_copies = storage == "sqlite3" and not source.compression_mode
+        self._store = _insert_rows if storage == "sqlite3" and not mode else _write_rows
+        self._table_copies = storage == "sqlite3" and not mode
         self._mirrors: dict[int, Any] = {}  # input connection id -> output connection of the same topic
         self._new_topics: list[_NewTopic] = []
         self._adoption: FileAdoption | None = None
@@ -529,6 +530,18 @@ class Rosbag2Writer:
             self._adoption.cancel()
         with contextlib.suppress(Exception):
             self._bag.abort()
+
+
+def compression_mode(source: SourceInfo, storage: str, compression: str | None) -> str:
+    """rosbag2's compression mode for the output ('' for none): --compression zstd compresses MCAP storage
+    by its chunks (what rosbag2's mcap plugin does itself, and what Foxglove and the mcap CLI read; ros2/rosbag2
+    #1533) and sqlite3 storage message by message (the database stays readable row by row); without
+    --compression, like the input."""
+    if compression is None:
+        return source.compression_mode if source.family == ROSBAG2 else ""
+    if compression == "none":
+        return ""
+    return "storage" if storage == "mcap" else "message"
 
 
 def _write_rows(bag: Bag2Writer, rows: list[tuple[Any, int, Any]]) -> None:

@@ -26,7 +26,6 @@ from scanbatch.io.mcap import McapChunk, McapReader, _connection
 from scanbatch.io.mcap_writer import McapFileWriter
 from scanbatch.io.recording import (
     MCAP,
-    ROSBAG2,
     Connection,
     DamageLog,
     Extra,
@@ -35,6 +34,7 @@ from scanbatch.io.recording import (
     SourceInfo,
     check_promised,
 )
+from scanbatch.io.rosbag2 import compression_mode
 
 BAG_RECORD = "rosbag2"  # the metadata record rosbag2's mcap storage describes its bag with
 
@@ -176,13 +176,19 @@ class Rosbag2McapWriter:
 
     kept_metadata = None  # channel metadata holds every key
 
-    def __init__(self, directory: Path, source: SourceInfo) -> None:
+    def __init__(self, directory: Path, source: SourceInfo, compression: str | None = None) -> None:
+        """``compression``: --compression (zstd: the chunks, as rosbag2's mcap plugin compresses; none: nothing);
+        None: like the input."""
         directory.mkdir()
         self._directory = directory
         self._name = f"{directory.name}_0.mcap"
-        self._mode = source.compression_mode if source.family == ROSBAG2 else ""
+        mode = compression_mode(source, "mcap", compression)
+        self._mode = mode if mode in ("file", "message") else ""  # rosbag2's own modes; "storage" is the chunks'
+        chunks = None if compression is None else "zstd" if mode == "storage" else "none"
         self._custom_data = dict(source.custom_data)
-        self._mcap = McapFileWriter((directory / self._name).open("wb"), source, owns_stream=True, profile="ros2")
+        self._mcap = McapFileWriter(
+            (directory / self._name).open("wb"), source, owns_stream=True, compression=chunks, profile="ros2"
+        )
         self._mcap.closing_metadata = self._bag_record
         self._topics: dict[int, TopicEntry] = {}  # by channel id
         self._zstd = zstandard.ZstdCompressor() if self._mode == "message" else None
