@@ -267,10 +267,9 @@ def test_totals_count_each_beam_once_as_the_whole_chain_changed_it(tmp_path, cha
     assert topic["beams_changed"] == changed > 0
     assert sum(f["beams_changed"] for f in topic["filters"]) > changed  # what the per-filter counts overstate
     assert topic["changed_share"] == pytest.approx(changed / (40 * 120), abs=1e-6)
-    assert (
-        f"4800 beams in; the chain changed {changed} ({100 * changed / 4800:.2f}%)"
-        in run_cli("filter", source, tmp_path / "o2.mcap", "-c", chain).stderr
-    )
+    assert f"4800 beams in; the chain changed {changed} ({100 * changed / 4800:.2f}%)" in run_cli(
+        "filter", source, tmp_path / "o2.mcap", "-c", chain
+    ).stderr
 
 
 def test_max_changed_is_a_ci_gate_with_exit_4(tmp_path, chain, run_cli):
@@ -300,3 +299,4 @@ def test_readme_exit_code_table_lists_every_code():
     codes = {int(line.split("|")[1]) for line in table.splitlines()[2:]}
     constants = {v for k, v in vars(errors).items() if k.startswith("EXIT_")}
     assert codes == constants
+

@@ -114,7 +114,8 @@ def check_disabled(configs: Collection[ChainConfig], disabled: Collection[str]) 
         close = difflib.get_close_matches(unknown[0], sorted(names), n=1, cutoff=0.6)
         hint = f"; did you mean {close[0]!r}?" if close else ""
         raise ScanbatchError(
-            f"--disable {unknown[0]}: no filter of that name in the chain{hint} ({', '.join(map(repr, sorted(names)))})"
+            f"--disable {unknown[0]}: no filter of that name in the chain{hint} "
+            f"({', '.join(map(repr, sorted(names)))})"
         )
 
 
