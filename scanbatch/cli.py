@@ -20,8 +20,8 @@ from scanbatch.errors import (
     EXIT_DAMAGED,
     EXIT_TOO_CHANGED,
     EXIT_USAGE,
-    DamagedInputError,
     Interrupted,
+    RefusedDamageError,
     ScanbatchError,
 )
 from scanbatch.io import FAMILIES, MCAP, STDIO, Reader, Writer, detect_input, open_reader, open_writer
@@ -482,7 +482,7 @@ def _write(
         raise
     for note, messages in writer.lost:  # chunks the writer found damaged while copying them
         if reader.damage.strict:
-            raise DamagedInputError(f"{reader.info.path}: {note} (refused: --strict)")
+            raise RefusedDamageError(f"{reader.info.path}: {note} (refused: --strict)")
         summary.damage.append(note)
         summary.messages_written -= messages
         summary.data_lost = True

@@ -18,6 +18,7 @@ from pathlib import Path
 from scanbatch.codec import CodecError, decode_scans, layout_of
 from scanbatch.errors import DamagedInputError
 from scanbatch.io import ROSBAG2, STDIO, Connection, Extra, RawMessage, Reader, SourceInfo, open_reader
+from scanbatch.io.recording import check_promised
 
 _FRAME_AT = 16  # header.frame_id's bytes start here in ros1 and cdr LaserScans alike
 
@@ -71,13 +72,19 @@ class RecordingInfo:
 
 def inspect(path: str, full: bool = False) -> tuple[RecordingInfo, bool]:
     """What the recording at ``path`` holds, and whether data could not be read (damage that lost some)."""
-    reader = open_reader(path)
+    if not full and path != STDIO:
+        reader = open_reader(path)
+        try:
+            info = _from_summary(reader)
+            if info is not None:
+                info.damage = list(dict.fromkeys(reader.damage.notes))  # a chunk read twice is noted twice
+                info.size_bytes = _size(Path(path))
+                return info, reader.damage.lost
+        finally:
+            reader.close()
+    reader = open_reader(path)  # anew: the summary's attempt has begun reading its records
     try:
-        info = None if full or path == STDIO else _from_summary(reader)
-        if info is None:
-            info = inspect_recording(reader)
-        else:
-            info.damage = list(dict.fromkeys(reader.damage.notes))  # a chunk read twice is noted twice
+        info = inspect_recording(reader)
         info.size_bytes = _size(Path(path)) if path != STDIO else None
         return info, reader.damage.lost
     finally:
@@ -146,6 +153,7 @@ def inspect_recording(reader: Reader) -> RecordingInfo:
             topic.beam_counts_seen = sorted(beams[topic.topic])
             topic.frame_ids_seen = sorted(f.decode("utf-8", "replace") for f in frames[topic.topic])
     result.topics = sorted(topics.values(), key=lambda t: t.topic)
+    result.compression = compression_words(info)  # an MCAP without chunk index: known once its chunks were read
     result.damage = list(reader.damage.notes)
     return _finish(result)
 
@@ -226,13 +234,19 @@ def _from_summary(reader: Reader) -> RecordingInfo | None:
             connection.topic, TopicInfo(connection.topic, connection.msgtype, connection.encoding)
         )
         if connection.is_laserscan and topic.first_scan is None:
-            message = first_scan(connection.topic)
+            try:
+                message = first_scan(connection.topic)
+            except DamagedInputError:  # then every message is read, and the damage named
+                return None
             topic.first_scan = _shape(message) if message is not None else None
     for name, topic in topics.items():
         count = counts.get(name, TopicCount())
         topic.messages, topic.first_ns, topic.last_ns = count.messages, count.first_ns, count.last_ns
     result.topics = sorted(topics.values(), key=lambda t: t.topic)
-    return _finish(result)
+    result = _finish(result)
+    if info.family == ROSBAG2:  # metadata.yaml's count, against what its storage files hold
+        check_promised(reader.damage, info.message_count, result.messages, "metadata.yaml's message counts")
+    return result
 
 
 # -- for people and for CI ---------------------------------------------------------------------------------

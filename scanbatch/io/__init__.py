@@ -53,11 +53,11 @@ def detect_input(path: str) -> tuple[str, Path]:
     if not target.exists():
         raise ScanbatchError(f"{path}: no such file or directory")
     if target.is_dir():
-        from scanbatch.io.rosbag2 import storage_files
+        from scanbatch.io.folders import check_one_bag
 
-        if (target / "metadata.yaml").is_file() or storage_files(target):
-            return ROSBAG2, target
-        raise UnreadableInputError(f"{path}: a directory without metadata.yaml or .db3/.mcap files is not a ROS 2 bag")
+        if not (target / "metadata.yaml").is_file():
+            check_one_bag(target)
+        return ROSBAG2, target
     if reads_once(path):
         return MCAP, target  # checked for the MCAP magic when opened, as stdin: a second open would find nothing
     head = _head(target)
@@ -123,9 +123,9 @@ def open_reader(path: str, strict: bool = False) -> Reader:
             from scanbatch.io.rosbag1 import Rosbag1Reader
 
             return Rosbag1Reader(target, strict)
-        from scanbatch.io.rosbag2 import Rosbag2Reader
+        from scanbatch.io.rosbag2 import open_rosbag2
 
-        return Rosbag2Reader(target, strict)
+        return open_rosbag2(target, strict)
     except PermissionError as err:
         raise ScanbatchError(f"{err.filename or path}: permission denied") from None
 
@@ -172,6 +172,10 @@ def open_writer(
         from scanbatch.io.rosbag1 import Rosbag1Writer
 
         return Rosbag1Writer(target, source, compression)
+    if (storage or "mcap") == "mcap":
+        from scanbatch.io.rosbag2_mcap import Rosbag2McapWriter
+
+        return Rosbag2McapWriter(target, source, compression)
     from scanbatch.io.rosbag2 import Rosbag2Writer
 
-    return Rosbag2Writer(target, source, storage or "mcap", compression)
+    return Rosbag2Writer(target, source, "sqlite3", compression)
