@@ -14,6 +14,7 @@ from typing import BinaryIO
 
 import numpy as np
 
+from scanbatch.errors import DamagedInputError
 from scanbatch.io import MCAP, ROSBAG1, Connection, RawMessage, Reader
 
 FirstMessage = Callable[[str], RawMessage | None]  # a topic -> its first message by log time
@@ -89,15 +90,22 @@ def _mcap_counts(path: Path, by_topic: dict[str, Connection]) -> tuple[dict[str,
                 lasts = _index_times(stream, last_chunk.message_index_offsets[channel_id])
                 first = int(firsts.min()) if len(firsts) else None
                 last = int(lasts.max()) if len(lasts) else None
+            if count and (first is None or last is None):  # its first or last chunk's index lists none of them
+                return None
             counts.setdefault(channel.topic, TopicCount()).add(count, first, last)
     return counts, lambda topic: _mcap_first(path, by_topic[topic])
 
 
 def _index_times(stream: BinaryIO, offset: int) -> np.ndarray:
-    """The log times of one MCAP message index record."""
+    """The log times of one MCAP message index record (none when the record is not one: a damaged file, whose
+    full pass says what is wrong)."""
     stream.seek(offset)
-    _, _, _, length = _MESSAGE_INDEX.unpack(stream.read(_MESSAGE_INDEX.size))
-    entries = np.frombuffer(stream.read(length), dtype=[("log_time", "<u8"), ("offset", "<u8")])
+    head = stream.read(_MESSAGE_INDEX.size)
+    if len(head) < _MESSAGE_INDEX.size:
+        return np.empty(0, "<u8")
+    opcode, _, _, length = _MESSAGE_INDEX.unpack(head)
+    data = stream.read(length) if opcode == 0x07 and length % 16 == 0 else b""
+    entries = np.frombuffer(data if len(data) == length else b"", dtype=[("log_time", "<u8"), ("offset", "<u8")])
     return entries["log_time"]
 
 
@@ -105,8 +113,11 @@ def _mcap_first(path: Path, connection: Connection) -> RawMessage | None:
     from mcap.reader import make_reader
 
     with path.open("rb") as stream:
-        for _, _, message in make_reader(stream).iter_messages(topics=[connection.topic], log_time_order=True):
-            return RawMessage(connection, message.log_time, message.publish_time, message.data, message.sequence)
+        try:
+            for _, _, message in make_reader(stream).iter_messages(topics=[connection.topic], log_time_order=True):
+                return RawMessage(connection, message.log_time, message.publish_time, message.data, message.sequence)
+        except Exception:  # a damaged chunk: the full pass finds and names it
+            raise DamagedInputError(f"{path}: the first message of {connection.topic} cannot be read") from None
     return None
 
 

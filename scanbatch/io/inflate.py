@@ -76,7 +76,8 @@ def inflate(what: str, compression: str, data: bytes, max_chunk: int, stated: in
                 "(raise --max-chunk-size to read it)"
             ) from None
         except (zstandard.ZstdError, OSError, ValueError, RuntimeError, EOFError, MemoryError) as err:
-            raise DamagedInputError(f"{what} does not decompress ({err or type(err).__name__})") from None
+            reason = "it is cut short" if isinstance(err, EOFError) else f"its {compression} data is damaged"
+            raise DamagedInputError(f"{what} does not decompress ({reason})") from None
     if stated is not None and len(out) != stated:
         raise DamagedInputError(f"{what} holds {len(out)} bytes uncompressed, not the {stated} it states")
     return out
@@ -110,8 +111,8 @@ def inflate_file(source: BinaryIO, target: BinaryIO, compressed_size: int, what:
                     "can plausibly hold (damaged, or a compression bomb)"
                 )
             target.write(piece)
-    except zstandard.ZstdError as err:
-        raise DamagedInputError(f"{what} does not decompress ({err})") from None
+    except zstandard.ZstdError:
+        raise DamagedInputError(f"{what} does not decompress (its zstd data is damaged)") from None
 
 
 def _zstd(data: bytes, limit: int) -> bytes:

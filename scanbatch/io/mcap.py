@@ -17,14 +17,24 @@ from dataclasses import dataclass, field
 from typing import IO, Any
 
 import zstandard
-from mcap.exceptions import EndOfFile, McapError
+from mcap.exceptions import DecoderNotFoundError, EndOfFile, McapError
 from mcap.reader import make_reader
-from mcap.records import Attachment, Channel, Chunk, Header, Message, MessageIndex, Metadata, Schema
+from mcap.records import Attachment, Channel, Chunk, DataEnd, Header, Message, MessageIndex, Metadata, Schema
 
 from scanbatch.errors import DamagedInputError, UnreadableInputError
 from scanbatch.io.inflate import DEFAULT_MAX_CHUNK, format_size, inflate, inflate_prefix, stored_limit
 from scanbatch.io.mcap_stream import McapRecords, Oversized, ZeroFilled
-from scanbatch.io.recording import MCAP, Connection, DamageLog, Extra, RawMessage, Record, SourceInfo, zeros_from
+from scanbatch.io.recording import (
+    MCAP,
+    Connection,
+    DamageLog,
+    Extra,
+    RawMessage,
+    Record,
+    SourceInfo,
+    check_promised,
+    zeros_from,
+)
 
 MAGIC = b"\x89MCAP0\r\n"
 _MESSAGE_OPCODE = 0x05
@@ -81,7 +91,7 @@ class McapChunk:
                 f"{self.path}: an MCAP chunk", record.compression, record.data, self.max_chunk, record.uncompressed_size
             )
             if record.uncompressed_crc and zlib.crc32(content) != record.uncompressed_crc:
-                raise DamagedInputError(f"{self.path}: damaged MCAP chunk: its CRC does not match its content")
+                raise DamagedInputError(f"{self.path}: damaged MCAP chunk (a record fails its CRC check)")
             self._content, self._checked = content, True
         return self._content
 
@@ -110,7 +120,9 @@ class McapChunk:
         out = []
         for offset in entries:
             opcode, length, channel, sequence, log_time, publish_time = _MESSAGE_HEADER.unpack_from(content, offset)
-            if opcode != _MESSAGE_OPCODE or channel not in connections or offset + 9 + length > len(content):
+            if opcode == _MESSAGE_OPCODE and channel not in connections:
+                raise DamagedInputError(f"{self.path}: a message of channel {channel}, which the file never defines")
+            if opcode != _MESSAGE_OPCODE or offset + 9 + length > len(content):
                 raise DamagedInputError(f"{self.path}: message index points at no message of channel {channel}")
             data = content[offset + _MESSAGE_HEADER.size : offset + 9 + length]
             out.append(RawMessage(connections[channel], log_time, publish_time, data, sequence))
@@ -129,6 +141,25 @@ def _index_chunk(content: bytes) -> tuple[list[MessageIndex], list[Schema | Chan
         elif isinstance(item, Schema | Channel):
             definitions.append(item)
     return list(indexes.values()), definitions
+
+
+def _definitions_in(content: bytes) -> list[Schema | Channel]:
+    """The schema and channel records of a chunk's content, stepping over every other record by its length."""
+    from io import BytesIO
+
+    from mcap.data_stream import ReadDataStream
+
+    found: list[Schema | Channel] = []
+    offset, end = 0, len(content)
+    while offset + 9 <= end:
+        opcode, length = _RECORD_HEADER.unpack_from(content, offset)
+        if offset + 9 + length > end or opcode == 0:
+            break  # a record cut off at the end (salvaged chunks), or zeros where a record should start
+        if opcode in (0x03, 0x04):
+            stream = ReadDataStream(BytesIO(content[offset + 9 : offset + 9 + length]))
+            found.append(Schema.read(stream) if opcode == 0x03 else Channel.read(stream))
+        offset += 9 + length
+    return found
 
 
 def _records_in(content: bytes) -> Iterator[tuple[Any, int]]:
@@ -156,27 +187,43 @@ def _records_in(content: bytes) -> Iterator[tuple[Any, int]]:
 
 
 class McapReader:
-    """Reads every record of an MCAP file or stream in file order; chunks come whole."""
+    """Reads every record of an MCAP file or stream in file order; chunks come whole.
 
-    def __init__(self, stream: IO[bytes], path: str, strict: bool = False, max_chunk: int = DEFAULT_MAX_CHUNK) -> None:
+    A channel is announced once its schema is known, wherever the schema's record is (summary, data section,
+    chunk) and whichever comes first, so that a file whose summary repeats its channels but not its schemas
+    (mcap's ``Writer(repeat_schemas=False)``) is read as well as one that repeats both.
+    ``damage``: a bag's shared log (the reader is then one of its storage files, named in each note);
+    ``max_chunk``: the most a chunk may decompress to (--max-chunk-size, see scanbatch.io.inflate).
+    """
+
+    def __init__(
+        self,
+        stream: IO[bytes],
+        path: str,
+        strict: bool = False,
+        damage: DamageLog | None = None,
+        max_chunk: int = DEFAULT_MAX_CHUNK,
+    ) -> None:
         self._stream = stream
         self.path = path
         self.max_chunk = max_chunk
-        self.damage = DamageLog(path, strict)
-        self.info = SourceInfo(family=MCAP, path=path, compression="zstd")
+        self.damage = damage or DamageLog(path, strict)
+        self._in_bag = damage is not None  # then the bag names the file in each note and checks the counts
+        self._where = f"{os.path.basename(path)}: " if self._in_bag else ""
+        self.info = SourceInfo(family=MCAP, path=path, compression="", mcap_channels=True)
         self.schemas: dict[int, Schema] = {}
         self.connections: dict[int, Connection] = {}
+        self._waiting: dict[int, Channel] = {}  # channels whose schema was not seen yet
         self._announced: list[Connection] = []
         self._salvaged: list[Schema | Channel | Message] = []  # whole records from a chunk the file cuts off
+        self._data_ended = False  # the DataEnd record was read: every message is behind us
         self._ended = False  # the last record was read (or the rest could not be)
+        self.promised: int | None = None  # the statistics' message count
+        self.delivered = 0  # messages yielded, loose or in chunks
+        _check_magic(stream, path)
         if stream.seekable():
             self._read_summary()
         size = self._size()  # no record is larger than the file
-        if not stream.seekable() and not stream.peek(len(MAGIC))[: len(MAGIC)].startswith(MAGIC):
-            raise UnreadableInputError(
-                f"{path}: {'standard input' if path == '-' else 'a pipe or device'} must carry an MCAP stream "
-                "(bags can only be read from files)"
-            )
         try:
             self._records = McapRecords(stream, size or 4 * 2**30, stored_limit(max_chunk))
             header = self._records.next()
@@ -199,20 +246,76 @@ class McapReader:
             return
         self.schemas.update(summary.schemas)
         self.info.channel_ids = frozenset(summary.channels)
-        self.info.connections_first = True
         self.info.schema_ids = frozenset(summary.schemas)
         for channel in summary.channels.values():
             self._announce(channel)
+        stats = summary.statistics
+        listed = len(summary.channels) == stats.channel_count if stats is not None else bool(summary.channels)
+        self.info.connections_first = listed and not self._waiting  # else chunks may hold more definitions
         if summary.statistics is not None:
-            self.info.message_count = summary.statistics.message_count
+            self.info.message_count = self.promised = summary.statistics.message_count
         if summary.chunk_indexes:
-            self.info.compression = summary.chunk_indexes[0].compression
+            self.info.compression = self.info.chunk_compression = summary.chunk_indexes[0].compression
+        elif stats is None or stats.chunk_count:  # chunks the summary does not index: the first one says
+            self.info.compression = self.info.chunk_compression = self._first_chunk_compression(start)
+
+    def _first_chunk_compression(self, start: int, limit: int = 4096) -> str:
+        """The compression of the first chunk among the first ``limit`` records ('' when none is found)."""
+        stream, position = self._stream, start + len(MAGIC)
+        try:
+            for _ in range(limit):
+                stream.seek(position)
+                head = stream.read(_RECORD_HEADER.size + 32)
+                if len(head) < _RECORD_HEADER.size:
+                    break
+                opcode, length = _RECORD_HEADER.unpack_from(head)
+                if opcode == 0x06 and len(head) == _RECORD_HEADER.size + 32:
+                    (size,) = struct.unpack_from("<I", head, _RECORD_HEADER.size + 28)
+                    return stream.read(min(size, 64)).decode("utf-8", "replace")
+                if opcode == 0x0F:  # data end
+                    break
+                position += _RECORD_HEADER.size + length
+        except (OSError, OverflowError, ValueError):
+            pass
+        finally:
+            stream.seek(start)
+        return ""
+
+    # -- schemas and channels, in whatever order their records come ------------------------------------
+
+    def _add_schema(self, schema: Schema) -> None:
+        self.schemas.setdefault(schema.id, schema)
+        for channel in [c for c in self._waiting.values() if c.schema_id == schema.id]:
+            del self._waiting[channel.id]
+            self._define(channel)
 
     def _announce(self, channel: Channel) -> None:
-        if channel.id not in self.connections:
-            connection = _connection(channel, self.schemas.get(channel.schema_id))
-            self.connections[channel.id] = connection
-            self._announced.append(connection)
+        if channel.id in self.connections or channel.id in self._waiting:
+            return
+        if channel.schema_id and channel.schema_id not in self.schemas:
+            self._waiting[channel.id] = channel  # announced with its schema, once that is read
+        else:
+            self._define(channel)
+
+    def _define(self, channel: Channel) -> None:
+        connection = _connection(channel, self.schemas.get(channel.schema_id))
+        self.connections[channel.id] = connection
+        self._announced.append(connection)
+
+    def _settle(self, channel_ids: Iterable[int]) -> None:
+        """Channels whose messages come now although their schema was never read: announced without it."""
+        for channel_id in channel_ids:
+            channel = self._waiting.pop(channel_id, None)
+            if channel is not None:
+                self.damage.note(
+                    f"{self._where}channel {channel.topic} names schema {channel.schema_id}, which the file does not "
+                    "hold",
+                    "its messages are copied without a schema",
+                    lost=False,
+                )
+                self._define(channel)
+
+    # -- records ---------------------------------------------------------------------------------------
 
     def _next(self) -> Any:
         """The next record; at a cut-off or unreadable tail, a damage note and None (the end, from then on)."""
@@ -223,7 +326,7 @@ class McapReader:
                 record = self._records.next()
             except Oversized as err:
                 self.damage.note(
-                    f"{err} is larger than --max-chunk-size {format_size(self.max_chunk)}",
+                    f"{self._where}{err} is larger than --max-chunk-size {format_size(self.max_chunk)}",
                     "its messages could not be read (raise --max-chunk-size to read it)",
                     lost=True,
                 )
@@ -231,27 +334,35 @@ class McapReader:
                 continue
             except _READ_ERRORS as err:
                 self._ended = True
-                self._unreadable(good, err)
+                self._note_tail(good, err)
                 return None
             self._ended = record is None
             if not (skipped and isinstance(record, MessageIndex)):
                 return record
         return None
 
-    def _unreadable(self, good: int, err: BaseException) -> None:
-        """The record at byte ``good`` cannot be read: a zero-filled tail, or a file cut off or damaged there."""
-        if isinstance(err, ZeroFilled):
+    def _note_tail(self, good: int, err: BaseException) -> None:
+        """What a read error after byte ``good`` cost: nothing past the data section, else the rest of the file."""
+        if isinstance(err, ZeroFilled) and not self._data_ended:
             self._zero_tail(good)
             return
-        reason = "it ends in the middle of a record" if isinstance(err, EndOfFile) else str(err or type(err).__name__)
+        reason = _explain(err)
         size = self._size()
+        if self._data_ended or size == good:
+            where = "the summary section" if self._data_ended else "the file"
+            self.damage.note(
+                f"{self._where}{where} is cut off or damaged after byte {good} ({reason})",
+                "every message was read from the data section (nothing is lost)",
+                lost=False,
+            )
+            return
         tail = f"the last {size - good} bytes" if size is not None else f"everything after byte {good}"
         self._salvaged = self._salvage(good)
         if self._salvaged:
             remedy = f"{len(self._salvaged)} whole records were recovered from the cut chunk, the rest is lost"
         else:
             remedy = f"{tail} could not be read"
-        self.damage.note(f"MCAP cut off or damaged after byte {good} ({reason})", remedy, lost=True)
+        self.damage.note(f"{self._where}MCAP cut off or damaged after byte {good} ({reason})", remedy, lost=True)
 
     def _zero_tail(self, start: int) -> None:
         """Zeros where a record should start: a tail the file system zero-filled (power lost while recording),
@@ -260,11 +371,13 @@ class McapReader:
         zeros = zeros_from(self._stream, start) if size is not None else 0
         if size is not None and start + zeros == size:
             problem = f"MCAP ends in {zeros} zero bytes from byte {start} (never written: did the recorder lose power?)"
-            self.damage.note(problem, "every record before them was read", lost=True)
+            self.damage.note(f"{self._where}{problem}", "every record before them was read", lost=True)
             return
         tail = f"its last {size - start} bytes" if size is not None else "everything after them"
         self.damage.note(
-            f"MCAP holds zeros at byte {start}, where a record should start", f"{tail} could not be read", lost=True
+            f"{self._where}MCAP holds zeros at byte {start}, where a record should start",
+            f"{tail} could not be read",
+            lost=True,
         )
 
     def _salvage(self, offset: int) -> list[Schema | Channel | Message]:
@@ -312,57 +425,79 @@ class McapReader:
                     indexes.append(index)
                 yield from self._chunk(record, indexes)
             elif isinstance(record, Schema):
-                self.schemas.setdefault(record.id, record)
+                self._add_schema(record)
+                yield from self._flush_announced()
             elif isinstance(record, Channel):
                 self._announce(record)
                 yield from self._flush_announced()
             elif isinstance(record, Message):
-                connection = self.connections.get(record.channel_id)
-                if connection is None:
-                    raise DamagedInputError(f"{self.path}: message on channel {record.channel_id}, never defined")
-                yield RawMessage(connection, record.log_time, record.publish_time, record.data, record.sequence)
+                yield from self._message(record)
             elif isinstance(record, Attachment):
                 yield Extra(MCAP, "attachment", record)
             elif isinstance(record, Metadata):
                 yield Extra(MCAP, "metadata", record)
+            elif isinstance(record, DataEnd):
+                self._data_ended = True
             record = following if following is not None else self._next()
         yield from self._salvaged_records()
+        self._settle(list(self._waiting))  # channels without messages are originals too
+        yield from self._flush_announced()
+        if not self._in_bag:
+            check_promised(self.damage, self.promised, self.delivered, "the file's statistics")
+
+    def _message(self, record: Message) -> Iterator[Record]:
+        if record.channel_id in self._waiting:
+            self._settle([record.channel_id])
+            yield from self._flush_announced()
+        connection = self.connections.get(record.channel_id)
+        if connection is None:
+            raise DamagedInputError(f"{self.path}: message on channel {record.channel_id}, never defined")
+        self.delivered += 1
+        yield RawMessage(connection, record.log_time, record.publish_time, record.data, record.sequence)
 
     def _salvaged_records(self) -> Iterator[Record]:
         for item in self._salvaged:
             if isinstance(item, Schema):
-                self.schemas.setdefault(item.id, item)
+                self._add_schema(item)
+                yield from self._flush_announced()
             elif isinstance(item, Channel):
                 self._announce(item)
                 yield from self._flush_announced()
-            elif item.channel_id in self.connections:
-                yield RawMessage(
-                    self.connections[item.channel_id], item.log_time, item.publish_time, item.data, item.sequence
-                )
+            elif item.channel_id in self.connections or item.channel_id in self._waiting:
+                yield from self._message(item)
 
     def _chunk(self, record: Chunk, indexes: list[MessageIndex]) -> Iterator[Record]:
         chunk = McapChunk(record, indexes, self.path, self.connections, max_chunk=self.max_chunk)
-        if not indexes or not chunk.channel_ids <= self.connections.keys():
+        if not self.info.compression:  # a file without chunk index: its chunks say
+            self.info.compression = self.info.chunk_compression = record.compression
+        # Without a summary that lists every channel, any chunk may hold a schema or channel record (even one
+        # without messages, or one of a channel whose messages come in later chunks): look inside each.
+        unsure = not self.info.connections_first
+        if not indexes or unsure or not chunk.channel_ids <= self.connections.keys():
             try:
-                found, definitions = _index_chunk(chunk.content())
-            except DamagedInputError as err:  # a chunk without index that does not decompress: the others still can
+                found, definitions = (
+                    _index_chunk(chunk.content()) if not indexes else ([], _definitions_in(chunk.content()))
+                )
+            except DamagedInputError as err:  # a chunk that does not decompress, with or without index: skipped
                 self.damage.note(str(err), "its messages could not be read", lost=True)
                 return
             except _READ_ERRORS as err:
                 self.damage.note(
-                    f"the records of an MCAP chunk are damaged ({err or type(err).__name__})",
+                    f"{self.path}: the records of an MCAP chunk are damaged ({_explain(err)})",
                     "its messages could not be read",
                     lost=True,
                 )
                 return
             for item in definitions:
                 if isinstance(item, Schema):
-                    self.schemas.setdefault(item.id, item)
+                    self._add_schema(item)
                 else:
                     self._announce(item)
             if not indexes:
                 chunk.indexes = found
+            self._settle(chunk.channel_ids)
             yield from self._flush_announced()
+        self.delivered += chunk.message_count
         yield chunk
 
     def _flush_announced(self) -> Iterator[Connection]:
@@ -371,6 +506,37 @@ class McapReader:
 
     def close(self) -> None:
         self._stream.close()
+
+
+def _check_magic(stream: IO[bytes], path: str) -> None:
+    """Refuse what is not MCAP before reading it: standard input redirected from a bag file and piped from one get
+    the same words, and so does a FIFO or device."""
+    if stream.seekable():
+        start = stream.tell()
+        head = stream.read(len(MAGIC))
+        stream.seek(start)
+    else:
+        head = stream.peek(len(MAGIC))[: len(MAGIC)]
+    if not head.startswith(MAGIC):
+        if path == "-" or not stream.seekable():
+            what = "standard input" if path == "-" else "a pipe or device"
+            raise UnreadableInputError(f"{path}: {what} must carry an MCAP stream (bags can only be read from files)")
+        raise UnreadableInputError(f"{path}: not an MCAP file")
+
+
+def _explain(err: BaseException) -> str:
+    """A read error in the file's terms (never a Python library's internals)."""
+    if isinstance(err, EndOfFile | EOFError):
+        return "it ends in the middle of a record"
+    if isinstance(err, MemoryError | OverflowError):
+        return "a record states an impossible length"
+    if isinstance(err, zstandard.ZstdError | zlib.error | RuntimeError):
+        return "a chunk does not decompress"
+    if "crc" in str(err).lower():
+        return "a record fails its CRC check"
+    if isinstance(err, McapError) and not isinstance(err, DecoderNotFoundError):
+        return str(err)
+    return "a record is malformed"
 
 
 def _connection(channel: Channel, schema: Schema | None) -> Connection:
