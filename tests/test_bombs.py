@@ -247,3 +247,17 @@ def test_an_oversized_bag_chunk_is_skipped_unread_with_its_index(tmp_path, chain
     assert code == 1 and "is larger than --max-chunk-size 64K" in stderr, stderr
     assert len(_filtered(output)) == 6
     assert {m.topic for m in read_back(output)} == {"/scan", "/scan_filtered"}
+
+
+def test_a_bomb_in_a_ros2_bags_mcap_storage(tmp_path, chain):
+    """The storage files of a ROS 2 bag in mcap storage are read by the same bounded reader."""
+    from recordings import scans_from_batch, write_recording
+
+    from scanbatch.simulate import simulate_scans
+
+    source = write_recording(tmp_path / "bag", "rosbag2", "mcap", scans_from_batch(simulate_scans(3, beams=30)))
+    storage = next(source.glob("*.mcap"))
+    storage.write_bytes(_mcap_around(bomb_chunk(int(1.37e9)), MessageIndex(1, [(10**9, 0)])))
+    code, stderr, _ = run_limited(["filter", source, tmp_path / "out", "--chain", chain], LIMIT_MB)
+    assert code == 1, stderr
+    assert "more than it can plausibly hold" in stderr and "internal error" not in stderr, stderr
