@@ -175,10 +175,44 @@ def _parse_tf_options(
         "tf_static_topics": tf_static_topics or ("/tf_static",),
         "tf_required": tf_topics + tf_static_topics,
         "static_transforms": tuple(records),
-        "tf_wait_ns": round(tf_wait * 1e9),
+        "tf_wait_ns": _wait_ns(tf_wait),
         "cloud_topics": clouds,
         "cloud_frame": cloud_frame or None,
     }
+
+
+def _wait_ns(seconds: float) -> int:
+    """--tf-wait in nanoseconds: ``inf`` (or any wait longer than a recording) waits until the end of the input."""
+    if math.isnan(seconds):
+        raise ScanbatchError("--tf-wait nan: give a number of seconds (inf waits until the end of the input)")
+    return min(round(seconds * 1e9) if math.isfinite(seconds) else 1 << 62, 1 << 62)
+
+
+def _stdout_open(what: str) -> None:
+    """Refuse to start when standard output is closed (``>&-``) and ``what`` would go there."""
+    if sys.stdout is None:
+        raise ScanbatchError(f"standard output is closed; {what} would be lost (redirect it to a file or /dev/null)")
+
+
+def _max_chunk_option(command: Callable) -> Callable:
+    """``--max-chunk-size SIZE``: the most a chunk (or compressed message) may decompress to; larger is damage."""
+    from scanbatch.io.inflate import DEFAULT_MAX_CHUNK, format_size, parse_size
+
+    def parse(_ctx: click.Context, _param: click.Parameter, value: Any) -> int:
+        try:
+            return parse_size(value) if isinstance(value, str) else value
+        except ScanbatchError as err:
+            raise click.BadParameter(str(err).split(": ", 1)[1]) from None
+
+    return click.option(
+        "--max-chunk-size",
+        "max_chunk",
+        metavar="SIZE",
+        default=format_size(DEFAULT_MAX_CHUNK),
+        show_default=True,
+        callback=parse,
+        help="The most a chunk or compressed message may decompress to (memory); a larger one is damage.",
+    )(command)
 
 
 def _percent(ctx: click.Context, param: click.Parameter, value: str | None) -> float | None:
@@ -238,6 +272,7 @@ def _percent(ctx: click.Context, param: click.Parameter, value: str | None) -> f
 )
 @click.option("--disable", "disabled", multiple=True, metavar="NAME", help="Skip the filter of this name. Repeatable.")
 @click.option("--batch-size", type=click.IntRange(1), default=256, show_default=True, help="Scans per batch.")
+@_max_chunk_option
 @click.option(
     "--tf-topic",
     "tf_topics",
@@ -319,6 +354,7 @@ def filter_command(
     compat: str | None,
     disabled: tuple[str, ...],
     batch_size: int,
+    max_chunk: int,
     tf_topics: tuple[str, ...],
     tf_static_topics: tuple[str, ...],
     static_transforms: tuple[tuple, ...],
@@ -358,6 +394,8 @@ def filter_command(
     if replace and renames:
         raise ScanbatchError("--replace and --output-topic exclude each other")
     check_disabled(options.chains.values(), disabled)
+    if output_path == STDIO or as_json:
+        _stdout_open("the output recording" if output_path == STDIO else "the --json summary")
     # every parameter checked before any output exists
     _chain_warnings([FilterChain(c, disabled, compat) for c in options.chains.values()], strict)
     guards = input_guards(
@@ -380,7 +418,7 @@ def filter_command(
         )
         options.recorders = {}
     try:
-        summary = _run(input_path, destination, choice, strict, options, quiet or as_json)
+        summary = _run(input_path, destination, choice, strict, max_chunk, options, quiet or as_json)
         if not as_json and not quiet:
             click.echo(summary_text(summary), err=True)
         if report is not None:
@@ -427,10 +465,11 @@ def _run(
     destination: Destination | None,
     choice: OutputChoice,
     strict: bool,
+    max_chunk: int,
     options: FilterOptions,
     quiet: bool,
 ) -> RunSummary:
-    reader = open_reader(input_path, strict)
+    reader = open_reader(input_path, strict, max_chunk)
     try:
         with _progress(reader.info.message_count, quiet) as progress:
             return _filter_into(reader, destination, choice, options, progress)
@@ -481,6 +520,7 @@ def _write(
         writer.abort()
         raise
     for note, messages in writer.lost:  # chunks the writer found damaged while copying them
+        note = note.removeprefix(f"{reader.info.path}: ")  # printed after the input's path, as every note is
         if reader.damage.strict:
             raise RefusedDamageError(f"{reader.info.path}: {note} (refused: --strict)")
         summary.damage.append(note)
@@ -509,16 +549,18 @@ def _progress(total: int | None, quiet: bool) -> Iterator[Callable[[int], None] 
 @click.argument("input_paths", metavar="INPUT...", nargs=-1, required=True)
 @click.option("--full", is_flag=True, help="Read every message (default: the recording's summary where it has one).")
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output (a list with several INPUTs).")
+@_max_chunk_option
 @handles_errors
-def info_command(input_paths: tuple[str, ...], full: bool, as_json: bool) -> None:
+def info_command(input_paths: tuple[str, ...], full: bool, as_json: bool, max_chunk: int) -> None:
     """Show each INPUT's format, compression, time span and topics; per scan topic its rate and first scan
     (frame, beams, angles, ranges, intensities), as a chain author needs them."""
     from scanbatch.info import info_dict, info_lines, inspect
 
+    _stdout_open("the description")
     documents, code = [], 0
     for path in input_paths:
         try:
-            info, lost = inspect(path, full)
+            info, lost = inspect(path, full, max_chunk)
         except ScanbatchError as err:  # one bad INPUT among several: say so, go on with the others
             if len(input_paths) == 1:
                 raise
@@ -546,6 +588,7 @@ def filters_command(name: str | None, as_json: bool) -> None:
     """List the filter types, or show NAME's (a type, or its start): parameters, defaults, differences from the C++."""
     from scanbatch.catalog import catalog, catalog_text, find_entries, short_text
 
+    _stdout_open("the list of filters")
     entries = catalog() if name is None else find_entries(catalog(), name)
     if as_json:
         click.echo(json.dumps(entries, indent=2))
@@ -564,6 +607,7 @@ def check_command(chain_path: str, compat: str | None, node: str | None, strict:
     from scanbatch.catalog import parameters_text
     from scanbatch.chain.chain import FilterChain
 
+    _stdout_open("the verdict")
     chain = FilterChain(load_chain(chain_path, compat, node))
     _chain_warnings([chain], strict)
     where = f", node {chain.config.node}" if chain.config.node else ""
@@ -615,6 +659,7 @@ def plot_command(
 
     if at is not None and index is not None:
         raise ScanbatchError("--at and --index exclude each other")
+    _stdout_open("what the plot shows")
     if chain_path is None and (disabled or compat or node):
         raise ScanbatchError("--disable, --compat and --node need --chain")
     chain = load_chain(chain_path, compat, node) if chain_path else None

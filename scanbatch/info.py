@@ -15,10 +15,12 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from scanbatch.codec import CodecError, decode_scans, layout_of
+from scanbatch.codec import CodecError, decode_scans, frame_bytes, layout_of
 from scanbatch.errors import DamagedInputError
 from scanbatch.io import ROSBAG2, STDIO, Connection, Extra, RawMessage, Reader, SourceInfo, open_reader
+from scanbatch.io.inflate import DEFAULT_MAX_CHUNK
 from scanbatch.io.recording import check_promised
+from scanbatch.scan_definition import DefinitionError, transcoder_for
 
 _FRAME_AT = 16  # header.frame_id's bytes start here in ros1 and cdr LaserScans alike
 
@@ -70,10 +72,11 @@ class RecordingInfo:
         return 0.0 if self.start_ns is None or self.end_ns is None else (self.end_ns - self.start_ns) / 1e9
 
 
-def inspect(path: str, full: bool = False) -> tuple[RecordingInfo, bool]:
-    """What the recording at ``path`` holds, and whether data could not be read (damage that lost some)."""
+def inspect(path: str, full: bool = False, max_chunk: int = DEFAULT_MAX_CHUNK) -> tuple[RecordingInfo, bool]:
+    """What the recording at ``path`` holds, and whether data could not be read (damage that lost some);
+    ``max_chunk``: the most a chunk may decompress to (--max-chunk-size)."""
     if not full and path != STDIO:
-        reader = open_reader(path)
+        reader = open_reader(path, max_chunk=max_chunk)
         try:
             info = _from_summary(reader)
             if info is not None:
@@ -82,7 +85,7 @@ def inspect(path: str, full: bool = False) -> tuple[RecordingInfo, bool]:
                 return info, reader.damage.lost
         finally:
             reader.close()
-    reader = open_reader(path)  # anew: the summary's attempt has begun reading its records
+    reader = open_reader(path, max_chunk=max_chunk)  # anew: the summary's attempt has begun reading its records
     try:
         info = inspect_recording(reader)
         info.size_bytes = _size(Path(path)) if path != STDIO else None
@@ -141,7 +144,7 @@ def inspect_recording(reader: Reader) -> RecordingInfo:
         t = record.log_time
         topic.first_ns = t if topic.first_ns is None else min(topic.first_ns, t)
         topic.last_ns = t if topic.last_ns is None else max(topic.last_ns, t)
-        if record.connection.is_laserscan:
+        if record.connection.is_laserscan and (record := _standard(record)) is not None:
             with contextlib.suppress(CodecError):  # a damaged scan still counts as a message
                 layout = layout_of(record.data, record.connection.encoding)
                 beams.setdefault(topic.topic, set()).add(layout.beams)
@@ -170,14 +173,25 @@ def _finish(result: RecordingInfo) -> RecordingInfo:
     return result
 
 
+def _standard(message: RawMessage) -> RawMessage | None:
+    """A scan in the standard LaserScan layout: as it is, or read from its recording's own definition (None
+    when that definition cannot be read, or the scan does not decode by it)."""
+    try:
+        transcoder = transcoder_for(message.connection)  # cached by definition
+        return message if transcoder is None else message._replace(data=transcoder.to_standard(message.data))
+    except (DefinitionError, ValueError):
+        return None
+
+
 def _shape(message: RawMessage) -> ScanShape | None:
-    """The first scan's frame, geometry and intensities (None when it is not a well-formed LaserScan)."""
+    """The first scan's frame, geometry and intensities (None when it is not a well-formed LaserScan); the scan
+    in the standard layout (see ``_standard``)."""
     try:
         scan = decode_scans([message.data], [layout_of(message.data, message.connection.encoding)])
     except CodecError:
         return None
     return ScanShape(
-        frame_id=str(scan.frame_id[0]),
+        frame_id=frame_bytes(str(scan.frame_id[0])).decode("utf-8", "replace"),
         beams=scan.beams,
         angle_min=float(scan.angle_min[0]),
         angle_max=float(scan.angle_max[0]),
@@ -238,6 +252,7 @@ def _from_summary(reader: Reader) -> RecordingInfo | None:
                 message = first_scan(connection.topic)
             except DamagedInputError:  # then every message is read, and the damage named
                 return None
+            message = _standard(message) if message is not None else None
             topic.first_scan = _shape(message) if message is not None else None
     for name, topic in topics.items():
         count = counts.get(name, TopicCount())

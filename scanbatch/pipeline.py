@@ -21,9 +21,20 @@ from scanbatch.io import Connection, Extra, RawMessage, Reader, Writer
 from scanbatch.io.definitions import modern_laserscan
 from scanbatch.io.recording import Chunk, DamageLog
 from scanbatch.scan import ScanBatch
+from scanbatch.scan_definition import DefinitionError, Transcoder, transcoder_for
 from scanbatch.tf.gate import DEFAULT_WAIT_NS, TfGate
 
 DEFAULT_BATCH_SIZE = 256
+# Memory (README, "Memory"): a batch's payloads and arrays stay near BATCH_BYTES whatever the beam count, and
+# the scans waiting in every topic's batch together under PENDING_BYTES however many topics there are.
+BATCH_BYTES = 8 << 20
+PENDING_BYTES = 64 << 20
+
+
+class _Held:
+    """Payload bytes of the scans waiting in the batches of every topic (those waiting for transforms aside)."""
+
+    bytes = 0
 
 
 @dataclass
@@ -94,9 +105,14 @@ Emit = Callable[..., None]
 class _TopicRun:
     """One scan topic: its chain, its output connection(s), and the run of scans waiting for a batch."""
 
-    def __init__(self, topic: str, output_topic: str, chain: FilterChain, chain_name: str, batch_size: int) -> None:
+    def __init__(
+        self, topic: str, output_topic: str, chain: FilterChain, chain_name: str, batch_size: int, held: _Held
+    ) -> None:
         self.chain = chain
         self.batch_size = batch_size
+        self.rows = batch_size  # scans in the batch being filled (fewer when they are large: see _rows)
+        self._rows_of: dict[tuple[int, int, int], int] = {}
+        self.held = held
         self.summary = TopicSummary(topic, output_topic, chain_name, filters=chain.stats)
         self.output_handle: Any = None  # the filtered topic's connection (not with --replace)
         self.pending: list[tuple[RawMessage, Layout]] = []
@@ -104,6 +120,7 @@ class _TopicRun:
         self.gate: TfGate | None = None  # holds scans back until the recording's transforms can answer
         self.context = FilterContext()
         self.cloud: tuple[str, Any] | None = None  # (cloud frame, cloud connection) with --cloud-topic
+        self.originals: dict[int, tuple[bytes, Transcoder]] = {}  # id of a transcoded pending scan -> its original
 
     def add(self, message: RawMessage, layout: Layout, emit: Emit) -> None:
         """Queue a scan; a scan of another beam count (or byte order) first flushes the run before it."""
@@ -115,8 +132,21 @@ class _TopicRun:
         if self.pending and _batch_key(self.pending[-1][1]) != _batch_key(layout):
             self.flush(emit)
         self.pending.append((message, layout))
-        if len(self.pending) >= self.batch_size:
+        self.held.bytes += len(message.data)
+        if len(self.pending) == 1:
+            self.rows = self._rows(layout, len(message.data))
+        if len(self.pending) >= self.rows:
             self.flush(emit)
+
+    def _rows(self, layout: Layout, size: int) -> int:
+        """Scans per batch for this layout: --batch-size, or fewer so that the batch's payloads and the widest
+        arrays the chain makes of them (binning may widen a scan) stay within BATCH_BYTES."""
+        key = _batch_key(layout)
+        rows = self._rows_of.get(key)
+        if rows is None:
+            per_scan = size + 8 * self.chain.widest(layout.beams, layout.n_intensities)
+            rows = self._rows_of[key] = max(1, min(self.batch_size, BATCH_BYTES // per_scan))
+        return rows
 
     def release(self, now_ns: int, emit: Emit, final: bool = False) -> None:
         """tf: filter the oldest held scans the transforms can answer for (or that waited long enough)."""
@@ -129,21 +159,26 @@ class _TopicRun:
         """Filter the pending run (its first ``count`` scans) and emit one payload per scan that passed."""
         take = self.pending if count is None else self.pending[:count]
         self.pending = [] if count is None else self.pending[count:]
-        versions = self.gate.taken(len(take)) if self.gate is not None else None  # tf: when each was released
-        start = 0
+        if self.gate is None:  # one batch: add() flushes at a new layout and at the batch's size
+            if take:
+                self._filter(take, emit)
+            return
+        versions = self.gate.taken(len(take))  # tf: when each was released
+        start, rows = 0, self._rows(take[0][1], len(take[0][0].data)) if take else 0
         for end in range(1, len(take) + 1):  # held (tf) scans may mix beam counts: one batch per run of equals
-            if (
-                end == len(take)
-                or end - start == self.batch_size
-                or _batch_key(take[end][1]) != _batch_key(take[start][1])
-            ):
-                self._filter(take[start:end], emit, None if versions is None else versions[start:end])
+            if end == len(take) or end - start == rows or _batch_key(take[end][1]) != _batch_key(take[start][1]):
+                self._filter(take[start:end], emit, versions[start:end])
                 start = end
+                if start < len(take):
+                    rows = self._rows(take[start][1], len(take[start][0].data))
 
     def _filter(self, take: list[tuple[RawMessage, Layout]], emit: Emit, versions: np.ndarray | None = None) -> None:
         messages = [m for m, _ in take]
         layouts = [layout for _, layout in take]
-        batch = decode_scans([m.data for m in messages], layouts)
+        payloads = [m.data for m in messages]
+        if self.gate is None:
+            self.held.bytes -= sum(map(len, payloads))
+        batch = decode_scans(payloads, layouts)
         context = self.context if versions is None else dataclasses.replace(self.context, tf_as_of=versions)
         runs = self.chain.runs(batch, context)  # several when a filter changed beam counts unevenly
         passed = sum(len(out) for out in runs)
@@ -156,10 +191,32 @@ class _TopicRun:
             summary.beams_changed += chain_changed(batch, out)
             clouds = self._clouds(out, messages[0].connection.encoding, context) if self.cloud else None
             for rows, payloads in encode_groups(out, layouts[0].variant):
-                emit([messages[i] for i in out.index[rows].tolist()], payloads)
+                chosen = [messages[i] for i in out.index[rows].tolist()]
+                emit(chosen, self._own_definitions(chosen, payloads) if self.originals else payloads)
             if clouds:  # tf: each scan's cloud, same log time, as scan_to_cloud_filter_chain
                 kept = [(messages[i], c) for i, c in zip(out.index.tolist(), clouds) if c is not None]
                 emit([m for m, _ in kept], [c for _, c in kept], self.cloud[1])
+        for message in messages if self.originals else ():
+            self.originals.pop(id(message), None)
+
+    def transcoded(self, message: RawMessage, transcoder: Transcoder) -> RawMessage | None:
+        """A scan of another LaserScan definition in the standard layout (None if it does not decode); its
+        original is kept until it is filtered, to be written back in its own definition."""
+        try:
+            standard = message._replace(data=transcoder.to_standard(message.data))
+        except ValueError:
+            return None
+        self.originals[id(standard)] = (message.data, transcoder)
+        return standard
+
+    def _own_definitions(self, messages: list[RawMessage], payloads: np.ndarray) -> list[bytes]:
+        """Filtered payloads (standard layout), those of transcoded scans back in their recording's definition."""
+        out = []
+        for message, payload in zip(messages, payloads, strict=True):
+            original = self.originals.get(id(message))
+            data = payload.tobytes()
+            out.append(data if original is None else original[1].from_standard(original[0], data))
+        return out
 
     def _clouds(self, out: ScanBatch, encoding: str, context: FilterContext) -> list[bytes | None]:
         """tf: the filtered scans as PointCloud2 in the cloud frame (None where the transform is missing)."""
@@ -229,6 +286,8 @@ class _FilterJob:
         self.damage = damage  # the reader's: damage found while copying goes with what it found reading
         self.feed = _tf_feed(options)  # tf: None unless a chain or --cloud-topic needs transforms
         self.gated: list[_TopicRun] = []  # tf: the runs that hold scans back for their transforms
+        self.transcoders: dict[int, Transcoder] = {}  # scan connections of another LaserScan definition
+        self.held = _Held()  # payload bytes waiting in the batches of every topic
 
     def connection(self, connection: Connection) -> None:
         if connection.topic in {r.summary.output_topic for r in self.runs.values() if r.output_handle is not None}:
@@ -241,10 +300,15 @@ class _FilterJob:
         if self.feed is not None:
             self.feed.watch(connection)  # tf
         if _selected(connection, self.options):
+            try:
+                transcoder = transcoder_for(connection)  # decided once per connection, never per scan
+            except DefinitionError as err:
+                self.damage.note(str(err), "its scans are copied, not filtered", lost=False)
+                return
             run = self.runs.get(connection.topic)
             new = run is None
             if new:
-                run = self.runs[connection.topic] = _new_run(connection, self.options)
+                run = self.runs[connection.topic] = _new_run(connection, self.options, self.held)
                 if not self.options.replace and run.summary.output_topic in self.seen_topics:
                     raise _taken(run.summary.output_topic)
             if not self.options.replace:  # like its source connection (the writer merges alike ones)
@@ -255,6 +319,8 @@ class _FilterJob:
                 _attach_tf(run, connection, self.options, self.feed, self.writer, self.seen_topics, self.runs)
                 if run.gate is not None:
                     self.gated.append(run)
+            if transcoder is not None:
+                self.transcoders[connection.id] = transcoder
             self.scan_runs[connection.id] = run
 
     def _note_unkept(self, connection: Connection) -> None:
@@ -305,12 +371,20 @@ class _FilterJob:
         if run is None:
             return False
         run.summary.scans_in += 1
+        if self.transcoders and (transcoder := self.transcoders.get(message.connection.id)) is not None:
+            message = run.transcoded(message, transcoder)  # another LaserScan definition: read from its own
         try:
+            if message is None:
+                raise CodecError("does not decode as its recorded definition")
             layout = layout_of(message.data, message.connection.encoding)
         except CodecError:
             run.summary.scans_undecodable += 1  # copied as it is, never filtered
             return False
         run.add(message, layout, self.emit)
+        if self.held.bytes > PENDING_BYTES:  # many topics, each with a batch filling up: filter them now
+            for other in self.runs.values():
+                if other.gate is None and other.pending:
+                    other.flush(self.emit)
         return True
 
     def chunk(self, chunk: Chunk) -> None:
@@ -326,7 +400,9 @@ class _FilterJob:
             taken = list(chunk.messages_of(wanted)) if wanted and chunk.bounded else None
             copied = not (self.options.replace and wanted & self.scan_runs.keys()) and self.writer.copy_chunk(chunk)
             if not copied:
-                for message in chunk.messages():
+                messages = chunk.messages()
+                chunk.release()  # the messages are copies: the decompressed content can go
+                for message in messages:
                     self.message(message)
                 return
             self.summary.messages_in += chunk.message_count
@@ -347,6 +423,12 @@ class _FilterJob:
             self.summary.messages_written += len(messages)
             return
         handles = self.handles if self.options.replace else self.filtered
+        if isinstance(payloads, list):  # scans written back in their recording's own definition, one by one
+            for message, payload in zip(messages, payloads, strict=True):
+                handle = handles[message.connection.id]
+                self.writer.write(handle, message.log_time, message.publish_time, payload, message.sequence)
+            self.summary.messages_written += len(messages)
+            return
         start = 0
         for end in range(1, len(messages) + 1):  # one block per run of scans from one input connection
             if end == len(messages) or messages[end].connection.id != messages[start].connection.id:
@@ -382,7 +464,7 @@ def _selected(connection: Connection, options: FilterOptions) -> bool:
     return connection.topic in per_topic or connection.topic in options.topics
 
 
-def _new_run(connection: Connection, options: FilterOptions) -> _TopicRun:
+def _new_run(connection: Connection, options: FilterOptions, held: _Held) -> _TopicRun:
     topic = connection.topic
     config = options.chains.get(topic) or options.chains.get(None)
     if config is None:
@@ -391,7 +473,7 @@ def _new_run(connection: Connection, options: FilterOptions) -> _TopicRun:
     chain = FilterChain(config, options.disabled, options.compat)
     if options.recorders is not None:  # plot/report: per-scan counts of each filter
         options.recorders[topic] = chain.record()
-    return _TopicRun(topic, output_topic, chain, config.source, options.batch_size)
+    return _TopicRun(topic, output_topic, chain, config.source, options.batch_size, held)
 
 
 def _tf_feed(options: FilterOptions) -> Any:

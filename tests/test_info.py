@@ -84,7 +84,7 @@ def test_only_what_the_summary_lacks_is_read(tmp_path, run_cli):
     quick = run_cli("info", broken, "--json")
     assert quick.exit_code == 0 and json.loads(quick.stdout)["messages"] == _info(run_cli, source)["messages"]
     full = run_cli("info", broken, "--full")
-    assert full.exit_code == 1 and "damaged MCAP chunk" in full.stderr
+    assert full.exit_code == 1 and "MCAP chunk does not decompress" in full.stderr
 
 
 def test_several_inputs_one_unreadable(tmp_path, run_cli):

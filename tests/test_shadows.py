@@ -430,6 +430,7 @@ def test_defaults():
         ({"min_angle": 10, "max_angle": 170}, "needs parameter 'window'"),
         ({"min_angle": 10, "max_angle": 170, "window": 1.0}, "'window' must be an integer"),
         ({"min_angle": ".nan", "max_angle": 170, "window": 1}, "'min_angle' must be between"),
+        ({"min_angle": 10, "max_angle": 170, "window": 2 * 10**9}, "window 2000000000 is more than 1048576 beams"),
         ({"min_angle": 10, "max_angle": 170, "window": 1, "neighbors": 2.0}, "'neighbors' must be an integer"),
         ({"min_angle": 10, "max_angle": 170, "window": 1, "remove_shadow_start_point": 1}, "true or false"),
     ],

@@ -11,7 +11,7 @@ from scanbatch.chain.config import ROS1
 from scanbatch.chain.params import REQUIRED, param
 from scanbatch.chain.registry import register
 from scanbatch.filters import libm, pairs
-from scanbatch.filters.base import FilterContext, ScanFilter
+from scanbatch.filters.base import MAX_BEAMS, FilterContext, ScanFilter
 from scanbatch.scan import ScanBatch
 
 _PAIRWISE_NEIGHBORS = 6  # up to this many neighbours, pair by pair; beyond, one sliding minimum
@@ -78,6 +78,8 @@ class ScanShadowsFilter(ScanFilter):
 
     def __init__(self, params: ShadowsParams, flavour: str) -> None:
         super().__init__(params, flavour)
+        if params.window > MAX_BEAMS:  # Noetic's angle tables grow with the window, scan or no scan
+            raise ValueError(f"window {params.window} is more than {MAX_BEAMS} beams either side, wider than any scan")
         # ScanShadowDetector::configure: tanf of the float angles, signs forced (min >= 0, max <= 0).
         self.min_tan = abs(libm.tanf(np.float32(params.min_angle * math.pi / 180.0)))
         self.max_tan = -abs(libm.tanf(np.float32(params.max_angle * math.pi / 180.0)))
@@ -164,7 +166,7 @@ class ScanShadowsFilter(ScanFilter):
             return batch
         n, beams = batch.ranges.shape
         r = batch.ranges.reshape(-1)
-        k = self.params.neighbors
+        k = min(self.params.neighbors, beams)  # neighbours past the scan's ends are none
         if k <= _PAIRWISE_NEIGHBORS:
             remove = starts.copy() if self.params.remove_shadow_start_point else np.zeros(r.size, bool)
             for y in range(-k, k + 1):  # start i, neighbour j = i + y: removed when r[i] < r[j]

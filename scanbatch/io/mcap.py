@@ -16,14 +16,14 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import IO, Any
 
-import lz4.frame
 import zstandard
 from mcap.exceptions import DecoderNotFoundError, EndOfFile, McapError
 from mcap.reader import make_reader
 from mcap.records import Attachment, Channel, Chunk, DataEnd, Header, Message, MessageIndex, Metadata, Schema
-from mcap.stream_reader import StreamReader, get_chunk_data_stream
 
 from scanbatch.errors import DamagedInputError, UnreadableInputError
+from scanbatch.io.inflate import DEFAULT_MAX_CHUNK, format_size, inflate, inflate_prefix, stored_limit
+from scanbatch.io.mcap_stream import McapRecords, Oversized, ZeroFilled
 from scanbatch.io.recording import (
     MCAP,
     Connection,
@@ -33,10 +33,12 @@ from scanbatch.io.recording import (
     Record,
     SourceInfo,
     check_promised,
+    zeros_from,
 )
 
 MAGIC = b"\x89MCAP0\r\n"
 _MESSAGE_OPCODE = 0x05
+_INDEX_OPCODE = 0x07
 _MESSAGE_HEADER = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log time, publish time
 _RECORD_HEADER = struct.Struct("<BQ")
 # MemoryError too: a damaged length field can ask for terabytes.
@@ -52,7 +54,6 @@ _READ_ERRORS = (
     OverflowError,
     zstandard.ZstdError,
 )
-_MAX_EXPANSION = 1 << 30  # a chunk's stated uncompressed size beyond its compressed size (zstd peaks near 10**4x)
 
 
 @dataclass
@@ -65,7 +66,9 @@ class McapChunk:
     connections: dict[int, Connection]  # the reader's, by channel id
     family: str = MCAP
     bounded: bool = True
+    max_chunk: int = DEFAULT_MAX_CHUNK  # --max-chunk-size: the most a chunk may decompress to
     _content: bytes | None = field(default=None, repr=False)
+    _checked: bool = False  # its content decompressed and checked out (it may have been released since)
 
     @property
     def channel_ids(self) -> frozenset[int]:
@@ -75,21 +78,30 @@ class McapChunk:
     def message_count(self) -> int:
         return sum(len(index.records) for index in self.indexes)
 
+    @property
+    def size(self) -> int:
+        """Bytes this chunk holds in memory (its record, and its content once decompressed)."""
+        return len(self.record.data) + (len(self._content) if self._content is not None else 0)
+
     def content(self) -> bytes:
-        """The decompressed records, checked against the chunk's CRC."""
+        """The decompressed records, checked against the chunk's stated size and CRC (within --max-chunk-size)."""
         if self._content is None:
             record = self.record
-            if record.compression and record.uncompressed_size > len(record.data) * 10**4 + _MAX_EXPANSION:
-                raise DamagedInputError(f"{self.path}: a chunk states an impossible uncompressed size")
-            try:
-                stream, _ = get_chunk_data_stream(record, validate_crc=True)
-            except _READ_ERRORS as err:
-                raise DamagedInputError(f"{self.path}: damaged MCAP chunk ({_explain(err)})") from None
-            self._content = stream.read(self.record.uncompressed_size) if self.record.uncompressed_size else b""
+            content = inflate(
+                f"{self.path}: an MCAP chunk", record.compression, record.data, self.max_chunk, record.uncompressed_size
+            )
+            if record.uncompressed_crc and zlib.crc32(content) != record.uncompressed_crc:
+                raise DamagedInputError(f"{self.path}: damaged MCAP chunk (a record fails its CRC check)")
+            self._content, self._checked = content, True
         return self._content
 
     def validate(self) -> None:
-        self.content()
+        if not self._checked:
+            self.content()
+
+    def release(self) -> None:
+        """Forget the decompressed content (a chunk queued to be copied needs only its record)."""
+        self._content = None
 
     def messages(self) -> list[RawMessage]:
         """Every message of the chunk, in file order."""
@@ -103,12 +115,11 @@ class McapChunk:
         if not entries:
             return []
         content = self.content()
+        if entries[-1] > len(content) - _MESSAGE_HEADER.size:
+            raise DamagedInputError(f"{self.path}: message index points past the end of its chunk")
         out = []
         for offset in entries:
-            try:
-                opcode, length, channel, sequence, log_time, publish_time = _MESSAGE_HEADER.unpack_from(content, offset)
-            except struct.error:
-                raise DamagedInputError(f"{self.path}: message index points past the end of its chunk") from None
+            opcode, length, channel, sequence, log_time, publish_time = _MESSAGE_HEADER.unpack_from(content, offset)
             if opcode == _MESSAGE_OPCODE and channel not in connections:
                 raise DamagedInputError(f"{self.path}: a message of channel {channel}, which the file never defines")
             if opcode != _MESSAGE_OPCODE or offset + 9 + length > len(content):
@@ -142,8 +153,8 @@ def _definitions_in(content: bytes) -> list[Schema | Channel]:
     offset, end = 0, len(content)
     while offset + 9 <= end:
         opcode, length = _RECORD_HEADER.unpack_from(content, offset)
-        if offset + 9 + length > end:
-            break  # a record cut off at the end (salvaged chunks)
+        if offset + 9 + length > end or opcode == 0:
+            break  # a record cut off at the end (salvaged chunks), or zeros where a record should start
         if opcode in (0x03, 0x04):
             stream = ReadDataStream(BytesIO(content[offset + 9 : offset + 9 + length]))
             found.append(Schema.read(stream) if opcode == 0x03 else Channel.read(stream))
@@ -163,6 +174,8 @@ def _records_in(content: bytes) -> Iterator[tuple[Any, int]]:
         length = stream.read8()
         if offset + 9 + length > len(content):
             raise EndOfFile()  # a record cut off at the end (salvaged chunks)
+        if opcode == 0:
+            raise ValueError(f"zeros at byte {offset} of its content, where a record should start")
         if opcode == _MESSAGE_OPCODE:
             yield Message.read(stream, length), offset
         elif opcode == 0x03:
@@ -179,12 +192,21 @@ class McapReader:
     A channel is announced once its schema is known, wherever the schema's record is (summary, data section,
     chunk) and whichever comes first, so that a file whose summary repeats its channels but not its schemas
     (mcap's ``Writer(repeat_schemas=False)``) is read as well as one that repeats both.
-    ``damage``: a bag's shared log (the reader is then one of its storage files, named in each note).
+    ``damage``: a bag's shared log (the reader is then one of its storage files, named in each note);
+    ``max_chunk``: the most a chunk may decompress to (--max-chunk-size, see scanbatch.io.inflate).
     """
 
-    def __init__(self, stream: IO[bytes], path: str, strict: bool = False, damage: DamageLog | None = None) -> None:
+    def __init__(
+        self,
+        stream: IO[bytes],
+        path: str,
+        strict: bool = False,
+        damage: DamageLog | None = None,
+        max_chunk: int = DEFAULT_MAX_CHUNK,
+    ) -> None:
         self._stream = stream
         self.path = path
+        self.max_chunk = max_chunk
         self.damage = damage or DamageLog(path, strict)
         self._in_bag = damage is not None  # then the bag names the file in each note and checks the counts
         self._where = f"{os.path.basename(path)}: " if self._in_bag else ""
@@ -195,17 +217,17 @@ class McapReader:
         self._announced: list[Connection] = []
         self._salvaged: list[Schema | Channel | Message] = []  # whole records from a chunk the file cuts off
         self._data_ended = False  # the DataEnd record was read: every message is behind us
+        self._ended = False  # the last record was read (or the rest could not be)
         self.promised: int | None = None  # the statistics' message count
         self.delivered = 0  # messages yielded, loose or in chunks
         _check_magic(stream, path)
         if stream.seekable():
             self._read_summary()
         size = self._size()  # no record is larger than the file
-        self._reader = StreamReader(stream, emit_chunks=True, record_size_limit=size or 4 * 2**30)
-        self._records = iter(self._reader.records)
         try:
-            header = next(self._records)
-        except (StopIteration, *_READ_ERRORS):
+            self._records = McapRecords(stream, size or 4 * 2**30, stored_limit(max_chunk))
+            header = self._records.next()
+        except _READ_ERRORS:
             header = None
         if not isinstance(header, Header):
             raise UnreadableInputError(f"{path}: not a readable MCAP file (no header record after the magic)")
@@ -296,18 +318,34 @@ class McapReader:
     # -- records ---------------------------------------------------------------------------------------
 
     def _next(self) -> Any:
-        """The next record; at a cut-off or unreadable tail, a damage note and None (the end)."""
-        good = self._reader._stream.count  # bytes consumed by the records read so far
-        try:
-            return next(self._records)
-        except StopIteration:
-            return None
-        except _READ_ERRORS as err:
-            self._note_tail(good, err)
-            return None
+        """The next record; at a cut-off or unreadable tail, a damage note and None (the end, from then on)."""
+        skipped = False  # a chunk too large to read was passed over: its own indexes go with it
+        while not self._ended:
+            good = self._records.offset  # bytes consumed by the records read so far
+            try:
+                record = self._records.next()
+            except Oversized as err:
+                self.damage.note(
+                    f"{self._where}{err} is larger than --max-chunk-size {format_size(self.max_chunk)}",
+                    "its messages could not be read (raise --max-chunk-size to read it)",
+                    lost=True,
+                )
+                skipped = True
+                continue
+            except _READ_ERRORS as err:
+                self._ended = True
+                self._note_tail(good, err)
+                return None
+            self._ended = record is None
+            if not (skipped and isinstance(record, MessageIndex)):
+                return record
+        return None
 
     def _note_tail(self, good: int, err: BaseException) -> None:
         """What a read error after byte ``good`` cost: nothing past the data section, else the rest of the file."""
+        if isinstance(err, ZeroFilled) and not self._data_ended:
+            self._zero_tail(good)
+            return
         reason = _explain(err)
         size = self._size()
         if self._data_ended or size == good:
@@ -326,8 +364,25 @@ class McapReader:
             remedy = f"{tail} could not be read"
         self.damage.note(f"{self._where}MCAP cut off or damaged after byte {good} ({reason})", remedy, lost=True)
 
+    def _zero_tail(self, start: int) -> None:
+        """Zeros where a record should start: a tail the file system zero-filled (power lost while recording),
+        measured in blocks, never walked record by record."""
+        size = self._size()
+        zeros = zeros_from(self._stream, start) if size is not None else 0
+        if size is not None and start + zeros == size:
+            problem = f"MCAP ends in {zeros} zero bytes from byte {start} (never written: did the recorder lose power?)"
+            self.damage.note(f"{self._where}{problem}", "every record before them was read", lost=True)
+            return
+        tail = f"its last {size - start} bytes" if size is not None else "everything after them"
+        self.damage.note(
+            f"{self._where}MCAP holds zeros at byte {start}, where a record should start",
+            f"{tail} could not be read",
+            lost=True,
+        )
+
     def _salvage(self, offset: int) -> list[Schema | Channel | Message]:
-        """The whole records at the start of a chunk the file cuts off (decompressing what is there)."""
+        """The whole records at the start of a chunk the file cuts off (decompressing what is there, at most
+        the chunk's stated size and --max-chunk-size)."""
         if not self._stream.seekable():
             return []
         try:
@@ -336,15 +391,11 @@ class McapReader:
             if head[:1] != bytes([0x06]):  # not a chunk
                 return []
             raw = head + self._stream.read(struct.unpack_from("<Q", head, 1)[0])  # at most the chunk, never the file
+            stated = struct.unpack_from("<Q", raw, 25)[0]
             compression_size = struct.unpack_from("<I", raw, 37)[0]
             compression = raw[41 : 41 + compression_size].decode()
-            data = raw[41 + compression_size + 8 :]
-            if compression == "zstd":
-                content = zstandard.ZstdDecompressor().decompressobj().decompress(data)
-            elif compression == "lz4":
-                content = lz4.frame.LZ4FrameDecompressor().decompress(data)
-            else:
-                content = data
+            data = memoryview(raw)[41 + compression_size + 8 :]
+            content = inflate_prefix(compression, data, min(stated, self.max_chunk))
         except Exception:  # whatever is left is beyond repair
             return []
         saved = []
@@ -366,8 +417,12 @@ class McapReader:
             following = None
             if isinstance(record, Chunk):
                 indexes = []
-                while isinstance(following := self._next(), MessageIndex):
-                    indexes.append(following)
+                while self._records.peek_opcode() == _INDEX_OPCODE:  # its indexes; the next chunk is not read yet
+                    index = self._next()
+                    if not isinstance(index, MessageIndex):
+                        following = index
+                        break
+                    indexes.append(index)
                 yield from self._chunk(record, indexes)
             elif isinstance(record, Schema):
                 self._add_schema(record)
@@ -412,16 +467,27 @@ class McapReader:
                 yield from self._message(item)
 
     def _chunk(self, record: Chunk, indexes: list[MessageIndex]) -> Iterator[Record]:
-        chunk = McapChunk(record, indexes, self.path, self.connections)
+        chunk = McapChunk(record, indexes, self.path, self.connections, max_chunk=self.max_chunk)
         if not self.info.compression:  # a file without chunk index: its chunks say
             self.info.compression = self.info.chunk_compression = record.compression
         # Without a summary that lists every channel, any chunk may hold a schema or channel record (even one
         # without messages, or one of a channel whose messages come in later chunks): look inside each.
         unsure = not self.info.connections_first
         if not indexes or unsure or not chunk.channel_ids <= self.connections.keys():
-            found, definitions = (
-                _index_chunk(chunk.content()) if not indexes else ([], _definitions_in(chunk.content()))
-            )
+            try:
+                found, definitions = (
+                    _index_chunk(chunk.content()) if not indexes else ([], _definitions_in(chunk.content()))
+                )
+            except DamagedInputError as err:  # a chunk that does not decompress, with or without index: skipped
+                self.damage.note(str(err), "its messages could not be read", lost=True)
+                return
+            except _READ_ERRORS as err:
+                self.damage.note(
+                    f"{self.path}: the records of an MCAP chunk are damaged ({_explain(err)})",
+                    "its messages could not be read",
+                    lost=True,
+                )
+                return
             for item in definitions:
                 if isinstance(item, Schema):
                     self._add_schema(item)

@@ -32,9 +32,9 @@ from scanbatch.io.bag1_format import (
     OP_CONNECTION,
     OP_INDEX,
     OP_MESSAGE,
+    ZeroRecord,
     build_header,
     build_record,
-    decompress,
     message_records,
     op_of,
     parse_header,
@@ -51,6 +51,7 @@ from scanbatch.io.bag1_format import (
     u64,
 )
 from scanbatch.io.bag1_pairing import HeldChunk, Pairing, merged
+from scanbatch.io.inflate import DEFAULT_MAX_CHUNK, format_size, inflate, stored_limit
 from scanbatch.io.recording import (
     ROSBAG1,
     Connection,
@@ -60,6 +61,7 @@ from scanbatch.io.recording import (
     Record,
     SourceInfo,
     check_promised,
+    zeros_from,
 )
 from scanbatch.io.worker import WriteWorker
 
@@ -120,7 +122,9 @@ class Bag1Chunk:
     path: str
     family: str = ROSBAG1
     bounded: bool = True
+    max_chunk: int = DEFAULT_MAX_CHUNK  # --max-chunk-size: the most a chunk may decompress to
     _content: bytes | None = field(default=None, repr=False)
+    _checked: bool = False  # its content decompressed (it may have been released since)
     taken: list[tuple[int, RawMessage]] = field(default_factory=list, repr=False)  # messages_of's, by offset
 
     @property
@@ -135,16 +139,36 @@ class Bag1Chunk:
     def message_count(self) -> int:
         return sum(len(entries) for entries in self.indexes.values())
 
+    @property
+    def size(self) -> int:
+        """Bytes this chunk holds in memory (its data, and its content once decompressed)."""
+        return len(self.data) + (len(self._content) if self._content is not None else 0)
+
     def content(self) -> bytes:
+        """The decompressed records, exactly the size the chunk states (within --max-chunk-size)."""
         if self._content is None:
-            try:
-                self._content = decompress(self.compression, self.data)
-            except (OSError, ValueError, RuntimeError) as err:
-                raise DamagedInputError(f"{self.path}: a {self.compression} chunk does not decompress: {err}") from None
+            stated = self.fields.get("size")
+            self._content = inflate(
+                f"{self.path}: a {self.compression} chunk",
+                self.compression,
+                self.data,
+                self.max_chunk,
+                read_u32(stated) if stated is not None and len(stated) == 4 else None,
+            )
+            self._checked = True
         return self._content
 
     def validate(self) -> None:
-        self.content()
+        if not self._checked:
+            self.content()
+
+    def release(self) -> None:
+        """Forget the decompressed content, unless copying needs it (lz4 frames ROS1 cannot read)."""
+        if not self._needs_recompression():
+            self._content = None
+
+    def _needs_recompression(self) -> bool:
+        return self.compression == "lz4" and self.data[4:5] != b"\x64"
 
     def messages(self) -> list[RawMessage]:
         return self.messages_of(self.channel_ids)
@@ -187,7 +211,7 @@ class Bag1Chunk:
             compress = COMPRESSORS[compression]
             data = compress(self.content()) if compress else self.content()
             fields = {**fields, "compression": compression.encode()}
-        elif self.compression == "lz4" and data[4:5] != b"\x64":
+        elif self._needs_recompression():
             data = ros_lz4_compress(self.content())
         return record_prefix(fields, len(data)), data
 
@@ -211,8 +235,9 @@ def _index_content(content: bytes) -> tuple[dict[int, np.ndarray], list[Connecti
 class Rosbag1Reader:
     """Reads a ROS1 bag in file order: connections first (from the index when there is one), then chunks."""
 
-    def __init__(self, path: Path, strict: bool = False) -> None:
+    def __init__(self, path: Path, strict: bool = False, max_chunk: int = DEFAULT_MAX_CHUNK) -> None:
         self.path = str(path)
+        self.max_chunk = max_chunk
         self._file: BinaryIO = path.open("rb")
         self.damage = DamageLog(self.path, strict)
         self._chunk_positions: list[int] = []  # from the index: where to pick up after a damaged record
@@ -238,6 +263,7 @@ class Rosbag1Reader:
             raise UnreadableInputError(f"{self.path}: the bag header is cut off or damaged") from None
         if op_of(fields) != OP_BAG_HEADER:
             raise UnreadableInputError(f"{self.path}: the bag header record is missing")
+        self._size = os.fstat(self._file.fileno()).st_size
         self._data_start = self._file.tell() + size
         self._index_pos = int.from_bytes(fields.get("index_pos", b""), "little")
         # The data section ends where the index begins, even when the index itself cannot be read.
@@ -344,39 +370,73 @@ class Rosbag1Reader:
     def _next_record(self) -> tuple[dict[str, bytes], bytes] | None:
         """The next record of the data section, or None at its end (a cut-off tail is noted as damage)."""
         stream = self._file
-        start = stream.tell()
-        if self._data_end and start >= self._data_end:
-            return None
-        try:
-            fields, size = read_head(stream, self.path)
-            if op_of(fields) == OP_INDEX:
-                size = self._index_size(fields, size, start)
-            return fields, read_exactly(stream, size)
-        except (EOFError, DamagedInputError) as err:
-            later = [p for p in sorted(self._chunk_positions) if p > start]
-            if later:  # the index knows where the next chunk starts: go on from there
-                reason = "is cut short" if isinstance(err, EOFError) else str(err).removeprefix(f"{self.path}: ")
-                self.damage.note(
-                    f"the record at byte {start} {reason}",
-                    f"the bytes up to the next chunk (byte {later[0]}) were skipped",
-                    lost=True,
-                )
-                stream.seek(later[0])
-                return self._next_record()
-            end = Path(self.path).stat().st_size
-            if start < end:
-                self.damage.note(
-                    f"the bag is cut off or damaged at byte {start}",
-                    f"everything before it was read, its last {end - start} bytes could not be",
-                    lost=True,
-                )
-            return None
+        skipped = False  # a chunk too large to read was passed over: its own index data goes with it
+        while True:
+            start = stream.tell()
+            if self._data_end and start >= self._data_end:
+                return None
+            try:
+                fields, size = read_head(stream, self.path)
+                if op_of(fields) == OP_INDEX:
+                    size = self._index_size(fields, size, start)
+                if size > self._size - stream.tell():
+                    raise EOFError  # longer than what is left of the file
+                if op_of(fields) == OP_CHUNK and size > stored_limit(self.max_chunk):
+                    self.damage.note(
+                        f"a chunk of {size} bytes at byte {start} is larger than --max-chunk-size "
+                        f"{format_size(self.max_chunk)}",
+                        "its messages could not be read (raise --max-chunk-size to read it)",
+                        lost=True,
+                    )
+                    stream.seek(size, 1)
+                    skipped = True
+                    continue
+                if skipped and op_of(fields) == OP_INDEX:
+                    stream.seek(size, 1)
+                    continue
+                return fields, read_exactly(stream, size)
+            except (EOFError, DamagedInputError) as err:
+                later = [p for p in sorted(self._chunk_positions) if p > start]
+                if later:  # the index knows where the next chunk starts: go on from there
+                    reason = "is cut short" if isinstance(err, EOFError) else str(err).removeprefix(f"{self.path}: ")
+                    self.damage.note(
+                        f"the record at byte {start} {reason}",
+                        f"the bytes up to the next chunk (byte {later[0]}) were skipped",
+                        lost=True,
+                    )
+                    stream.seek(later[0])
+                    skipped = False
+                    continue
+                self._note_end(start, err)
+                return None
+
+    def _note_end(self, start: int, err: BaseException) -> None:
+        """The data section cannot be read from byte ``start`` on: a zero-filled tail, or a bag cut off there."""
+        end = self._size
+        if isinstance(err, ZeroRecord) and start + zeros_from(self._file, start) == end:
+            self.damage.note(
+                f"the bag ends in {end - start} zero bytes from byte {start} (never written: did the recorder "
+                "lose power?)",
+                "every record before them was read",
+                lost=True,
+            )
+        elif start < end:
+            self.damage.note(
+                f"the bag is cut off or damaged at byte {start}",
+                f"everything before it was read, its last {end - start} bytes could not be",
+                lost=True,
+            )
 
     def _index_size(self, fields: dict[str, bytes], size: int, start: int) -> int:
         """Index data length by its entry count; a record whose length field disagrees is read by its count."""
         if read_u32(fields.get("ver", u32(1))) != 1:
             raise DamagedInputError(f"{self.path}: index data version {read_u32(fields['ver'])} is not supported")
         expected = read_u32(fields["count"]) * INDEX_ENTRY.itemsize
+        if expected > self._size - self._file.tell():
+            raise DamagedInputError(
+                f"{self.path}: the index data record at byte {start} states {expected // INDEX_ENTRY.itemsize} "
+                "entries, more than the file holds"
+            )
         if size != expected:
             # A known defect (scan_tools' demo.bag of 2010, for one): the data length disagrees with the entry
             # count. The count is right, so read that many entries and go on after them.
@@ -389,11 +449,14 @@ class Rosbag1Reader:
         return expected
 
     def _chunk(self, fields: dict[str, bytes], data: bytes, indexes: dict[int, np.ndarray]) -> Iterator[Record]:
-        chunk = Bag1Chunk(fields, data, indexes, self.connections, self.path)
+        chunk = Bag1Chunk(fields, data, indexes, self.connections, self.path, max_chunk=self.max_chunk)
         if not indexes or not chunk.channel_ids <= self.connections.keys():
             try:
                 found, records = _index_content(chunk.content())
-            except (ValueError, KeyError) as err:
+            except DamagedInputError as err:  # does not decompress: the chunks after it still can
+                self.damage.note(str(err), "its messages could not be read", lost=True)
+                return
+            except _FIELD_ERRORS as err:
                 self.damage.note(
                     f"a chunk's records are damaged ({_describe(err)})", "its messages could not be read", lost=True
                 )
@@ -615,7 +678,7 @@ class Rosbag1Writer:
     def _release(self, force: bool = False) -> None:
         """Pairing: write the held chunks that are ready (all of them with ``force``), in file order."""
         for held in self._pairing.ready(force):
-            self._worker.submit(lambda held=held: self._write_held(held))
+            self._worker.submit(lambda held=held: self._write_held(held), held.size)
 
     def _write_held(self, held: HeldChunk) -> None:
         """Worker thread: a held chunk with its filtered scans beside their originals, compressed anew."""
@@ -646,7 +709,7 @@ class Rosbag1Writer:
             fields = {"op": bytes([OP_CHUNK]), "compression": self._compression.encode(), "size": u32(len(content))}
             self._write_chunk((record_prefix(fields, len(data)), data), indexes, start, end)
 
-        self._worker.submit(job)
+        self._worker.submit(job, 2 * len(content))
 
     def copy_chunk(self, chunk) -> bool:
         if not (self._mirror and isinstance(chunk, Bag1Chunk) and chunk.channel_ids <= self._connections.keys()):
@@ -656,7 +719,8 @@ class Rosbag1Writer:
             self._pairing.hold_chunk(chunk)
             self._release()
             return True
-        self._worker.submit(lambda: self._copy(chunk))
+        chunk.release()  # its content, if it was read, is not needed to copy it
+        self._worker.submit(lambda: self._copy(chunk), chunk.size)
         return True
 
     def _copy(self, chunk: Bag1Chunk) -> None:

@@ -48,9 +48,12 @@ class McapBagReader:
     splits do), else message by message.
     """
 
-    def __init__(self, files: list[Path], damage: DamageLog, info: SourceInfo, promised: int | None) -> None:
+    def __init__(
+        self, files: list[Path], damage: DamageLog, info: SourceInfo, promised: int | None, max_chunk: int
+    ) -> None:
         self.damage = damage
         self.info = info
+        self.max_chunk = max_chunk  # --max-chunk-size, for each file's reader
         self._files = files
         self._promised = promised  # metadata.yaml's count (None: without metadata.yaml, the files' statistics)
         self._connections: dict[int, Connection] = {}  # the bag's, by id
@@ -75,7 +78,7 @@ class McapBagReader:
             self.damage.note(f"{file.name}: cannot be opened ({err.strerror})", "its messages are lost", lost=True)
             return None
         try:
-            return McapReader(stream, str(file), damage=self.damage)
+            return McapReader(stream, str(file), damage=self.damage, max_chunk=self.max_chunk)
         except ScanbatchError as err:
             stream.close()
             text = str(err).removeprefix(f"{file}: ")
