@@ -5,7 +5,7 @@
 For each format it times, as separate processes in the same run (median of --repeat runs):
 scanbatch filter, the copy floor (bench/baselines.py copy) and the naive script (bench/baselines.py
 naive), and reports scans/s, MB/s of input, peak RSS, and the ratios. Then it times each filter's
-update() on batches of 256 scans beside the C++ timings of ../shared/parity/TIMINGS.md. The table is
+update() on batches of 256 scans beside the C++ timings of tests/data/parity/TIMINGS.md. The table is
 printed and written to OUT/results.json.
 """
 
@@ -25,7 +25,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 
 CHAIN = HERE / "chain.yaml"
-TIMINGS = HERE.parents[1] / "shared" / "parity" / "TIMINGS.md"
+TIMINGS = HERE.parent / "tests" / "data" / "parity" / "TIMINGS.md"
 OUTPUT_NAMES = {"mcap": "out.mcap", "rosbag1": "out.bag", "rosbag2": "out_ros2"}
 
 # TIMINGS.md rows and the filter (type, params) that reproduces each row's configuration.

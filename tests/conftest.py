@@ -1,28 +1,20 @@
-"""Shared fixtures: run the CLI in-process, find ../shared."""
+"""Shared fixtures: run the CLI in-process; where the test data lives."""
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
 
-sys.path.insert(0, str(Path(__file__).parent))
+sys.path.insert(0, str(Path(__file__).parent / "support"))
 
 from scanbatch.cli import cli
 
-SHARED = Path(os.environ.get("SCANBATCH_SHARED", Path(__file__).resolve().parents[2] / "shared"))
 DATA = Path(__file__).parent / "data"  # recordings of other tools kept in the repository (see its README)
-
-
-def needs_shared(sub: str) -> Path:
-    """The path of ../shared/<sub>, or skip: a user's clone has no ../shared (CI always has it)."""
-    path = SHARED / sub
-    if not path.exists():
-        pytest.skip(f"{path} is absent (the project's shared folder is not beside this clone)")
-    return path
+PARITY = DATA / "parity"  # the C++ parity vectors (see their README)
+REAL = DATA / "real"  # real scanner recordings
 
 
 @pytest.fixture
