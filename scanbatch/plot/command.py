@@ -265,7 +265,7 @@ def _tf_feed(chain: FilterChain) -> Any:
 
 def _chain_timeline(request: PlotRequest) -> Timeline:
     """The chain over the whole topic, as ``scanbatch filter`` runs it, with nothing written."""
-    from scanbatch.pipeline import FilterOptions, run_filter
+    from scanbatch.job import FilterOptions, run_filter
 
     recorders: dict = {}
     options = FilterOptions(

@@ -126,7 +126,7 @@ EXAMPLES = int(os.environ.get("SCANBATCH_PATH_EXAMPLES", "60"))  # e.g. 5000 for
 @settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(case=layouts)
 def test_no_output_path_ever_removes_or_changes_an_input(template, tmp_path, monkeypatch, case):
-    import scanbatch.report_page as report_page
+    import scanbatch.report.page as report_page
 
     monkeypatch.setattr(report_page, "build_sections", lambda *args: [])  # figures are not the path rules
     with tempfile.TemporaryDirectory(dir=tmp_path) as scratch:

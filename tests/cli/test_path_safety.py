@@ -370,8 +370,8 @@ def rename_kind(request, monkeypatch):
 
 def _during_run(monkeypatch, action) -> None:
     """Run ``action`` while the filter runs (after the start checks, before the rename); None: no more."""
-    import scanbatch.cli as cli
-    from scanbatch.pipeline import run_filter as real
+    import scanbatch.cli.filter as cli
+    from scanbatch.job import run_filter as real
 
     def run_filter(*args, **kwargs):
         action()
@@ -517,7 +517,7 @@ def remove(self):
         os.kill(os.getpid(), signal.SIGINT)
     real_remove(self)
 atomic.place, atomic._Scratch.remove = place, remove
-import scanbatch.cli as cli
+import scanbatch.cli.filter as cli
 if where == "after-rename":  # the output is in place; the summary is not printed yet
     real_run = cli._run
     def run(*args):

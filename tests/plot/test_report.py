@@ -104,9 +104,9 @@ def test_report_max_per_scan_is_the_chain_on_each_scan(run_cli, recording, chain
 
 def test_report_sections_carry_the_most_changed_scan(recording, chain_file):
     from scanbatch.io import open_reader
-    from scanbatch.pipeline import FilterOptions, run_filter
+    from scanbatch.job import FilterOptions, run_filter
     from scanbatch.plot.command import _NoOutput
-    from scanbatch.report_page import build_sections
+    from scanbatch.report.page import build_sections
 
     options = FilterOptions(chains={None: load_chain(chain_file)}, recorders={})
     reader = open_reader(str(recording))
@@ -169,7 +169,7 @@ def test_report_names_version_command_input_totals_and_effective_parameters(run_
 
 def test_filter_without_report_records_nothing(recording, chain_file):
     from scanbatch.io import open_reader
-    from scanbatch.pipeline import FilterOptions, run_filter
+    from scanbatch.job import FilterOptions, run_filter
     from scanbatch.plot.command import _NoOutput
 
     options = FilterOptions(chains={None: load_chain(chain_file)})

@@ -25,7 +25,8 @@ from recordings import (
 )
 
 from scanbatch.chain.config import parse_chain
-from scanbatch.pipeline import FilterOptions, _tf_feed
+from scanbatch.job import FilterOptions
+from scanbatch.job.job import _tf_feed
 
 TFM = "tf2_msgs/msg/TFMessage"
 CLOUD = "sensor_msgs/msg/PointCloud2"

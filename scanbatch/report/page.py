@@ -20,8 +20,8 @@ from scanbatch.chain.record import ChainRecorder
 from scanbatch.errors import ScanbatchError
 from scanbatch.io.atomic import atomic_output
 from scanbatch.io.destination import Destination
-from scanbatch.pipeline import FilterOptions, RunSummary, TopicSummary
-from scanbatch.report import totals_line
+from scanbatch.job import FilterOptions, RunSummary, TopicSummary
+from scanbatch.report.text import totals_line
 
 FORMATS = {".html": "html", ".htm": "html", ".md": "md"}
 

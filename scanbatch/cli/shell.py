@@ -4,15 +4,17 @@ with ``--json``; click's usage errors said the same way; no binary data to a ter
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import os
 import shlex
 import sys
+from collections.abc import Callable
 from typing import IO, Any, NoReturn
 
 import click
 
-from scanbatch.errors import EXIT_PIPE_CLOSED, EXIT_USAGE, Interrupted, ScanbatchError
+from scanbatch.errors import EXIT_DAMAGED, EXIT_PIPE_CLOSED, EXIT_USAGE, Interrupted, ScanbatchError
 
 _JSON = "scanbatch.json"  # click context meta: the stream the --json document goes to
 _WARNINGS = "scanbatch.warnings"  # and the warnings collected for it
@@ -134,3 +136,30 @@ def usage_message(err: click.UsageError) -> str:
     message = message[:1].lower() + message[1:]
     command = err.ctx.command_path if err.ctx is not None else "scanbatch"
     return f"{message} (see '{command} --help')"
+
+
+def handles_errors(command: Callable) -> Callable:
+    """Turn every failure a user can cause into one line on stderr and a documented exit code."""
+
+    @functools.wraps(command)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return command(*args, **kwargs)
+        except ScanbatchError as err:
+            fail(str(err), err.exit_code)
+        except (KeyboardInterrupt, Interrupted) as err:
+            stop = err if isinstance(err, Interrupted) else Interrupted()
+            fail(f"interrupted ({stop.name}); {stop.detail or 'nothing is left half-written'}", stop.exit_code)
+        except BrokenPipeError:  # whoever read stdout stopped reading (`| head`)
+            pipe_closed()
+        except PermissionError as err:
+            fail(f"{err.filename or 'a file'}: permission denied", EXIT_USAGE)
+        except OSError as err:
+            where = f"{err.filename}: " if err.filename else ""
+            fail(f"{where}{err.strerror or err}", EXIT_DAMAGED)
+        except Exception as err:
+            if os.environ.get("SCANBATCH_DEBUG"):
+                raise
+            fail(f"internal error ({type(err).__name__}: {err}); SCANBATCH_DEBUG=1 shows where", EXIT_DAMAGED)
+
+    return wrapper

@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from scanbatch.pipeline import RunSummary, TopicSummary
+from scanbatch.job import RunSummary, TopicSummary
 
 
 def summary_dict(summary: RunSummary) -> dict[str, Any]:

@@ -6,25 +6,23 @@ import dataclasses
 import difflib
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from scanbatch.chain.chain import FilterChain, FilterStats, chain_changed
-from scanbatch.chain.config import ChainConfig
-from scanbatch.chain.record import ChainRecorder
+from scanbatch.chain.chain import FilterChain, chain_changed
 from scanbatch.codec import CodecError, Layout, decode_scans, encode_groups, layout_of
 from scanbatch.errors import DamagedInputError, ScanbatchError
 from scanbatch.filters.base import FilterContext
 from scanbatch.io import Connection, Extra, RawMessage, Reader, Writer
 from scanbatch.io.definitions import modern_laserscan
 from scanbatch.io.recording import Chunk, DamageLog
+from scanbatch.job.options import FilterOptions
+from scanbatch.job.summary import RunSummary, TopicSummary
 from scanbatch.scan import ScanBatch
 from scanbatch.scan_definition import DefinitionError, Transcoder, transcoder_for
-from scanbatch.tf.gate import DEFAULT_WAIT_NS, TfGate
+from scanbatch.tf.gate import TfGate
 
-DEFAULT_BATCH_SIZE = 256
 # Memory (README, "Memory"): a batch's payloads and arrays stay near BATCH_BYTES whatever the beam count, and
 # the scans waiting in every topic's batch together under PENDING_BYTES however many topics there are.
 BATCH_BYTES = 8 << 20
@@ -35,66 +33,6 @@ class _Held:
     """Payload bytes of the scans waiting in the batches of every topic (those waiting for transforms aside)."""
 
     bytes = 0
-
-
-@dataclass
-class FilterOptions:
-    """What to filter and how. ``chains`` maps a topic to its chain; the key None is the default chain."""
-
-    chains: dict[str | None, ChainConfig]
-    topics: tuple[str, ...] = ()
-    output_topics: dict[str, str] = field(default_factory=dict)
-    replace: bool = False
-    disabled: tuple[str, ...] = ()
-    compat: str | None = None
-    batch_size: int = DEFAULT_BATCH_SIZE
-    # tf: frame-aware filters and clouds (see scanbatch/tf/); a chain that needs no transforms ignores these
-    tf_topics: tuple[str, ...] = ("/tf",)
-    tf_static_topics: tuple[str, ...] = ("/tf_static",)
-    tf_required: tuple[str, ...] = ()  # TF topics the user named, which must exist
-    static_transforms: tuple = ()  # scanbatch.tf.messages.TransformRecord from --static-transform
-    tf_wait_ns: int = DEFAULT_WAIT_NS  # log time a scan waits for its transforms
-    cloud_topics: dict[str | None, str] = field(default_factory=dict)  # scan topic (None: any) -> cloud topic
-    cloud_frame: str | None = None
-    recorders: dict[str, ChainRecorder] | None = None  # plot/report: given, filled with one per scan topic
-
-
-@dataclass
-class TopicSummary:
-    topic: str
-    output_topic: str
-    chain: str
-    scans_in: int = 0
-    scans_out: int = 0
-    scans_dropped: int = 0  # a filter failed them: no output message, as laser_filters publishes none
-    scans_undecodable: int = 0  # not a well-formed LaserScan: copied, not filtered
-    beams_in: int = 0  # beams of the scans the chain was given
-    beams_changed: int = 0  # beams the whole chain changed or cut in the scans it output (see chain_changed)
-    beams_dropped: int = 0  # beams of the scans it dropped
-    filters: list[FilterStats] = field(default_factory=list)
-    cloud_topic: str | None = None  # tf: --cloud-topic
-    clouds_out: int = 0
-    clouds_failed: int = 0  # filtered scans without a cloud: no transform into the cloud frame
-
-    @property
-    def changed_share(self) -> float:
-        """The share of the beams in that did not come out as they went in: changed, cut, or dropped."""
-        return (self.beams_changed + self.beams_dropped) / self.beams_in if self.beams_in else 0.0
-
-
-@dataclass
-class RunSummary:
-    input: str
-    output: str
-    input_format: str
-    output_format: str
-    messages_in: int = 0
-    messages_written: int = 0
-    seconds: float = 0.0
-    topics: list[TopicSummary] = field(default_factory=list)
-    damage: list[str] = field(default_factory=list)  # what was damaged in the input, and what became of it
-    data_lost: bool = False  # some of the input could not be read
-    transforms: dict[str, Any] = field(default_factory=dict)  # tf: TF messages read, refused, failed lookups
 
 
 # Writes filtered scans: the input messages they replace and one payload row per message (tf: or, with a
