@@ -14,6 +14,9 @@ def main() -> None:
     def interrupted(signum: int, frame: Any) -> None:
         raise Interrupted(signum)
 
+    # SIGINT too: a KeyboardInterrupt would reach click while it parses the arguments, which then says
+    # "Aborted!" (or a blank line) and exits 1; Interrupted passes through click to the one line below.
+    signal.signal(signal.SIGINT, interrupted)
     signal.signal(signal.SIGTERM, interrupted)
     try:
         from scanbatch.cli import cli

@@ -18,13 +18,15 @@ class Interrupted(BaseException):
     """SIGINT or SIGTERM, raised in the main thread so a run cleans up as it does on Ctrl-C.
 
     ``exit_code`` is 128 + the signal's number, the shells' convention; ``detail`` says what became of
-    the output when it is not simply "nothing is left half-written" (a stream already sent down a pipe).
+    the output when it is not simply "nothing is left half-written" (a stream already sent down a pipe);
+    ``kept`` names the outputs that were whole and in place before the signal came, and stay.
     """
 
-    def __init__(self, signum: int = signal.SIGINT, detail: str = "") -> None:
+    def __init__(self, signum: int = signal.SIGINT, detail: str = "", kept: tuple[str, ...] = ()) -> None:
         super().__init__(signum, detail)
         self.signum = signum
         self.detail = detail
+        self.kept = kept
 
     @property
     def exit_code(self) -> int:

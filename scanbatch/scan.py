@@ -51,6 +51,7 @@ class ScanBatch:
     seq: np.ndarray  # uint32 header.seq (ROS1; 0 for ROS 2)
     index: np.ndarray  # int64
     ok: np.ndarray  # bool
+    log_times_ns: np.ndarray  # int64
 
     def __len__(self) -> int:
         return len(self.ranges)
@@ -58,6 +59,11 @@ class ScanBatch:
     @property
     def beams(self) -> int:
         return self.ranges.shape[1]
+
+    @property
+    def stamps_ns(self) -> np.ndarray:
+        """(n,) int64: each scan's header stamp in nanoseconds (sec * 1e9 + nsec)."""
+        return self.stamp_sec.astype(np.int64) * NS + self.stamp_nsec.astype(np.int64)
 
     def replace(self, **changes: np.ndarray) -> ScanBatch:
         """A new batch with some fields swapped (the others are shared, not copied)."""
@@ -111,4 +117,5 @@ class ScanBatch:
             seq=np.zeros(n, np.uint32),
             index=np.arange(n, dtype=np.int64),
             ok=np.ones(n, bool),
+            log_times_ns=np.zeros(n, np.int64),
         )

@@ -46,7 +46,5 @@ def choose_output(
             "(a ROS 2 bag is a folder: name OUTPUT without an extension, or give --format rosbag2)"
         )
     if compression and compression not in COMPRESSIONS[family]:
-        raise ScanbatchError(
-            f"--compression {compression}: {_NAMES[family]} takes {', '.join(COMPRESSIONS[family])}"
-        )
+        raise ScanbatchError(f"--compression {compression}: {_NAMES[family]} takes {', '.join(COMPRESSIONS[family])}")
     return OutputChoice(family, storage, compression)

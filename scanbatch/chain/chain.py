@@ -62,6 +62,10 @@ class FilterChain:
     def stateful(self) -> bool:
         return any(f.stateful for f, _ in self.stages)
 
+    def tf_frames(self) -> tuple[str, ...]:
+        """The frames the enabled filters look the scans' transforms up into, each once; () needs no tf."""
+        return tuple(dict.fromkeys(frame for filt, _ in self.stages for frame in filt.tf_frames()))
+
     def runs(self, batch: ScanBatch, context: FilterContext) -> list[ScanBatch]:
         """The scans that passed every filter, filtered, as consecutive runs in input order.
 

@@ -92,7 +92,7 @@ class ChainRecorder:
         for column in (*self._changed, self._failed, self._beams, self._stamps):
             column.grow(end)
         self._beams.data[self._base : end] = batch.beams
-        self._stamps.data[self._base : end] = batch.stamp_sec * 1_000_000_000 + batch.stamp_nsec
+        self._stamps.data[self._base : end] = batch.stamps_ns
         self._order = None if _increasing(batch.index) else np.argsort(batch.index, kind="stable")
         self._keys = batch.index if self._order is None else batch.index[self._order]
         self._batch = batch

@@ -7,7 +7,7 @@ import json
 import click
 
 from scanbatch.chain.config import FLAVOURS, load_chain
-from scanbatch.cli.options import NODE_HELP, chain_warnings, stdout_open
+from scanbatch.cli.options import NODE_HELP, say_chain_warnings, stdout_open
 from scanbatch.cli.shell import handles_errors
 
 
@@ -42,7 +42,7 @@ def check_command(chain_path: str, compat: str | None, node: str | None, strict:
 
     stdout_open("the verdict")
     chain = FilterChain(load_chain(chain_path, compat, node))
-    chain_warnings([chain], strict)
+    say_chain_warnings(chain.warnings, strict)
     where = f", node {chain.config.node}" if chain.config.node else ""
     click.echo(f"{chain_path}: ok, {len(chain.stats)} filters, read as {chain.flavour}{where}")
     if chain.stats:

@@ -2,30 +2,25 @@
 
 from __future__ import annotations
 
-import contextlib
 import sys
-from collections.abc import Callable, Iterator
+from typing import Any
 
 import click
 
-from scanbatch.api.output_choice import ALL_COMPRESSIONS, OutputChoice, choose_output
+from scanbatch.api.output_choice import ALL_COMPRESSIONS
 from scanbatch.chain.config import FLAVOURS
 from scanbatch.cli.options import (
     NODE_HELP,
-    chain_warnings,
     max_chunk_option,
     parse_chains,
+    parse_cloud_topics,
     parse_renames,
-    parse_tf_options,
     percent,
     stdout_open,
 )
 from scanbatch.cli.shell import command_line, emit_json, handles_errors, json_mode, refuse_terminals, warn
-from scanbatch.errors import EXIT_DAMAGED, EXIT_TOO_CHANGED, Interrupted, RefusedDamageError, ScanbatchError
-from scanbatch.io import FAMILIES, MCAP, STDIO, Reader, Writer, detect_input, open_reader, open_writer
-from scanbatch.io.atomic import atomic_output
-from scanbatch.io.destination import Destination, check_output, check_stdout, input_guards, stdout_guard
-from scanbatch.job import FilterOptions, RunSummary, run_filter
+from scanbatch.errors import EXIT_DAMAGED, EXIT_TOO_CHANGED, ScanbatchError
+from scanbatch.io import FAMILIES, STDIO
 
 
 @click.command("filter")
@@ -174,63 +169,49 @@ def filter_command(
     OUTPUT's extension picks its format: .mcap, .bag, or none for a ROS 2 bag directory. Either may
     be - for an MCAP stream on stdin/stdout, or a FIFO or device (read once, written in place).
     """
-    from scanbatch.chain.chain import FilterChain, check_disabled
+    from scanbatch.api.run import filter_recording
     from scanbatch.report.text import over_limit, summary_dict, summary_text
 
     output_path = _one_output(output_path, output_option)
     if as_json:
         json_mode(err=output_path == STDIO)
     refuse_terminals(input_path, output_path)
-    options = FilterOptions(
-        chains=parse_chains(chains, compat, nodes),
-        topics=topics,
-        output_topics=parse_renames(renames),
-        replace=replace,
-        disabled=disabled,
-        compat=compat,
-        batch_size=batch_size,
-        **parse_tf_options(tf_topics, tf_static_topics, static_transforms, tf_wait, cloud_topics, cloud_frame),
-    )
-    if replace and renames:
-        raise ScanbatchError("--replace and --output-topic exclude each other")
-    check_disabled(options.chains.values(), disabled)
+    chain_paths, node_of = parse_chains(chains, nodes)
+    output_topics = parse_renames(renames)
+    clouds = parse_cloud_topics(cloud_topics)
     if output_path == STDIO or as_json:
         stdout_open("the output recording" if output_path == STDIO else "the --json summary")
-    # every parameter checked before any output exists
-    chain_warnings([FilterChain(c, disabled, compat) for c in options.chains.values()], strict)
-    guards = input_guards(
-        input_path, detect_input(input_path)[1], [c.source for c in options.chains.values()], input_path == STDIO
-    )
-    destination = None if output_path == STDIO else check_output(output_path, guards, force)
-    if destination is None:
-        check_stdout(guards)
-    stream = destination is not None and destination.stream
-    choice = choose_output(output_path, fmt, storage, compression, stream=stream)
-    if stream and choice.family != MCAP:
-        raise ScanbatchError(f"{output_path}: a device or pipe takes only MCAP (--format mcap)")
-    report = None
-    if report_path:  # plot: per-scan counts for the report's figures
-        from scanbatch.report.page import check_report
-
-        check_report(report_path)
-        report = check_output(
-            report_path, [*guards, destination.guard() if destination else stdout_guard()], force, "--report"
+    with _Progress(quiet or as_json) as progress:
+        summary = filter_recording(
+            input_path,
+            output_path,
+            chain_paths,
+            node=node_of,
+            flavour=compat,
+            disable=disabled,
+            topics=topics,
+            output_topics=output_topics,
+            replace=replace,
+            format=fmt,
+            storage=storage,
+            compression=compression,
+            batch_size=batch_size,
+            max_chunk_size=max_chunk,
+            tf_topics=tf_topics,
+            tf_static_topics=tf_static_topics,
+            static_transforms=static_transforms,
+            tf_wait=tf_wait,
+            cloud_topic=clouds,
+            cloud_frame=cloud_frame,
+            force=force,
+            strict=strict,
+            report=report_path,
+            progress=progress,
+            on_warning=warn,
+            command=command_line(),
         )
-        options.recorders = {}
-    try:
-        summary = _run(input_path, destination, choice, strict, max_chunk, options, quiet or as_json)
-        if not as_json and not quiet:
-            click.echo(summary_text(summary), err=True)
-        if report is not None:
-            from scanbatch.report.page import write_report
-
-            for note in write_report(report, summary, options, options.recorders or {}, command_line()):
-                warn(f"--report {report_path}: {note}")
-    except (KeyboardInterrupt, Interrupted):
-        done = [d.label for d in (destination, report) if d is not None and d.complete]
-        if done:  # the interrupt came after the rename: say what is whole
-            click.echo(f"scanbatch: {' and '.join(done)} complete before the interrupt, and kept", err=True)
-        raise
+    if not as_json and not quiet:
+        click.echo(summary_text(summary), err=True)
     for note in summary.damage:
         warn(f"{summary.input}: {note}")
     error, code = None, 0
@@ -260,88 +241,26 @@ def _one_output(positional: str | None, option: str | None) -> str:
     return positional if positional is not None else option
 
 
-def _run(
-    input_path: str,
-    destination: Destination | None,
-    choice: OutputChoice,
-    strict: bool,
-    max_chunk: int,
-    options: FilterOptions,
-    quiet: bool,
-) -> RunSummary:
-    reader = open_reader(input_path, strict, max_chunk)
-    try:
-        with _progress(reader.info.message_count, quiet) as progress:
-            return _filter_into(reader, destination, choice, options, progress)
-    finally:
-        reader.close()
+class _Progress:
+    """A progress bar on stderr, when it is a terminal and the recording tells how many messages it holds."""
 
+    def __init__(self, quiet: bool) -> None:
+        self.shown = not quiet and sys.stderr.isatty()
+        self.bar: Any = None
+        self.done = 0
 
-def _filter_into(
-    reader: Reader,
-    destination: Destination | None,
-    choice: OutputChoice,
-    options: FilterOptions,
-    progress: Callable[[int], None] | None,
-) -> RunSummary:
-    """Run the filter into OUTPUT through a temporary beside it (or straight into stdout, a device or a pipe)."""
-    output_path = STDIO if destination is None else destination.path
-    if destination is None or destination.stream:
-        stream = None if destination is None else destination.open_stream()
-        writer = open_writer(None, choice.family, reader.info, choice.storage, stream, choice.compression)
-        try:
-            return _write(reader, writer, options, output_path, choice.family, progress)
-        except (KeyboardInterrupt, Interrupted) as err:
-            stop = err if isinstance(err, Interrupted) else Interrupted()
-            sent = getattr(writer, "bytes_written", 0) / 1e6
-            where = "on stdout" if destination is None else f"into {output_path}"
-            raise Interrupted(
-                stop.signum,
-                f"the MCAP stream {where} stops short after {sent:.1f} MB: whoever reads it has an incomplete "
-                "recording (no summary or index; `mcap recover` can read what arrived)",
-            ) from None
-    with atomic_output(destination) as temporary:
-        writer = open_writer(temporary, choice.family, reader.info, choice.storage, compression=choice.compression)
-        return _write(reader, writer, options, output_path, choice.family, progress)
+    def __call__(self, done: int, total: int | None) -> None:
+        if not self.shown or not total:
+            return
+        if self.bar is None:
+            self.bar = click.progressbar(length=total, label="filtering", file=sys.stderr)
+            self.bar.__enter__()
+        self.bar.update(done - self.done)
+        self.done = done
 
+    def __enter__(self) -> _Progress | None:
+        return self if self.shown else None
 
-def _write(
-    reader: Reader,
-    writer: Writer,
-    options: FilterOptions,
-    output_path: str,
-    family: str,
-    progress: Callable[[int], None] | None,
-) -> RunSummary:
-    try:
-        summary = run_filter(reader, writer, options, output_path, family, progress)
-        writer.close()
-    except BaseException:
-        writer.abort()
-        raise
-    for note, messages in writer.lost:  # chunks the writer found damaged while copying them
-        note = note.removeprefix(f"{reader.info.path}: ")  # printed after the input's path, as every note is
-        if reader.damage.strict:
-            raise RefusedDamageError(f"{reader.info.path}: {note} (refused: --strict)")
-        summary.damage.append(note)
-        summary.messages_written -= messages
-        summary.data_lost = True
-    return summary
-
-
-@contextlib.contextmanager
-def _progress(total: int | None, quiet: bool) -> Iterator[Callable[[int], None] | None]:
-    if quiet or not total or not sys.stderr.isatty():
-        yield None
-        return
-    with click.progressbar(length=total, label="filtering", file=sys.stderr) as bar:
-        done = 0
-
-        def update(count: int) -> None:
-            nonlocal done
-            bar.update(count - done)
-            done = count
-
-        yield update
-
-
+    def __exit__(self, *exc: object) -> None:
+        if self.bar is not None:
+            self.bar.__exit__(None, None, None)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from scanbatch.chain.config import FLAVOURS, load_chain
-from scanbatch.cli.options import NODE_HELP, chain_warnings, stdout_open
+from scanbatch.cli.options import NODE_HELP, say_chain_warnings, stdout_open
 from scanbatch.cli.shell import handles_errors
 from scanbatch.errors import ScanbatchError
 
@@ -26,6 +26,7 @@ from scanbatch.errors import ScanbatchError
 @click.option("--compat", type=click.Choice(FLAVOURS), help="Behave as this laser_filters release.")
 @click.option("--disable", "disabled", multiple=True, metavar="NAME", help="Skip the filter of this name. Repeatable.")
 @click.option("-o", "--output", "output_path", required=True, metavar="FILE", help="The figure: .png or .svg.")
+@click.option("-f", "--force", is_flag=True, help="Replace the figure files if they exist.")
 @handles_errors
 def plot_command(
     input_path: str,
@@ -39,6 +40,7 @@ def plot_command(
     compat: str | None,
     disabled: tuple[str, ...],
     output_path: str,
+    force: bool,
 ) -> None:
     """Draw one scan of INPUT in its laser's x/y plane: raw points, filtered points, and which filter removed what.
 
@@ -56,7 +58,9 @@ def plot_command(
     chain = load_chain(chain_path, compat, node) if chain_path else None
     if chain is not None:
         check_disabled([chain], disabled)
-        chain_warnings([FilterChain(chain, disabled, compat)], strict=False)
-    request = PlotRequest(input_path, output_path, topic, chain, disabled, compat, filtered_topic, at, index, timeline)
+        say_chain_warnings(FilterChain(chain, disabled, compat).warnings, strict=False)
+    request = PlotRequest(
+        input_path, output_path, topic, chain, disabled, compat, filtered_topic, at, index, timeline, force
+    )
     result = run_plot(request)
     click.echo("\n".join(result_lines(result)))

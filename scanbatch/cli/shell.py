@@ -149,6 +149,8 @@ def handles_errors(command: Callable) -> Callable:
             fail(str(err), err.exit_code)
         except (KeyboardInterrupt, Interrupted) as err:
             stop = err if isinstance(err, Interrupted) else Interrupted()
+            if stop.kept:  # the interrupt came after the rename: say what is whole
+                click.echo(f"scanbatch: {' and '.join(stop.kept)} complete before the interrupt, and kept", err=True)
             fail(f"interrupted ({stop.name}); {stop.detail or 'nothing is left half-written'}", stop.exit_code)
         except BrokenPipeError:  # whoever read stdout stopped reading (`| head`)
             pipe_closed()

@@ -216,10 +216,8 @@ class StaticLaserScanPolygonFilter(ScanFilter):
         self, frame: str, batch: ScanBatch, rows: np.ndarray, buffer, versions: np.ndarray | None
     ) -> tuple | None:
         """(index in rows of the first scan whose lookup succeeds, polygon in ``frame``), or None."""
-        from scanbatch.tf.project import stamps_ns
-
         versions = None if versions is None else versions[rows]
-        found = buffer.lookup(frame, self.params.polygon_frame, stamps_ns(batch)[rows], versions)
+        found = buffer.lookup(frame, self.params.polygon_frame, batch.stamps_ns[rows], versions)
         good = np.flatnonzero(found.ok)
         failed = len(rows) if not len(good) else int(good[0])
         if failed:

@@ -1,7 +1,12 @@
-"""The filter job: read a recording, filter its scans in batches, write them beside every original message."""
+"""The filter job: read a recording, filter its scans in batches, write them beside every original message.
 
-from scanbatch.job.job import run_filter
+options.py (FilterOptions: what to do), summary.py (RunSummary, TopicSummary: what was done), job.py (run_job),
+batching.py (scans into batches), tf_stage.py (transforms and clouds), topics.py (the topics a user names).
+"""
+
+from scanbatch.job.job import JobResult, run_job
 from scanbatch.job.options import DEFAULT_BATCH_SIZE, FilterOptions
 from scanbatch.job.summary import RunSummary, TopicSummary
+from scanbatch.job.tf_stage import TfOptions
 
-__all__ = ["DEFAULT_BATCH_SIZE", "FilterOptions", "RunSummary", "TopicSummary", "run_filter"]
+__all__ = ["DEFAULT_BATCH_SIZE", "FilterOptions", "JobResult", "RunSummary", "TfOptions", "TopicSummary", "run_job"]

@@ -1,123 +1,189 @@
-"""The job: read a recording, filter its scans in batches, write them beside every original message."""
+"""The job: read a recording, filter its scans in batches, write them beside every original message.
+
+``run_job`` owns its writer's use from the first record to the last: it closes the writer when the run is done
+(or aborts it on any failure) and accounts for what the writer found damaged while copying. The transforms are the
+tf stage's (scanbatch.job.tf_stage), the batches the batcher's (scanbatch.job.batching).
+"""
 
 from __future__ import annotations
 
-import dataclasses
-import difflib
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from scanbatch.chain.chain import FilterChain, chain_changed
-from scanbatch.codec import CodecError, Layout, decode_scans, encode_groups, layout_of
-from scanbatch.errors import DamagedInputError, ScanbatchError
+from scanbatch.chain.record import ChainRecorder
+from scanbatch.codec import CodecError, Layout, encode_groups, layout_of
+from scanbatch.errors import DamagedInputError, RefusedDamageError, ScanbatchError
 from scanbatch.filters.base import FilterContext
-from scanbatch.io import Connection, Extra, RawMessage, Reader, Writer
+from scanbatch.io import Chunk, Connection, DamageLog, Extra, RawMessage, Reader, Writer
 from scanbatch.io.definitions import modern_laserscan
-from scanbatch.io.recording import Chunk, DamageLog
+from scanbatch.job.batching import PENDING_BYTES, Batcher, Budget, Pending, decode_batch
 from scanbatch.job.options import FilterOptions
 from scanbatch.job.summary import RunSummary, TopicSummary
-from scanbatch.scan import ScanBatch
+from scanbatch.job.tf_stage import Clouds, HeldScans, TfStage, with_versions
+from scanbatch.job.topics import check_scan_topic, taken_error
 from scanbatch.scan_definition import DefinitionError, Transcoder, transcoder_for
-from scanbatch.tf.gate import TfGate
 
-# Memory (README, "Memory"): a batch's payloads and arrays stay near BATCH_BYTES whatever the beam count, and
-# the scans waiting in every topic's batch together under PENDING_BYTES however many topics there are.
-BATCH_BYTES = 8 << 20
-PENDING_BYTES = 64 << 20
+Progress = Callable[[int], None]  # messages read so far
+_PROGRESS_EVERY = 1000
 
 
-class _Held:
-    """Payload bytes of the scans waiting in the batches of every topic (those waiting for transforms aside)."""
+@dataclass
+class JobResult:
+    """What a run did (``summary``) and, with ``FilterOptions.record``, what each filter did to each scan."""
 
-    bytes = 0
+    summary: RunSummary
+    records: dict[str, ChainRecorder] = field(default_factory=dict)  # scan topic -> its chain's per-scan counts
 
 
-# Writes filtered scans: the input messages they replace and one payload row per message (tf: or, with a
-# connection handle, one payload per message on it: clouds).
-Emit = Callable[..., None]
+def run_job(
+    reader: Reader,
+    writer: Writer,
+    options: FilterOptions,
+    output: str,
+    output_format: str,
+    progress: Progress | None = None,
+) -> JobResult:
+    """Copy every record of ``reader`` to ``writer``, add the filtered scans, and finish ``writer`` (abort it if
+    anything fails); return what was done."""
+    summary = RunSummary(reader.info.path, output, reader.info.family, output_format)
+    started = time.perf_counter()
+    try:
+        job = _Job(writer, options, summary, reader.damage)
+        job.read(reader, progress)
+        records = job.finish()
+        writer.close()
+    except BaseException:
+        writer.abort()
+        raise
+    _account_writer_losses(writer, reader.damage, summary)
+    summary.seconds = time.perf_counter() - started
+    if progress:
+        progress(summary.messages_in)
+    return JobResult(summary, records)
+
+
+def _account_writer_losses(writer: Writer, damage: DamageLog, summary: RunSummary) -> None:
+    """Chunks the writer found damaged while copying them whole: left out of the output, so data lost."""
+    for note, messages in writer.lost:
+        note = note.removeprefix(f"{damage.path}: ")  # printed after the input's path, as every note is
+        if damage.strict:
+            raise RefusedDamageError(f"{damage.path}: {note} (refused: --strict)")
+        summary.damage.append(note)
+        summary.messages_written -= messages
+        summary.data_lost = True
+
+
+class _Output:
+    """The job's side of the writer: the output connection of every input connection and filtered topic."""
+
+    def __init__(self, writer: Writer, summary: RunSummary) -> None:
+        self.writer = writer
+        self.summary = summary
+        self.copies: dict[int, Any] = {}  # input connection id -> its copy's handle
+        self.filtered: dict[int, Any] = {}  # input connection id -> the handle of its filtered topic
+
+    def add(self, like: Connection, topic: str) -> Any:
+        return self.writer.add_connection(like, topic)
+
+    def copy(self, message: RawMessage) -> None:
+        """An original message, unchanged, on its own connection."""
+        handle = self.copies[message.connection.id]
+        self.writer.write(handle, message.log_time, message.publish_time, message.data, message.sequence)
+        self.summary.messages_written += 1
+
+    def scans(self, handles: dict[int, Any], messages: list[RawMessage], payloads: np.ndarray | list[bytes]) -> None:
+        """Filtered scans with the times of the ``messages`` they stand for, on ``handles`` of their connections:
+        a block per run of one connection, or one by one (scans written back in their own definition)."""
+        if isinstance(payloads, list):
+            for message, payload in zip(messages, payloads, strict=True):
+                handle = handles[message.connection.id]
+                self.writer.write(handle, message.log_time, message.publish_time, payload, message.sequence)
+        else:
+            start = 0
+            for end in range(1, len(messages) + 1):
+                if end == len(messages) or messages[end].connection.id != messages[start].connection.id:
+                    handle = handles[messages[start].connection.id]
+                    self.writer.write_block(handle, messages[start:end], payloads[start:end])
+                    start = end
+        self.summary.messages_written += len(messages)
+
+    def each(self, handle: Any, messages: list[RawMessage], payloads: list[bytes]) -> None:
+        """Payloads on one connection, one by one, with the times of ``messages`` (clouds)."""
+        for message, payload in zip(messages, payloads, strict=True):
+            self.writer.write(handle, message.log_time, message.publish_time, payload, message.sequence)
+        self.summary.messages_written += len(messages)
+
+
+class _Originals:
+    """Scans of another LaserScan definition: filtered in the standard layout, written back in their own."""
+
+    def __init__(self) -> None:
+        self.kept: dict[int, tuple[bytes, Transcoder]] = {}  # id of a transcoded pending scan -> its original
+
+    def standard(self, message: RawMessage, transcoder: Transcoder) -> RawMessage | None:
+        """The scan in the standard layout (None if it does not decode), its original kept until written."""
+        try:
+            standard = message._replace(data=transcoder.to_standard(message.data))
+        except ValueError:
+            return None
+        self.kept[id(standard)] = (message.data, transcoder)
+        return standard
+
+    def restore(self, messages: list[RawMessage], payloads: np.ndarray) -> np.ndarray | list[bytes]:
+        """Filtered payloads, those of transcoded scans back in their recording's definition."""
+        if not self.kept:
+            return payloads
+        out = []
+        for message, payload in zip(messages, payloads, strict=True):
+            original = self.kept.get(id(message))
+            data = payload.tobytes()
+            out.append(data if original is None else original[1].from_standard(original[0], data))
+        return out
+
+    def forget(self, messages: list[RawMessage]) -> None:
+        for message in messages if self.kept else ():
+            self.kept.pop(id(message), None)
 
 
 class _TopicRun:
-    """One scan topic: its chain, its output connection(s), and the run of scans waiting for a batch."""
+    """One scan topic: its chain, its batches, and where its filtered scans go."""
 
-    def __init__(
-        self, topic: str, output_topic: str, chain: FilterChain, chain_name: str, batch_size: int, held: _Held
-    ) -> None:
+    def __init__(self, chain: FilterChain, summary: TopicSummary, batcher: Batcher, output: _Output) -> None:
         self.chain = chain
-        self.batch_size = batch_size
-        self.rows = batch_size  # scans in the batch being filled (fewer when they are large: see _rows)
-        self._rows_of: dict[tuple[int, int, int], int] = {}
-        self.held = held
-        self.summary = TopicSummary(topic, output_topic, chain_name, filters=chain.stats)
-        self.output_handle: Any = None  # the filtered topic's connection (not with --replace)
-        self.pending: list[tuple[RawMessage, Layout]] = []
-        # tf: set (by _attach_tf) when the chain or the cloud output looks transforms up
-        self.gate: TfGate | None = None  # holds scans back until the recording's transforms can answer
+        self.summary = summary
+        self.batcher = batcher
+        self.output = output
+        self.handles = output.filtered  # with --replace, the scan connections' own copies
         self.context = FilterContext()
-        self.cloud: tuple[str, Any] | None = None  # (cloud frame, cloud connection) with --cloud-topic
-        self.originals: dict[int, tuple[bytes, Transcoder]] = {}  # id of a transcoded pending scan -> its original
+        self.held: HeldScans | None = None  # the tf stage's, when the chain or the clouds look transforms up
+        self.clouds: Clouds | None = None
+        self.originals = _Originals()
+        self.wrote_filtered = False  # some connection of it has a filtered topic in the output
 
-    def add(self, message: RawMessage, layout: Layout, emit: Emit) -> None:
-        """Queue a scan; a scan of another beam count (or byte order) first flushes the run before it."""
-        if self.gate is not None:  # tf: held until its transforms are in (see release)
-            self.pending.append((message, layout))
-            self.gate.admit(message.data, layout, message.log_time)
-            self.release(message.log_time, emit)
+    def add(self, message: RawMessage, layout: Layout) -> None:
+        if self.held is not None:
+            self.held.add(message, layout)
             return
-        if self.pending and _batch_key(self.pending[-1][1]) != _batch_key(layout):
-            self.flush(emit)
-        self.pending.append((message, layout))
-        self.held.bytes += len(message.data)
-        if len(self.pending) == 1:
-            self.rows = self._rows(layout, len(message.data))
-        if len(self.pending) >= self.rows:
-            self.flush(emit)
+        for batch in self.batcher.add(message, layout):
+            self.filter(batch)
 
-    def _rows(self, layout: Layout, size: int) -> int:
-        """Scans per batch for this layout: --batch-size, or fewer so that the batch's payloads and the widest
-        arrays the chain makes of them (binning may widen a scan) stay within BATCH_BYTES."""
-        key = _batch_key(layout)
-        rows = self._rows_of.get(key)
-        if rows is None:
-            per_scan = size + 8 * self.chain.widest(layout.beams, layout.n_intensities)
-            rows = self._rows_of[key] = max(1, min(self.batch_size, BATCH_BYTES // per_scan))
-        return rows
+    def flush(self) -> None:
+        """Filter every scan still waiting (the end of the input answers the held ones too)."""
+        if self.held is not None:
+            self.held.release(0, final=True)
+        elif batch := self.batcher.take():
+            self.filter(batch)
 
-    def release(self, now_ns: int, emit: Emit, final: bool = False) -> None:
-        """tf: filter the oldest held scans the transforms can answer for (or that waited long enough)."""
-        assert self.gate is not None
-        ready = len(self.pending) if final else self.gate.advance(now_ns)
-        if final or self.gate.urgent or ready >= self.batch_size:
-            self.flush(emit, ready)
-
-    def flush(self, emit: Emit, count: int | None = None) -> None:
-        """Filter the pending run (its first ``count`` scans) and emit one payload per scan that passed."""
-        take = self.pending if count is None else self.pending[:count]
-        self.pending = [] if count is None else self.pending[count:]
-        if self.gate is None:  # one batch: add() flushes at a new layout and at the batch's size
-            if take:
-                self._filter(take, emit)
-            return
-        versions = self.gate.taken(len(take))  # tf: when each was released
-        start, rows = 0, self._rows(take[0][1], len(take[0][0].data)) if take else 0
-        for end in range(1, len(take) + 1):  # held (tf) scans may mix beam counts: one batch per run of equals
-            if end == len(take) or end - start == rows or _batch_key(take[end][1]) != _batch_key(take[start][1]):
-                self._filter(take[start:end], emit, versions[start:end])
-                start = end
-                if start < len(take):
-                    rows = self._rows(take[start][1], len(take[start][0].data))
-
-    def _filter(self, take: list[tuple[RawMessage, Layout]], emit: Emit, versions: np.ndarray | None = None) -> None:
-        messages = [m for m, _ in take]
-        layouts = [layout for _, layout in take]
-        payloads = [m.data for m in messages]
-        if self.gate is None:
-            self.held.bytes -= sum(map(len, payloads))
-        batch = decode_scans(payloads, layouts)
-        context = self.context if versions is None else dataclasses.replace(self.context, tf_as_of=versions)
+    def filter(self, scans: list[Pending], versions: np.ndarray | None = None) -> None:
+        """Run a batch through the chain and write one payload per scan that passed (and its cloud)."""
+        messages = [message for message, _ in scans]
+        batch = decode_batch(scans)
+        context = with_versions(self.context, versions)
         runs = self.chain.runs(batch, context)  # several when a filter changed beam counts unevenly
         passed = sum(len(out) for out in runs)
         summary = self.summary
@@ -127,139 +193,104 @@ class _TopicRun:
         summary.beams_dropped += (len(batch) - passed) * batch.beams
         for out in runs:
             summary.beams_changed += chain_changed(batch, out)
-            clouds = self._clouds(out, messages[0].connection.encoding, context) if self.cloud else None
-            for rows, payloads in encode_groups(out, layouts[0].variant):
-                chosen = [messages[i] for i in out.index[rows].tolist()]
-                emit(chosen, self._own_definitions(chosen, payloads) if self.originals else payloads)
-            if clouds:  # tf: each scan's cloud, same log time, as scan_to_cloud_filter_chain
-                kept = [(messages[i], c) for i, c in zip(out.index.tolist(), clouds) if c is not None]
-                emit([m for m, _ in kept], [c for _, c in kept], self.cloud[1])
-        for message in messages if self.originals else ():
-            self.originals.pop(id(message), None)
-
-    def transcoded(self, message: RawMessage, transcoder: Transcoder) -> RawMessage | None:
-        """A scan of another LaserScan definition in the standard layout (None if it does not decode); its
-        original is kept until it is filtered, to be written back in its own definition."""
-        try:
-            standard = message._replace(data=transcoder.to_standard(message.data))
-        except ValueError:
-            return None
-        self.originals[id(standard)] = (message.data, transcoder)
-        return standard
-
-    def _own_definitions(self, messages: list[RawMessage], payloads: np.ndarray) -> list[bytes]:
-        """Filtered payloads (standard layout), those of transcoded scans back in their recording's definition."""
-        out = []
-        for message, payload in zip(messages, payloads, strict=True):
-            original = self.originals.get(id(message))
-            data = payload.tobytes()
-            out.append(data if original is None else original[1].from_standard(original[0], data))
-        return out
-
-    def _clouds(self, out: ScanBatch, encoding: str, context: FilterContext) -> list[bytes | None]:
-        """tf: the filtered scans as PointCloud2 in the cloud frame (None where the transform is missing)."""
-        from scanbatch.filters.frame_aware import as_of, buffer_of, note_failures
-        from scanbatch.tf.cloud import encode_clouds
-        from scanbatch.tf.project import project
-
-        frame = self.cloud[0]
-        buffer = buffer_of(context)
-        points = project(out, frame, buffer, self.chain.flavour, as_of=as_of(context, out))
-        note_failures(buffer, f"cloud {self.summary.cloud_topic}", points)
-        clouds = encode_clouds(out, points, frame, encoding)
-        self.summary.clouds_out += sum(c is not None for c in clouds)
-        self.summary.clouds_failed += sum(c is None for c in clouds)
-        return clouds
+            chosen = [messages[i] for i in out.index.tolist()]
+            clouds = self.clouds.encode(out, messages[0].connection.encoding, context) if self.clouds else None
+            for rows, payloads in encode_groups(out, scans[0][1].variant):
+                group = [chosen[i] for i in rows.tolist()]
+                self.output.scans(self.handles, group, self.originals.restore(group, payloads))
+            if self.clouds is not None and clouds is not None:  # each scan's cloud, as scan_to_cloud_filter_chain
+                kept = [(message, cloud) for message, cloud in zip(chosen, clouds, strict=True) if cloud is not None]
+                self.output.each(self.clouds.handle, [m for m, _ in kept], [c for _, c in kept])
+        self.originals.forget(messages)
 
 
-def run_filter(
-    reader: Reader,
-    writer: Writer,
-    options: FilterOptions,
-    output: str,
-    output_format: str,
-    progress: Callable[[int], None] | None = None,
-) -> RunSummary:
-    """Copy every record of ``reader`` to ``writer`` and add the filtered scans; return what was done."""
-    summary = RunSummary(reader.info.path, output, reader.info.family, output_format)
-    job = _FilterJob(writer, options, summary, reader.damage)
-    started = time.perf_counter()
-    selection_checked = False
-    for record in reader.records():
-        if isinstance(record, Connection):
-            job.connection(record)
-            continue
-        if reader.info.connections_first and not selection_checked:  # a typo in --topic fails before any work
-            _check_selection(options, job.seen_topics)
-            selection_checked = True
-        if isinstance(record, RawMessage):
-            job.message(record)
-        elif isinstance(record, Extra):
-            job.extra(record)
-        else:
-            job.chunk(record)
-        if progress and job.summary.messages_in >= job.reported + 1000:
-            job.reported = job.summary.messages_in
-            progress(job.reported)
-    summary = job.finish()
-    summary.seconds = time.perf_counter() - started
-    if progress:
-        progress(summary.messages_in)
-    return summary
-
-
-class _FilterJob:
-    """The state of one run: output handles per input connection and one _TopicRun per scan topic."""
+class _Job:
+    """The state of one run: the output, one _TopicRun per scan topic, the transforms."""
 
     def __init__(self, writer: Writer, options: FilterOptions, summary: RunSummary, damage: DamageLog) -> None:
         self.writer = writer
         self.options = options
         self.summary = summary
-        self.handles: dict[int, Any] = {}  # input connection id -> output handle
-        self.filtered: dict[int, Any] = {}  # input connection id -> the handle of its filtered topic
+        self.damage = damage  # the reader's: damage found while copying goes with what it found reading
+        self.output = _Output(writer, summary)
         self.runs: dict[str, _TopicRun] = {}  # scan topic -> its run
         self.scan_runs: dict[int, _TopicRun] = {}  # input connection id -> its topic's run
-        self.seen_topics: dict[str, Connection] = {}
-        self.reported = 0
-        self.damage = damage  # the reader's: damage found while copying goes with what it found reading
-        self.feed = _tf_feed(options)  # tf: None unless a chain or --cloud-topic needs transforms
-        self.gated: list[_TopicRun] = []  # tf: the runs that hold scans back for their transforms
+        self.seen: dict[str, Connection] = {}  # topic -> its first connection
         self.transcoders: dict[int, Transcoder] = {}  # scan connections of another LaserScan definition
-        self.held = _Held()  # payload bytes waiting in the batches of every topic
+        self.budget = Budget()  # payload bytes waiting in the batches of every topic
+        self.tf = TfStage.create(options.tf, options.chains)
+        self.records: dict[str, ChainRecorder] = {}
+
+    def read(self, reader: Reader, progress: Progress | None) -> None:
+        selection_checked = False
+        reported = 0
+        for record in reader.records():
+            if isinstance(record, Connection):
+                self.connection(record)
+                continue
+            if reader.info.connections_first and not selection_checked:  # a typo in --topic fails before any work
+                self.check_selection()
+                selection_checked = True
+            if isinstance(record, RawMessage):
+                self.message(record)
+            elif isinstance(record, Extra):
+                self.extra(record)
+            else:
+                self.chunk(record)
+            if progress and self.summary.messages_in >= reported + _PROGRESS_EVERY:
+                reported = self.summary.messages_in
+                progress(reported)
+
+    def _outputs(self) -> set[str]:
+        """The topics this run writes besides the originals."""
+        filtered = {run.summary.output_topic for run in self.runs.values() if run.wrote_filtered}
+        return filtered | (self.tf.cloud_topics if self.tf is not None else set())
 
     def connection(self, connection: Connection) -> None:
-        if connection.topic in {r.summary.output_topic for r in self.runs.values() if r.output_handle is not None}:
-            raise _taken(connection.topic)
-        if connection.topic in {r.summary.cloud_topic for r in self.runs.values()}:  # tf
-            raise _taken(connection.topic)
-        self.seen_topics.setdefault(connection.topic, connection)
-        self.handles[connection.id] = self.writer.add_connection(connection, connection.topic)
+        if connection.topic in self._outputs():
+            raise taken_error(connection.topic)
+        self.seen.setdefault(connection.topic, connection)
+        self.output.copies[connection.id] = self.output.add(connection, connection.topic)
         self._note_unkept(connection)
-        if self.feed is not None:
-            self.feed.watch(connection)  # tf
-        if _selected(connection, self.options):
-            try:
-                transcoder = transcoder_for(connection)  # decided once per connection, never per scan
-            except DefinitionError as err:
-                self.damage.note(str(err), "its scans are copied, not filtered", lost=False)
-                return
-            run = self.runs.get(connection.topic)
-            new = run is None
-            if new:
-                run = self.runs[connection.topic] = _new_run(connection, self.options, self.held)
-                if not self.options.replace and run.summary.output_topic in self.seen_topics:
-                    raise _taken(run.summary.output_topic)
-            if not self.options.replace:  # like its source connection (the writer merges alike ones)
-                like = modern_laserscan(connection)  # a 2010 bag's definition, which modern readers cannot read
-                self.filtered[connection.id] = self.writer.add_connection(like, run.summary.output_topic)
-                run.output_handle = run.output_handle or self.filtered[connection.id]
-            if new and self.feed is not None:  # tf
-                _attach_tf(run, connection, self.options, self.feed, self.writer, self.seen_topics, self.runs)
-                if run.gate is not None:
-                    self.gated.append(run)
-            if transcoder is not None:
-                self.transcoders[connection.id] = transcoder
-            self.scan_runs[connection.id] = run
+        if self.tf is not None:
+            self.tf.watch(connection)
+        if not self.options.selects(connection):
+            return
+        try:
+            transcoder = transcoder_for(connection)  # decided once per connection, never per scan
+        except DefinitionError as err:
+            self.damage.note(str(err), "its scans are copied, not filtered", lost=False)
+            return
+        run = self.runs.get(connection.topic)
+        new = run is None
+        if run is None:
+            run = self._new_run(connection)
+        if not self.options.replace:  # like its source connection (the writer merges alike ones)
+            like = modern_laserscan(connection)  # a 2010 bag's definition, which modern readers cannot read
+            self.output.filtered[connection.id] = self.output.add(like, run.summary.output_topic)
+            run.wrote_filtered = True
+        if new and self.tf is not None:
+            in_use = self.seen.keys() | {r.summary.output_topic for r in self.runs.values()}
+            run.context, run.held, run.clouds = self.tf.attach(run, connection, self.output.add, in_use)
+        if transcoder is not None:
+            self.transcoders[connection.id] = transcoder
+        self.scan_runs[connection.id] = run
+
+    def _new_run(self, connection: Connection) -> _TopicRun:
+        topic = connection.topic
+        options = self.options
+        chain = options.chains.take(topic)
+        output_topic = options.output_topic(topic)
+        if not options.replace and output_topic in self.seen:
+            raise taken_error(output_topic)
+        summary = TopicSummary(topic, output_topic, chain.config.source, filters=chain.stats)
+        batcher = Batcher(options.batch_size, chain.widest, self.budget)
+        run = self.runs[topic] = _TopicRun(chain, summary, batcher, self.output)
+        if options.replace:
+            run.handles = self.output.copies
+        if options.record:
+            self.records[topic] = chain.record()
+        return run
 
     def _note_unkept(self, connection: Connection) -> None:
         """A word for each connection metadata key the output has no place for."""
@@ -283,25 +314,13 @@ class _FilterJob:
                 lost=False,
             )
 
-    def transforms(self, message: RawMessage) -> None:
-        """tf: release the held scans whose wait ended before this message, then take its transforms (if TF)."""
-        for run in self.gated:
-            run.release(message.log_time, self.emit)
-        if self.feed.add(message):
-            for run in self.gated:
-                run.release(message.log_time, self.emit)
-            self.feed.prune(r.gate for r in self.gated)
-
     def message(self, message: RawMessage) -> None:
         self.summary.messages_in += 1
-        if self.feed is not None:
-            self.transforms(message)  # tf
+        if self.tf is not None:
+            self.tf.message(message)
         if self.scan(message) and self.options.replace:
             return  # its filtered version takes its place
-        self.writer.write(
-            self.handles[message.connection.id], message.log_time, message.publish_time, message.data, message.sequence
-        )
-        self.summary.messages_written += 1
+        self.output.copy(message)
 
     def scan(self, message: RawMessage) -> bool:
         """Queue a message of a selected scan topic for filtering; False if it is not one (or undecodable)."""
@@ -309,20 +328,21 @@ class _FilterJob:
         if run is None:
             return False
         run.summary.scans_in += 1
+        standard: RawMessage | None = message
         if self.transcoders and (transcoder := self.transcoders.get(message.connection.id)) is not None:
-            message = run.transcoded(message, transcoder)  # another LaserScan definition: read from its own
+            standard = run.originals.standard(message, transcoder)  # another LaserScan definition: read by its own
         try:
-            if message is None:
+            if standard is None:
                 raise CodecError("does not decode as its recorded definition")
-            layout = layout_of(message.data, message.connection.encoding)
+            layout = layout_of(standard.data, standard.connection.encoding)
         except CodecError:
             run.summary.scans_undecodable += 1  # copied as it is, never filtered
             return False
-        run.add(message, layout, self.emit)
-        if self.held.bytes > PENDING_BYTES:  # many topics, each with a batch filling up: filter them now
+        run.add(standard, layout)
+        if self.budget.bytes > PENDING_BYTES:  # many topics, each with a batch filling up: filter them now
             for other in self.runs.values():
-                if other.gate is None and other.pending:
-                    other.flush(self.emit)
+                if other.held is None and other.batcher.pending:
+                    other.flush()
         return True
 
     def chunk(self, chunk: Chunk) -> None:
@@ -332,8 +352,8 @@ class _FilterJob:
         than copied into an output other tools would refuse; the writer checks the ones it copies unread.
         """
         wanted = chunk.channel_ids & self.scan_runs.keys()
-        if self.feed is not None:
-            wanted |= chunk.channel_ids & self.feed.connection_ids  # tf
+        if self.tf is not None:
+            wanted |= chunk.channel_ids & self.tf.connection_ids
         try:
             taken = list(chunk.messages_of(wanted)) if wanted and chunk.bounded else None
             copied = not (self.options.replace and wanted & self.scan_runs.keys()) and self.writer.copy_chunk(chunk)
@@ -346,146 +366,30 @@ class _FilterJob:
             self.summary.messages_in += chunk.message_count
             self.summary.messages_written += chunk.message_count
             for message in taken if taken is not None else chunk.messages_of(wanted):
-                if self.feed is not None:
-                    self.transforms(message)  # tf
+                if self.tf is not None:
+                    self.tf.message(message)
                 self.scan(message)
         except DamagedInputError as err:
             self.damage.note(str(err), f"its {chunk.message_count} messages could not be read", lost=True)
 
-    def emit(self, messages: list[RawMessage], payloads: np.ndarray | list[bytes], handle: Any = None) -> None:
-        """Write filtered scans (on the filtered topic, or with --replace on their own connections); with
-        ``handle``, payloads of their log times one by one on that connection (tf: their clouds)."""
-        if handle is not None:
-            for message, payload in zip(messages, payloads, strict=True):
-                self.writer.write(handle, message.log_time, message.publish_time, payload, message.sequence)
-            self.summary.messages_written += len(messages)
-            return
-        handles = self.handles if self.options.replace else self.filtered
-        if isinstance(payloads, list):  # scans written back in their recording's own definition, one by one
-            for message, payload in zip(messages, payloads, strict=True):
-                handle = handles[message.connection.id]
-                self.writer.write(handle, message.log_time, message.publish_time, payload, message.sequence)
-            self.summary.messages_written += len(messages)
-            return
-        start = 0
-        for end in range(1, len(messages) + 1):  # one block per run of scans from one input connection
-            if end == len(messages) or messages[end].connection.id != messages[start].connection.id:
-                self.writer.write_block(
-                    handles[messages[start].connection.id], messages[start:end], payloads[start:end]
+    def check_selection(self) -> None:
+        """Every topic the user named must exist and hold LaserScans, and a renamed one must be filtered."""
+        for topic in self.options.named_topics:
+            check_scan_topic(topic, self.seen)
+        for topic, target in self.options.output_topics.items():
+            if not self.options.selects(self.seen[topic]):
+                chosen = ", ".join(self.options.topics) or "the topics with a chain of their own"
+                raise ScanbatchError(
+                    f"--output-topic {topic}={target}: {topic} is not filtered (--topic selects {chosen})"
                 )
-                start = end
-        self.summary.messages_written += len(messages)
 
-    def finish(self) -> RunSummary:
+    def finish(self) -> dict[str, ChainRecorder]:
         for run in self.runs.values():
-            if run.gate is not None:
-                run.release(0, self.emit, final=True)  # tf: the end of input answers every held scan
-            else:
-                run.flush(self.emit)
-        _check_selection(self.options, self.seen_topics)
-        if self.feed is not None:
-            self.feed.check()
-            self.summary.transforms = self.feed.summary()
+            run.flush()
+        self.check_selection()
+        if self.tf is not None:
+            self.tf.finish(self.summary)
         self.summary.topics = [run.summary for run in self.runs.values()]
         self.summary.damage = list(self.damage.notes)
         self.summary.data_lost = self.damage.lost
-        return self.summary
-
-
-def _selected(connection: Connection, options: FilterOptions) -> bool:
-    """--topic topics and topics with a chain of their own; without --topic, with a default chain: all scans."""
-    if not connection.is_laserscan:
-        return False
-    per_topic = {t for t in options.chains if t is not None}
-    if not options.topics and None in options.chains:
-        return True
-    return connection.topic in per_topic or connection.topic in options.topics
-
-
-def _new_run(connection: Connection, options: FilterOptions, held: _Held) -> _TopicRun:
-    topic = connection.topic
-    config = options.chains.get(topic) or options.chains.get(None)
-    if config is None:
-        raise ScanbatchError(f"no chain for topic {topic}: give --chain FILE or --chain {topic}=FILE")
-    output_topic = topic if options.replace else options.output_topics.get(topic, f"{topic}_filtered")
-    chain = FilterChain(config, options.disabled, options.compat)
-    if options.recorders is not None:  # plot/report: per-scan counts of each filter
-        options.recorders[topic] = chain.record()
-    return _TopicRun(topic, output_topic, chain, config.source, options.batch_size, held)
-
-
-def _tf_feed(options: FilterOptions) -> Any:
-    """tf: the TF stream, when a chain looks transforms up or clouds are wanted; None (no cost) otherwise."""
-    chains = [FilterChain(c, options.disabled, options.compat) for c in options.chains.values()]
-    if options.cloud_frame is None and not any(f.tf_frames() for c in chains for f, _ in c.stages):
-        return None
-    from scanbatch.tf.feed import TfFeed  # loads scipy
-
-    return TfFeed(options.tf_topics, options.tf_static_topics, options.static_transforms, options.tf_required)
-
-
-def _attach_tf(
-    run: _TopicRun,
-    connection: Connection,
-    options: FilterOptions,
-    feed: Any,
-    writer: Writer,
-    seen: dict[str, Connection],
-    runs: dict[str, _TopicRun],
-) -> None:
-    """tf: give a new run the transform buffer, a gate when it needs transforms, and its cloud output."""
-    from scanbatch.tf.cloud import cloud_connection
-
-    run.context = FilterContext(tf=feed.buffer)
-    targets = [t for f, _ in run.chain.stages for t in f.tf_frames()]
-    cloud_topic = options.cloud_topics.get(connection.topic, options.cloud_topics.get(None))
-    if cloud_topic is not None and options.cloud_frame is not None:
-        if None in options.cloud_topics and connection.topic not in options.cloud_topics and len(runs) > 1:
-            raise ScanbatchError(
-                f"--cloud-topic {cloud_topic} would take the clouds of several scan topics; "
-                "give --cloud-topic SCAN_TOPIC=CLOUD_TOPIC for each"
-            )
-        if cloud_topic in seen or cloud_topic in {r.summary.output_topic for r in runs.values()}:
-            raise _taken(cloud_topic)
-        run.summary.cloud_topic = cloud_topic
-        run.cloud = (options.cloud_frame, writer.add_connection(cloud_connection(connection, cloud_topic), cloud_topic))
-        targets.append(options.cloud_frame)
-    if targets:
-        run.gate = TfGate(feed.buffer, tuple(dict.fromkeys(targets)), options.tf_wait_ns)
-
-
-def _batch_key(layout: Layout) -> tuple[str, int, int]:
-    """Scans batch together when they share byte order, beam count and intensities count."""
-    return layout.variant, layout.beams, layout.n_intensities
-
-
-def _taken(topic: str) -> ScanbatchError:
-    return ScanbatchError(
-        f"the input already has topic {topic}, where filtered scans would go; "
-        "choose another name with --output-topic SRC=DST or use --replace"
-    )
-
-
-def _check_selection(options: FilterOptions, seen: dict[str, Connection]) -> None:
-    """Every topic the user named must exist and hold LaserScans, and a renamed one must be filtered."""
-    named = list(options.topics) + [t for t in options.chains if t is not None] + list(options.output_topics)
-    for topic in dict.fromkeys(named):
-        if topic not in seen:
-            scans = sorted(t for t, c in seen.items() if c.is_laserscan)
-            raise ScanbatchError(
-                f"topic {topic} is not in the recording{did_you_mean(topic, scans)} "
-                f"(LaserScan topics: {', '.join(scans) or 'none'})"
-            )
-        if not seen[topic].is_laserscan:
-            kind = seen[topic].msgtype or "messages without a schema"
-            raise ScanbatchError(f"topic {topic} holds {kind}, not sensor_msgs/LaserScan")
-    for topic, target in options.output_topics.items():
-        if not _selected(seen[topic], options):
-            chosen = ", ".join(options.topics) or "the topics with a chain of their own"
-            raise ScanbatchError(f"--output-topic {topic}={target}: {topic} is not filtered (--topic selects {chosen})")
-
-
-def did_you_mean(word: str, choices: list[str]) -> str:
-    """``; did you mean 'X'?`` for the closest of ``choices`` (a missing slash, a typo), or ''."""
-    close = difflib.get_close_matches(word, choices, n=1, cutoff=0.6)
-    return f"; did you mean {close[0]}?" if close else ""
+        return self.records

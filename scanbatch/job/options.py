@@ -1,33 +1,41 @@
-"""What a filter job is asked to do: the chains, the topics, and how to write and look transforms up."""
+"""What a filter job is asked to do: the chains, the topics, where the filtered scans go, the transforms."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from scanbatch.chain.config import ChainConfig
-from scanbatch.chain.record import ChainRecorder
-from scanbatch.tf.gate import DEFAULT_WAIT_NS
+from scanbatch.chain.chain_set import ChainSet
+from scanbatch.io import Connection
+from scanbatch.job.tf_stage import TfOptions
 
 DEFAULT_BATCH_SIZE = 256
 
 
 @dataclass
 class FilterOptions:
-    """What to filter and how. ``chains`` maps a topic to its chain; the key None is the default chain."""
+    """The job's inputs. ``chains`` gives each scan topic its chain (see ChainSet); ``record`` asks for the
+    per-scan counts of each filter (JobResult.records: a report's figures), which cost a little memory per scan."""
 
-    chains: dict[str | None, ChainConfig]
-    topics: tuple[str, ...] = ()
-    output_topics: dict[str, str] = field(default_factory=dict)
-    replace: bool = False
-    disabled: tuple[str, ...] = ()
-    compat: str | None = None
+    chains: ChainSet
+    topics: tuple[str, ...] = ()  # --topic: filter only these (default: every scan topic a chain serves)
+    output_topics: dict[str, str] = field(default_factory=dict)  # scan topic -> its filtered topic
+    replace: bool = False  # filtered scans take the place of the originals on their own topic
     batch_size: int = DEFAULT_BATCH_SIZE
-    # tf: frame-aware filters and clouds (see scanbatch/tf/); a chain that needs no transforms ignores these
-    tf_topics: tuple[str, ...] = ("/tf",)
-    tf_static_topics: tuple[str, ...] = ("/tf_static",)
-    tf_required: tuple[str, ...] = ()  # TF topics the user named, which must exist
-    static_transforms: tuple = ()  # scanbatch.tf.messages.TransformRecord from --static-transform
-    tf_wait_ns: int = DEFAULT_WAIT_NS  # log time a scan waits for its transforms
-    cloud_topics: dict[str | None, str] = field(default_factory=dict)  # scan topic (None: any) -> cloud topic
-    cloud_frame: str | None = None
-    recorders: dict[str, ChainRecorder] | None = None  # plot/report: given, filled with one per scan topic
+    record: bool = False
+    tf: TfOptions = field(default_factory=TfOptions)
+
+    def selects(self, connection: Connection) -> bool:
+        """--topic topics and topics with a chain of their own; without --topic, with a default chain: all scans."""
+        if not connection.is_laserscan:
+            return False
+        if not self.topics and self.chains.has_default:
+            return True
+        return connection.topic in self.chains.topics or connection.topic in self.topics
+
+    def output_topic(self, topic: str) -> str:
+        return topic if self.replace else self.output_topics.get(topic, f"{topic}_filtered")
+
+    @property
+    def named_topics(self) -> list[str]:
+        """Every topic the user named (--topic, --chain TOPIC=, --output-topic), each once."""
+        return list(dict.fromkeys([*self.topics, *self.chains.topics, *self.output_topics]))

@@ -5,15 +5,19 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from scanbatch.chain.chain import FilterChain
 from scanbatch.chain.config import ChainConfig
+from scanbatch.codec import CodecError, layout_of
 from scanbatch.errors import ScanbatchError
 from scanbatch.filters.base import FilterContext
-from scanbatch.io import Connection, open_reader, reads_once
+from scanbatch.io import STDIO, Connection, detect_input, open_reader, reads_once
+from scanbatch.io.destination import Destination, check_output, input_guards
+from scanbatch.job.batching import Batcher, decode_batch
+from scanbatch.job.tf_stage import tf_feed
 from scanbatch.plot.shapes import Shape, chain_shapes
 from scanbatch.plot.source import (
     NS,
@@ -28,6 +32,9 @@ from scanbatch.plot.source import (
 from scanbatch.plot.timeline import Timeline
 from scanbatch.plot.trace import NONE, ScanTrace, trace_chain, trace_pair
 from scanbatch.scan import ScanBatch
+
+if TYPE_CHECKING:
+    from scanbatch.tf.feed import TfFeed
 
 SUFFIXES = (".png", ".svg")
 TF_WAIT_NS = NS  # transforms read past the scan, as laser_filters' waitForTransform waits up to 1 s
@@ -46,6 +53,7 @@ class PlotRequest:
     at: float | None = None
     index: int | None = None
     timeline: bool = False
+    force: bool = False  # replace existing figures
 
 
 @dataclass
@@ -115,14 +123,23 @@ def timeline_path(output: str) -> str:
     return str(path.with_name(f"{path.stem}_timeline{path.suffix}"))
 
 
-def check_output(output: str, timeline: bool, input_path: str) -> None:
+def check_figures(request: PlotRequest) -> list[Destination]:
+    """Where the figures go, checked as OUTPUT is (never an input, never through a symbolic link, an existing
+    file replaced only with --force): -o FILE, and with --timeline FILE_timeline beside it."""
+    output = request.output
     suffix = Path(output).suffix.lower()
     if suffix not in SUFFIXES:
         raise ScanbatchError(f"-o {output}: write a .png or .svg file")
     if not Path(output).parent.is_dir():
         raise ScanbatchError(f"-o {output}: no such directory {Path(output).parent}")
-    if timeline and reads_once(input_path):
-        raise ScanbatchError(f"--timeline reads INPUT a second time: give a file, not {input_path}")
+    if request.timeline and reads_once(request.input):
+        raise ScanbatchError(f"--timeline reads INPUT a second time: give a file, not {request.input}")
+    chains = [request.chain.source] if request.chain is not None and Path(request.chain.source).is_file() else []
+    guards = input_guards(request.input, detect_input(request.input)[1], chains, request.input == STDIO)
+    figures = [check_output(output, guards, request.force, "-o")]
+    if request.timeline:
+        figures.append(check_output(timeline_path(output), [*guards, figures[0].guard()], request.force, "-o"))
+    return figures
 
 
 def run_plot(request: PlotRequest) -> PlotResult:
@@ -130,7 +147,7 @@ def run_plot(request: PlotRequest) -> PlotResult:
     from scanbatch.plot import require_matplotlib
 
     require_matplotlib()
-    check_output(request.output, request.timeline, request.input)
+    figures = check_figures(request)
     if request.chain is not None:
         result = _with_chain(request)
         title = f"{request.topic} through {Path(request.chain.source).name}"
@@ -138,18 +155,17 @@ def run_plot(request: PlotRequest) -> PlotResult:
         result = _with_output(request)
         title = f"{request.topic} against {_filtered_topic(request)}"
     result.topic = request.topic
-    from scanbatch.plot.figures import save, scan_figure, timeline_figure
+    from scanbatch.plot.figures import figure_bytes, scan_figure, timeline_figure
+    from scanbatch.report.files import write_file
 
     result.figures.append(scan_figure(result.trace, _scan_title(request, result), result.shapes, result.notes))
-    save(result.figures[0], request.output)
-    result.written.append(request.output)
     if request.timeline:
         result.timeline = _chain_timeline(request) if request.chain is not None else _pair_timeline(request)
         mark = result.picked.seconds if result.timeline.by_stamp else float(result.picked.number)
-        path = timeline_path(request.output)
         result.figures.append(timeline_figure(result.timeline, title, mark))
-        save(result.figures[1], path)
-        result.written.append(path)
+    for figure, destination in zip(result.figures, figures, strict=True):
+        write_file(destination, figure_bytes(figure, Path(destination.path).suffix.lower()[1:]))
+        result.written.append(destination.path)
     return result
 
 
@@ -170,7 +186,7 @@ def _scan_title(request: PlotRequest, result: PlotResult) -> str:
 
 def _with_chain(request: PlotRequest) -> PlotResult:
     chain = FilterChain(request.chain, request.disabled, request.compat)
-    feed = _tf_feed(chain)
+    feed: TfFeed | None = tf_feed() if chain.tf_frames() else None  # the recording's transforms, read as they pass
     context = FilterContext(tf=feed.buffer if feed is not None else None)
     history = _History(chain, context) if chain.stateful else None
     reader = open_reader(request.input)
@@ -200,8 +216,8 @@ def _with_chain(request: PlotRequest) -> PlotResult:
                     break
                 until = picker.picked.message.log_time + TF_WAIT_NS
         if picker.picked is None:
-            messages.check_scan_topic(request.topic)
-        picked = picker.finish(request.topic)
+            messages.check_scan_topic(_topic(request))
+        picked = picker.finish(_topic(request))
     finally:
         reader.close()
     notes = []
@@ -210,7 +226,7 @@ def _with_chain(request: PlotRequest) -> PlotResult:
         notes.append(f"stateful chain: the {picked.number} scans before this one were filtered first")
     trace = trace_chain(chain, picked.scan, context)
     frame = str(picked.scan.frame_id[0])
-    shapes = chain_shapes(chain, frame, _stamp(picked.scan), context.tf)
+    shapes = chain_shapes(chain, frame, int(picked.scan.stamps_ns[0]), context.tf)
     return PlotResult(picked, trace, shapes, notes=notes)
 
 
@@ -232,84 +248,43 @@ def _filtered_topic(request: PlotRequest) -> str:
 class _History:
     """The scans before the picked one, through a stateful chain in batches (their outputs are dropped)."""
 
-    def __init__(self, chain: FilterChain, context: FilterContext, size: int = 256) -> None:
-        self.chain, self.context, self.size = chain, context, size
-        self.pending: list[ScanBatch] = []
+    def __init__(self, chain: FilterChain, context: FilterContext) -> None:
+        self.chain, self.context = chain, context
+        self.batcher = Batcher(256, chain.widest)
 
     def add(self, scans: Iterable[Picked]) -> None:
         for picked in scans:
-            if self.pending and _shape(self.pending[-1]) != _shape(picked.scan):
-                self.flush()
-            self.pending.append(picked.scan)
-            if len(self.pending) >= self.size:
-                self.flush()
+            message = picked.message
+            try:
+                layout = layout_of(message.data, message.connection.encoding)
+            except CodecError:
+                continue  # (decode_one took it, so this does not happen)
+            for batch in self.batcher.add(message, layout):
+                self.chain.runs(decode_batch(batch), self.context)
 
     def flush(self) -> None:
-        if self.pending:
-            batch = ScanBatch.concatenate(self.pending)
-            batch.index[:] = range(len(batch))
-            self.chain.runs(batch, self.context)
-            self.pending = []
-
-
-def _tf_feed(chain: FilterChain) -> Any:
-    """The recording's transforms, when a filter of the chain looks frames up and scanbatch has tf support."""
-    if not any(getattr(filt, "tf_frames", tuple)() for filt, _ in chain.stages):
-        return None
-    try:
-        from scanbatch.tf.feed import TfFeed
-    except ImportError:
-        return None
-    return TfFeed()
+        if batch := self.batcher.take():
+            self.chain.runs(decode_batch(batch), self.context)
 
 
 def _chain_timeline(request: PlotRequest) -> Timeline:
-    """The chain over the whole topic, as ``scanbatch filter`` runs it, with nothing written."""
-    from scanbatch.job import FilterOptions, run_filter
+    """The chain over the whole topic, read as batches, with what each filter did to each scan recorded. Frame-aware
+    filters look up the recording's transforms, all of them (where ``filter`` waits --tf-wait for each scan's)."""
+    from scanbatch.api.recording import Recording
 
-    recorders: dict = {}
-    options = FilterOptions(
-        chains={request.topic: request.chain},
-        topics=(request.topic,),
-        output_topics={request.topic: request.topic + "/scanbatch_plot"},  # never written: no clash with _filtered
-        disabled=request.disabled,
-        compat=request.compat,
-        recorders=recorders,
-    )
-    reader = open_reader(request.input)
-    try:
-        run_filter(reader, _NoOutput(), options, "(none)", "none")
-    finally:
-        reader.close()
-    return Timeline.from_recorder(request.topic, recorders[request.topic])
+    assert request.chain is not None
+    chain = FilterChain(request.chain, request.disabled, request.compat)
+    recorder = chain.record()
+    with Recording(request.input) as recording:
+        context = FilterContext(tf=recording.transforms() if chain.tf_frames() else None)
+        for batch in recording.scans(_topic(request)):
+            chain.runs(batch, context)
+    return Timeline.from_recorder(_topic(request), recorder)
 
 
-class _NoOutput:
-    """A Writer that keeps nothing: the pipeline then reads only the scans out of whole chunks."""
-
-    lost: tuple = ()  # it copies nothing, so it finds nothing damaged
-    kept_metadata = None  # and has nothing to say about what it does not keep
-
-    def add_connection(self, like: Connection, topic: str) -> None:
-        return None
-
-    def write(self, handle: Any, log_time: int, publish_time: int, data: bytes, sequence: int = 0) -> None:
-        pass
-
-    def write_block(self, handle: Any, like: list, payloads: Any) -> None:
-        pass
-
-    def copy_extra(self, extra: Any) -> None:
-        return None
-
-    def copy_chunk(self, chunk: Any) -> bool:
-        return True
-
-    def close(self) -> None:
-        pass
-
-    def abort(self) -> None:
-        pass
+def _topic(request: PlotRequest) -> str:
+    assert request.topic is not None  # chosen once the recording's connections are known
+    return request.topic
 
 
 # -- without a chain: the recording's raw topic against its filtered topic ------------------------------
@@ -329,7 +304,7 @@ def _with_output(request: PlotRequest) -> PlotResult:
             if scan is None:
                 continue
             if message.connection.topic == _filtered_topic(request):
-                keys = (("log", message.log_time), ("stamp", _stamp(scan)))
+                keys = (("log", message.log_time), ("stamp", int(scan.stamps_ns[0])))
                 if picker.picked is not None:
                     if keys[0] == _log_key(picker.picked) or keys[1] == _stamp_key(picker.picked):
                         twin = scan
@@ -366,7 +341,7 @@ def _log_key(picked: Picked) -> tuple[str, int]:
 
 
 def _stamp_key(picked: Picked) -> tuple[str, int]:
-    return "stamp", _stamp(picked.scan)
+    return "stamp", int(picked.scan.stamps_ns[0])
 
 
 def _pair_timeline(request: PlotRequest) -> Timeline:
@@ -387,9 +362,3 @@ def chain_label(filtered_topic: str) -> str:
     return f"the chain ({filtered_topic})"
 
 
-def _shape(scan: ScanBatch) -> tuple[int, int]:
-    return scan.ranges.shape[1], scan.intensities.shape[1]
-
-
-def _stamp(scan: ScanBatch) -> int:
-    return int(scan.stamp_sec[0]) * NS + int(scan.stamp_nsec[0])

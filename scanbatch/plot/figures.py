@@ -207,6 +207,8 @@ def png_bytes(fig: Figure, dpi: int = 110) -> bytes:
     return buffer.getvalue()
 
 
-def save(fig: Figure, path: str) -> None:
-    """Write a figure as PNG or SVG, told by the extension."""
-    fig.savefig(path, dpi=130)
+def figure_bytes(fig: Figure, kind: str) -> bytes:
+    """A figure as a PNG or SVG file's bytes (``kind``: png or svg)."""
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format=kind, dpi=130)
+    return buffer.getvalue()

@@ -15,6 +15,7 @@ import numpy as np
 from scanbatch.codec import CodecError, decode_scans, layout_of
 from scanbatch.errors import DamagedInputError, ScanbatchError
 from scanbatch.io import Connection, Extra, RawMessage, Reader
+from scanbatch.job.topics import check_scan_topic
 from scanbatch.plot.trace import trace_pair
 from scanbatch.scan import NS, ScanBatch
 
@@ -83,11 +84,7 @@ class TopicMessages:
 
     def check_scan_topic(self, topic: str) -> None:
         """The topic must be in the recording and hold LaserScans (else a clear error, exit 2)."""
-        connection = self.seen.get(topic)
-        if connection is None or not connection.is_laserscan:
-            known = ", ".join(sorted(t for t, c in self.seen.items() if c.is_laserscan)) or "none"
-            what = "is not in the recording" if connection is None else f"holds {connection.msgtype}"
-            raise ScanbatchError(f"topic {topic} {what} (LaserScan topics: {known}); choose one with --topic")
+        check_scan_topic(topic, self.seen, "; choose one with --topic")
 
 
 def default_scan_topic(seen: dict[str, Connection], outputs: bool, filtered_topic: str | None = None) -> str:
@@ -118,7 +115,8 @@ def decode_one(message: RawMessage) -> ScanBatch | None:
 
 
 def stamp_ns(scan: ScanBatch) -> int:
-    return int(scan.stamp_sec[0]) * NS + int(scan.stamp_nsec[0])
+    """A 1-scan batch's header stamp."""
+    return int(scan.stamps_ns[0])
 
 
 @dataclass

@@ -14,13 +14,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from scanbatch import __version__
-from scanbatch.chain.chain import FilterChain
+from scanbatch.chain.chain_set import ChainSet
 from scanbatch.chain.config import ChainConfig
 from scanbatch.chain.record import ChainRecorder
 from scanbatch.errors import ScanbatchError
-from scanbatch.io.atomic import atomic_output
 from scanbatch.io.destination import Destination
-from scanbatch.job import FilterOptions, RunSummary, TopicSummary
+from scanbatch.job import JobResult, RunSummary, TopicSummary
+from scanbatch.report.files import write_file
 from scanbatch.report.text import totals_line
 
 FORMATS = {".html": "html", ".htm": "html", ".md": "md"}
@@ -71,38 +71,28 @@ class RunFacts:
     notes: list[str] = field(default_factory=list)  # what the page leaves out, and why
 
 
-def build_sections(
-    summary: RunSummary, options: FilterOptions, recorders: dict[str, ChainRecorder], figures: bool = True
-) -> list[TopicSection]:
+def build_sections(result: JobResult, chains: ChainSet, figures: bool = True) -> list[TopicSection]:
     """The table rows, effective parameters and (with ``figures``) figures of every filtered topic."""
-    return [_section(topic, options, recorders.get(topic.topic), figures) for topic in summary.topics]
+    return [
+        _section(topic, chains, result.records.get(topic.topic), figures) for topic in result.summary.topics
+    ]
 
 
-def write_report(
-    destination: Destination,
-    summary: RunSummary,
-    options: FilterOptions,
-    recorders: dict[str, ChainRecorder],
-    command: str,
-) -> list[str]:
+def write_report(destination: Destination, result: JobResult, chains: ChainSet, command: str) -> list[str]:
     """Write the page as OUTPUT is written: into a temporary renamed into place (or into a device or FIFO).
     Return what it had to leave out (figures without matplotlib), for the CLI to say."""
     from scanbatch.plot import INSTALL_HINT, have_matplotlib
 
+    summary = result.summary
     facts = RunFacts(__version__, command, _input_identity(summary))
     figures = have_matplotlib()
     if not figures:
         facts.notes.append(f"figures left out: matplotlib is not installed ({INSTALL_HINT})")
-    sections = build_sections(summary, options, recorders, figures)
+    sections = build_sections(result, chains, figures)
     kind = FORMATS[Path(destination.path).suffix.lower()]
     render = render_html if kind == "html" else render_markdown
     text = render(summary, sections, facts)
-    if destination.stream:
-        with destination.open_stream() as stream:
-            stream.write(text.encode("utf-8"))
-    else:
-        with atomic_output(destination) as temporary:
-            temporary.write_text(text, encoding="utf-8")
+    write_file(destination, text.encode("utf-8"))
     return facts.notes
 
 
@@ -124,9 +114,7 @@ def _input_identity(summary: RunSummary) -> str:
     return f"{summary.input} ({info.format}, {info.compression}, {info.size_bytes:,} bytes{span})"
 
 
-def _section(
-    topic: TopicSummary, options: FilterOptions, recorder: ChainRecorder | None, figures: bool
-) -> TopicSection:
+def _section(topic: TopicSummary, chains: ChainSet, recorder: ChainRecorder | None, figures: bool) -> TopicSection:
     changed = recorder.changed if recorder is not None and len(recorder) else None
     rows = []
     stage = -1
@@ -135,9 +123,9 @@ def _section(
         peak = int(changed[:, stage].max()) if changed is not None and f.enabled else 0
         per_scan = f.beams_changed / f.scans if f.scans else 0.0
         rows.append(Row(f.name, f.type, f.enabled, f.scans, f.beams_changed, per_scan, peak, f.scans_failed))
-    drawn = _figures(topic, options, recorder) if figures and recorder is not None and len(recorder) else []
-    config = options.chains.get(topic.topic) or options.chains[None]
-    return TopicSection(topic, rows, drawn, effective_parameters(config, options.compat or config.flavour))
+    drawn = _figures(topic, chains, recorder) if figures and recorder is not None and len(recorder) else []
+    config = chains.config(topic.topic)
+    return TopicSection(topic, rows, drawn, effective_parameters(config, chains.flavour or config.flavour))
 
 
 def effective_parameters(config: ChainConfig, flavour: str) -> list[tuple[str, str, str]]:
@@ -164,7 +152,7 @@ def _yaml_value(value: object) -> str:
     return str(value)
 
 
-def _figures(topic: TopicSummary, options: FilterOptions, recorder: ChainRecorder) -> list[Figure]:
+def _figures(topic: TopicSummary, chains: ChainSet, recorder: ChainRecorder) -> list[Figure]:
     from scanbatch.filters.base import FilterContext
     from scanbatch.plot.figures import png_bytes, scan_figure, timeline_figure
     from scanbatch.plot.shapes import chain_shapes
@@ -184,8 +172,7 @@ def _figures(topic: TopicSummary, options: FilterOptions, recorder: ChainRecorde
     ]
     if recorder.worst is None or worst < 0:
         return figures
-    config = options.chains.get(topic.topic) or options.chains[None]
-    chain = FilterChain(config, options.disabled, options.compat)
+    chain = chains.replica(topic.topic)  # a chain without history: the scan is replayed on its own
     notes = []
     if chain.stateful:
         notes.append("stateful chain: this scan is replayed on its own, without the scans before it")
@@ -197,7 +184,7 @@ def _figures(topic: TopicSummary, options: FilterOptions, recorder: ChainRecorde
         )
     scan = recorder.worst
     frame = str(scan.frame_id[0])
-    stamp = int(scan.stamp_sec[0]) * 1_000_000_000 + int(scan.stamp_nsec[0])
+    stamp = int(scan.stamps_ns[0])
     title = (
         f"{topic.topic}, scan {worst} at {timeline.x[worst]:.3f} s "
         f"(stamp {int(scan.stamp_sec[0])}.{int(scan.stamp_nsec[0]):09d}): the scan the chain changed most\n"

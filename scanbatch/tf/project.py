@@ -39,10 +39,6 @@ class Projection:
     errors: dict[str, int]  # why lookups failed: reason -> scans
 
 
-def stamps_ns(batch: ScanBatch) -> np.ndarray:
-    return batch.stamp_sec.astype(np.int64) * NS + batch.stamp_nsec.astype(np.int64)
-
-
 def offset_ns(count: np.ndarray | int, time_increment: np.ndarray, in_float: bool, rounded: bool) -> np.ndarray:
     """``count * time_increment`` as a ROS duration in ns.
 
@@ -64,12 +60,12 @@ def offset_ns(count: np.ndarray | int, time_increment: np.ndarray, in_float: boo
 def scan_end_ns(batch: ScanBatch, flavour: str) -> np.ndarray:
     """laser_geometry's end time: ``stamp + (n - 1) * time_increment`` (the stamp for an empty scan)."""
     count = max(batch.beams - 1, 0)
-    return stamps_ns(batch) + offset_ns(count, batch.time_increment, in_float=flavour == ROS1, rounded=flavour == ROS1)
+    return batch.stamps_ns + offset_ns(count, batch.time_increment, in_float=flavour == ROS1, rounded=flavour == ROS1)
 
 
 def wait_ns(batch: ScanBatch, flavour: str) -> np.ndarray:
     """The box/polygon filters' waitForTransform time: ``stamp + n * time_increment`` (float product)."""
-    return stamps_ns(batch) + offset_ns(batch.beams, batch.time_increment, in_float=True, rounded=flavour == ROS1)
+    return batch.stamps_ns + offset_ns(batch.beams, batch.time_increment, in_float=True, rounded=flavour == ROS1)
 
 
 def unit_vectors(batch: ScanBatch) -> tuple[np.ndarray, np.ndarray]:
@@ -117,7 +113,7 @@ def project(
     """
     n, beams = batch.ranges.shape
     x, y, valid = laser_points(batch)
-    start, end = stamps_ns(batch), scan_end_ns(batch, flavour)
+    start, end = batch.stamps_ns, scan_end_ns(batch, flavour)
     times = [start, end] + ([wait_ns(batch, flavour)] if wait else [])
     t0, t1 = np.zeros((n, 3)), np.zeros((n, 3))
     q0, q1 = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)), np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))

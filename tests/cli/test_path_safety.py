@@ -370,14 +370,14 @@ def rename_kind(request, monkeypatch):
 
 def _during_run(monkeypatch, action) -> None:
     """Run ``action`` while the filter runs (after the start checks, before the rename); None: no more."""
-    import scanbatch.cli.filter as cli
-    from scanbatch.job import run_filter as real
+    import scanbatch.api.run as run
+    from scanbatch.job import run_job as real
 
-    def run_filter(*args, **kwargs):
+    def run_job(*args, **kwargs):
         action()
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(cli, "run_filter", real if action is None else run_filter)
+    monkeypatch.setattr(run, "run_job", real if action is None else run_job)
 
 
 @pytest.mark.parametrize("suffix", [".mcap", ""])
@@ -517,18 +517,18 @@ def remove(self):
         os.kill(os.getpid(), signal.SIGINT)
     real_remove(self)
 atomic.place, atomic._Scratch.remove = place, remove
-import scanbatch.cli.filter as cli
+import scanbatch.api.run as run
 if where == "after-rename":  # the output is in place; the summary is not printed yet
-    real_run = cli._run
-    def run(*args):
+    real_run = run._run
+    def whole_run(*args):
         summary = real_run(*args)
         os.kill(os.getpid(), signal.SIGINT)
         return summary
-    cli._run = run
+    run._run = whole_run
 if where == "during-cleanup":  # a first Ctrl-C mid-run, a second one while the temporary is being removed
-    def run_filter(*args, **kwargs):
+    def run_job(*args, **kwargs):
         raise KeyboardInterrupt
-    cli.run_filter = run_filter
+    run.run_job = run_job
 sys.argv[0] = "scanbatch"
 from scanbatch.console import main
 main()

@@ -102,20 +102,27 @@ def test_report_max_per_scan_is_the_chain_on_each_scan(run_cli, recording, chain
     assert page.count("![") == 2
 
 
-def test_report_sections_carry_the_most_changed_scan(recording, chain_file):
-    from scanbatch.io import open_reader
-    from scanbatch.job import FilterOptions, run_filter
-    from scanbatch.plot.command import _NoOutput
-    from scanbatch.report.page import build_sections
+def _job(recording, chain_file, tmp_path, record: bool):
+    """The job over the recording into a real MCAP output."""
+    from scanbatch.chain.chain_set import ChainSet
+    from scanbatch.io import MCAP, open_reader, open_writer
+    from scanbatch.job import FilterOptions, run_job
 
-    options = FilterOptions(chains={None: load_chain(chain_file)}, recorders={})
+    chains = ChainSet({None: load_chain(chain_file)})
     reader = open_reader(str(recording))
     try:
-        summary = run_filter(reader, _NoOutput(), options, "-", "mcap")
+        writer = open_writer(tmp_path / "out.mcap", MCAP, reader.info)
+        return chains, run_job(reader, writer, FilterOptions(chains, record=record), "out.mcap", MCAP)
     finally:
         reader.close()
-    (section,) = build_sections(summary, options, options.recorders)
-    recorder = options.recorders["/scan"]
+
+
+def test_report_sections_carry_the_most_changed_scan(recording, chain_file, tmp_path):
+    from scanbatch.report.page import build_sections
+
+    chains, result = _job(recording, chain_file, tmp_path, record=True)
+    (section,) = build_sections(result, chains)
+    recorder = result.records["/scan"]
     totals = recorder.changed.sum(axis=1)
     assert recorder.worst_position == int(np.argmax(totals))
     assert [f.title for f in section.figures] == ["Timeline", "The scan the chain changed most"]
@@ -167,18 +174,10 @@ def test_report_names_version_command_input_totals_and_effective_parameters(run_
     assert "disp_histogram | 1 (default)" in params
 
 
-def test_filter_without_report_records_nothing(recording, chain_file):
-    from scanbatch.io import open_reader
-    from scanbatch.job import FilterOptions, run_filter
-    from scanbatch.plot.command import _NoOutput
-
-    options = FilterOptions(chains={None: load_chain(chain_file)})
-    reader = open_reader(str(recording))
-    try:
-        run_filter(reader, _NoOutput(), options, "-", "mcap")
-    finally:
-        reader.close()
-    assert options.recorders is None
+def test_filter_without_report_records_nothing(recording, chain_file, tmp_path):
+    chains, result = _job(recording, chain_file, tmp_path, record=False)
+    assert result.records == {} and all(chain.recorder is None for chain in chains)
+    assert result.summary.topics[0].scans_in == 24
 
 
 def test_report_of_a_frame_aware_chain(run_cli, tmp_path):

@@ -24,9 +24,9 @@ from recordings import (
     read_back,
 )
 
+from scanbatch.chain.chain_set import ChainSet
 from scanbatch.chain.config import parse_chain
-from scanbatch.job import FilterOptions
-from scanbatch.job.job import _tf_feed
+from scanbatch.job.tf_stage import TfOptions, TfStage
 
 TFM = "tf2_msgs/msg/TFMessage"
 CLOUD = "sensor_msgs/msg/PointCloud2"
@@ -400,14 +400,12 @@ def test_stdin_stream_with_transforms(tmp_path):
 
 
 def test_a_chain_without_frame_aware_filters_pays_nothing(tmp_path):
-    options = FilterOptions(chains={None: parse_chain(RANGE_CHAIN, "range.yaml")})
-    assert _tf_feed(options) is None
-    options = FilterOptions(chains={None: parse_chain(BOX_CHAIN, "box.yaml")})
-    assert _tf_feed(options) is not None
-    options = FilterOptions(
-        chains={None: parse_chain(RANGE_CHAIN, "range.yaml")}, cloud_frame="odom", cloud_topics={None: "/c"}
-    )
-    assert _tf_feed(options) is not None
+    def stage(chain: str, **tf) -> TfStage | None:
+        return TfStage.create(TfOptions(**tf), ChainSet({None: parse_chain(chain, "c.yaml")}))
+
+    assert stage(RANGE_CHAIN) is None
+    assert stage(BOX_CHAIN) is not None
+    assert stage(RANGE_CHAIN, cloud_frame="odom", cloud_topics={None: "/c"}) is not None
 
 
 def test_cloud_definitions_match_the_rosbags_type_stores():

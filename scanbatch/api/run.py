@@ -1,0 +1,227 @@
+"""``filter_recording``: what ``scanbatch filter`` does, as a function.
+
+Every check comes before any output exists (the chains, the options, where the output may go); the output is
+written beside its place and renamed into it once whole (or streamed into stdout, a device or a FIFO); the reader
+and the writer are closed however the run ends; what could not be read or copied is in the summary it returns.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import warnings
+from collections.abc import Callable, Collection, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from scanbatch.api.chain import ChainsSource, chain_set
+from scanbatch.api.output_choice import OutputChoice, choose_output
+from scanbatch.chain.chain_set import ChainSet
+from scanbatch.chain.notes import ChainWarning
+from scanbatch.errors import Interrupted, ScanbatchError
+from scanbatch.io import MCAP, STDIO, Reader, detect_input, open_reader, open_writer
+from scanbatch.io.atomic import atomic_output
+from scanbatch.io.destination import Destination, check_output, check_stdout, input_guards, stdout_guard
+from scanbatch.io.inflate import DEFAULT_MAX_CHUNK
+from scanbatch.job import DEFAULT_BATCH_SIZE, FilterOptions, JobResult, RunSummary, TfOptions, run_job
+from scanbatch.job.tf_stage import static_record
+
+Progress = Callable[[int, "int | None"], None]  # (messages read, messages in the recording when it says)
+StaticTransform = tuple[str, str, float, float, float, float, float, float]  # parent child x y z yaw pitch roll
+
+
+def filter_recording(
+    input: str | os.PathLike[str],
+    output: str | os.PathLike[str],
+    chain: ChainsSource,
+    *,
+    node: str | Mapping[str | None, str] | None = None,
+    flavour: str | None = None,
+    disable: Collection[str] = (),
+    topics: Collection[str] = (),
+    output_topics: Mapping[str, str] | None = None,
+    replace: bool = False,
+    format: str | None = None,
+    storage: str | None = None,
+    compression: str | None = None,
+    batch_size: int = DEFAULT_BATCH_SIZE,
+    max_chunk_size: int = DEFAULT_MAX_CHUNK,
+    tf_topics: Sequence[str] = (),
+    tf_static_topics: Sequence[str] = (),
+    static_transforms: Sequence[StaticTransform] = (),
+    tf_wait: float = 1.0,
+    cloud_topic: str | Mapping[str | None, str] | None = None,
+    cloud_frame: str | None = None,
+    force: bool = False,
+    strict: bool = False,
+    report: str | os.PathLike[str] | None = None,
+    progress: Progress | None = None,
+    on_warning: Callable[[str], None] | None = None,
+    command: str | None = None,
+) -> RunSummary:
+    """Filter the scans of ``input`` and write ``output``: every original message plus the filtered scans.
+
+    The keyword options are ``scanbatch filter``'s (README, "Commands"): ``chain`` as ``--chain`` (a file, YAML
+    text, a Chain, or a mapping of topic, None for the others, to one of those), ``flavour`` as ``--compat``,
+    ``disable`` as ``--disable``, ``format``/``storage``/``compression`` for the output, ``report`` as ``--report``.
+    Chain warnings (and what a report had to leave out) go to ``on_warning``, else to Python's warnings as
+    ChainWarning; with ``strict`` a chain warning or any damage in ``input`` is an error instead. ``progress``
+    is called now and then with the messages read so far and the recording's count when it tells one.
+
+    Returns the run summary; ``summary.data_lost`` says whether part of the input could not be read (the
+    command line's exit code 1). Raises ScanbatchError (see scanbatch.errors for its kinds) for anything the
+    caller can mend, before any output exists; an interrupt leaves no half-written output.
+    """
+    input_path, output_path = os.fspath(input), os.fspath(output)
+    chains = chain_set(chain, node, flavour, disable)
+    _say_warnings(chains.warnings, strict, on_warning)
+    if replace and output_topics:
+        raise ScanbatchError("--replace and --output-topic exclude each other")
+    options = FilterOptions(
+        chains,
+        tuple(topics),
+        dict(output_topics or {}),
+        replace,
+        batch_size,
+        record=report is not None,
+        tf=tf_options(tf_topics, tf_static_topics, static_transforms, tf_wait, cloud_topic, cloud_frame),
+    )
+    plan = plan_outputs(input_path, output_path, chains, format, storage, compression, force, report)
+    try:
+        reader = open_reader(input_path, strict, max_chunk_size)
+        try:
+            result = _run(reader, plan, options, progress)
+        finally:
+            reader.close()
+        if plan.report is not None:
+            from scanbatch.report.page import write_report
+
+            for note in write_report(plan.report, result, chains, command or _python_command(input_path)):
+                _warn(f"--report {plan.report.path}: {note}", on_warning)
+    except (KeyboardInterrupt, Interrupted) as err:
+        kept = tuple(d.label for d in (plan.output, plan.report) if d is not None and d.complete)
+        if not kept:
+            raise
+        stop = err if isinstance(err, Interrupted) else Interrupted()
+        raise Interrupted(stop.signum, stop.detail, kept) from None
+    return result.summary
+
+
+@dataclass
+class OutputPlan:
+    """Where a run writes, checked: OUTPUT (None: stdout), what it will be, and the report page."""
+
+    path: str
+    output: Destination | None
+    choice: OutputChoice
+    report: Destination | None = None
+
+
+def plan_outputs(
+    input_path: str,
+    output_path: str,
+    chains: ChainSet,
+    format: str | None,
+    storage: str | None,
+    compression: str | None,
+    force: bool,
+    report: str | os.PathLike[str] | None,
+) -> OutputPlan:
+    """Check every output before the run: never an input (the recording, a chain file), an existing one only with
+    ``force``; the output's format from its name and the options."""
+    chain_files = [source for source in chains.sources if Path(source).is_file()]
+    guards = input_guards(input_path, detect_input(input_path)[1], chain_files, input_path == STDIO)
+    destination = None if output_path == STDIO else check_output(output_path, guards, force)
+    if destination is None:
+        check_stdout(guards)
+    stream = destination is not None and destination.stream
+    choice = choose_output(output_path, format, storage, compression, stream=stream)
+    if stream and choice.family != MCAP:
+        raise ScanbatchError(f"{output_path}: a device or pipe takes only MCAP (--format mcap)")
+    plan = OutputPlan(output_path, destination, choice)
+    if report is not None:
+        from scanbatch.report.page import check_report
+
+        report_path = os.fspath(report)
+        check_report(report_path)
+        beside = destination.guard() if destination is not None else stdout_guard()
+        plan.report = check_output(report_path, [*guards, beside], force, "--report")
+    return plan
+
+
+def tf_options(
+    tf_topics: Sequence[str] = (),
+    tf_static_topics: Sequence[str] = (),
+    static_transforms: Sequence[StaticTransform] = (),
+    tf_wait: float = 1.0,
+    cloud_topic: str | Mapping[str | None, str] | None = None,
+    cloud_frame: str | None = None,
+) -> TfOptions:
+    """The transform and point-cloud options, checked (``cloud_topic``: one topic for every scan topic's clouds,
+    or scan topic -> cloud topic, the key None for the others)."""
+    clouds = dict(cloud_topic) if isinstance(cloud_topic, Mapping) else {None: cloud_topic} if cloud_topic else {}
+    if clouds and not cloud_frame:
+        raise ScanbatchError("--cloud-topic needs --cloud-frame FRAME, the frame the clouds are given in")
+    if cloud_frame and not clouds:
+        raise ScanbatchError("--cloud-frame needs --cloud-topic TOPIC, where the clouds go")
+    return TfOptions(
+        topics=tuple(tf_topics) or ("/tf",),
+        static_topics=tuple(tf_static_topics) or ("/tf_static",),
+        required=(*tf_topics, *tf_static_topics),
+        static_transforms=tuple(static_record(*transform) for transform in static_transforms),
+        wait_ns=wait_ns(tf_wait),
+        cloud_topics=clouds,
+        cloud_frame=cloud_frame or None,
+    )
+
+
+def wait_ns(seconds: float) -> int:
+    """--tf-wait in nanoseconds: ``inf`` (or any wait longer than a recording) waits until the end of the input."""
+    if math.isnan(seconds) or seconds < 0:
+        raise ScanbatchError(f"--tf-wait {seconds}: give a number of seconds (inf waits until the end of the input)")
+    return min(round(seconds * 1e9) if math.isfinite(seconds) else 1 << 62, 1 << 62)
+
+
+def _run(reader: Reader, plan: OutputPlan, options: FilterOptions, progress: Progress | None) -> JobResult:
+    """The job into OUTPUT through a temporary beside it (or straight into stdout, a device or a pipe)."""
+    total = reader.info.message_count
+    tick = None if progress is None else lambda done: progress(done, total)
+    choice, destination = plan.choice, plan.output
+    if destination is None or destination.stream:
+        stream = None if destination is None else destination.open_stream()
+        writer = open_writer(None, choice.family, reader.info, choice.storage, stream, choice.compression)
+        try:
+            return run_job(reader, writer, options, plan.path, choice.family, tick)
+        except (KeyboardInterrupt, Interrupted) as err:
+            stop = err if isinstance(err, Interrupted) else Interrupted()
+            sent = getattr(writer, "bytes_written", 0) / 1e6
+            where = "on stdout" if destination is None else f"into {plan.path}"
+            raise Interrupted(
+                stop.signum,
+                f"the MCAP stream {where} stops short after {sent:.1f} MB: whoever reads it has an incomplete "
+                "recording (no summary or index; `mcap recover` can read what arrived)",
+            ) from None
+    with atomic_output(destination) as temporary:
+        writer = open_writer(temporary, choice.family, reader.info, choice.storage, compression=choice.compression)
+        return run_job(reader, writer, options, plan.path, choice.family, tick)
+
+
+def _say_warnings(notes: list[str], strict: bool, on_warning: Callable[[str], None] | None) -> None:
+    """Each chain warning once, or with ``strict`` the first as an error."""
+    if strict and notes:
+        more = len(notes) - 1
+        others = f"; {more} more warning{'s' if more > 1 else ''}" if more else ""
+        raise ScanbatchError(f"{notes[0]} (refused: --strict{others})")
+    for note in notes:
+        _warn(note, on_warning)
+
+
+def _warn(note: str, on_warning: Callable[[str], None] | None) -> None:
+    if on_warning is not None:
+        on_warning(note)
+    else:
+        warnings.warn(note, ChainWarning, stacklevel=3)
+
+
+def _python_command(input_path: str) -> str:
+    return f"scanbatch.filter_recording({input_path!r}, ...) (Python)"
