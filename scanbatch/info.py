@@ -144,13 +144,13 @@ def inspect_recording(reader: Reader) -> RecordingInfo:
         t = record.log_time
         topic.first_ns = t if topic.first_ns is None else min(topic.first_ns, t)
         topic.last_ns = t if topic.last_ns is None else max(topic.last_ns, t)
-        if record.connection.is_laserscan and (record := _standard(record)) is not None:
+        if record.connection.is_laserscan and (scan := _standard(record)) is not None:
             with contextlib.suppress(CodecError):  # a damaged scan still counts as a message
-                layout = layout_of(record.data, record.connection.encoding)
+                layout = layout_of(scan.data, scan.connection.encoding)
                 beams.setdefault(topic.topic, set()).add(layout.beams)
-                frames.setdefault(topic.topic, set()).add(record.data[_FRAME_AT : _FRAME_AT + layout.frame_len])
+                frames.setdefault(topic.topic, set()).add(scan.data[_FRAME_AT : _FRAME_AT + layout.frame_len])
                 if topic.first_scan is None:
-                    topic.first_scan = _shape(record)
+                    topic.first_scan = _shape(scan)
     for topic in topics.values():
         if topic.topic in beams:
             topic.beam_counts_seen = sorted(beams[topic.topic])
@@ -164,8 +164,10 @@ def inspect_recording(reader: Reader) -> RecordingInfo:
 def _finish(result: RecordingInfo) -> RecordingInfo:
     """Totals, the span and the scan topics' rates from the topics' counts and times."""
     for topic in result.topics:
-        if topic.first_scan is not None and topic.messages > 1 and topic.last_ns != topic.first_ns:
-            topic.rate_hz = (topic.messages - 1) / ((topic.last_ns - topic.first_ns) / 1e9)
+        first, last = topic.first_ns, topic.last_ns
+        known = first is not None and last is not None and last != first
+        if topic.first_scan is not None and topic.messages > 1 and known:
+            topic.rate_hz = (topic.messages - 1) / ((last - first) / 1e9)  # type: ignore[operator]
     result.messages = sum(t.messages for t in result.topics)
     starts = [t.first_ns for t in result.topics if t.first_ns is not None]
     ends = [t.last_ns for t in result.topics if t.last_ns is not None]
@@ -275,7 +277,7 @@ def info_lines(info: RecordingInfo) -> list[str]:
     size = f", {info.size_bytes / 1e6:.1f} MB" if info.size_bytes is not None else ""
     storage = f", {info.storage} storage" if info.storage else ""
     lines = [f"{info.path}: {info.format}{storage}, {info.compression}{size}"]
-    if info.start_ns is not None:
+    if info.start_ns is not None and info.end_ns is not None:
         read = " (read message by message)" if info.read != "summary" else ""
         lines.append(
             f"  {info.messages} messages, {info.duration_s:.3f} s "

@@ -137,8 +137,8 @@ def chain_set(
     with a node but no chain of its own reads the default chain's file for that node (one file may hold a
     front and a rear laser's chains). ``disable`` names filters to skip; an unknown name is an error.
     """
-    given = dict(chains) if isinstance(chains, Mapping) else {None: chains}
-    nodes = dict(node) if isinstance(node, Mapping) else {None: node} if node is not None else {}
+    given: dict[str | None, ChainSource | Chain] = dict(chains) if isinstance(chains, Mapping) else {None: chains}
+    nodes: dict[str | None, str] = dict(node) if isinstance(node, Mapping) else {} if node is None else {None: node}
     borrowed = False
     for topic in nodes:
         if topic is not None and topic not in given:

@@ -159,7 +159,11 @@ def tf_options(
 ) -> TfOptions:
     """The transform and point-cloud options, checked (``cloud_topic``: one topic for every scan topic's clouds,
     or scan topic -> cloud topic, the key None for the others)."""
-    clouds = dict(cloud_topic) if isinstance(cloud_topic, Mapping) else {None: cloud_topic} if cloud_topic else {}
+    clouds: dict[str | None, str] = {}
+    if isinstance(cloud_topic, Mapping):
+        clouds.update(cloud_topic)
+    elif cloud_topic:
+        clouds[None] = cloud_topic
     if clouds and not cloud_frame:
         raise ScanbatchError("--cloud-topic needs --cloud-frame FRAME, the frame the clouds are given in")
     if cloud_frame and not clouds:

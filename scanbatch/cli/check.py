@@ -6,12 +6,14 @@ import json
 
 import click
 
-from scanbatch.chain.config import FLAVOURS, load_chain
+from scanbatch.chain.config import load_chain
+from scanbatch.cli import COMMANDS
 from scanbatch.cli.options import NODE_HELP, say_chain_warnings, stdout_open
 from scanbatch.cli.shell import handles_errors
+from scanbatch.flavour import FLAVOURS
 
 
-@click.command("filters")
+@click.command("filters", short_help=COMMANDS["filters"][2])
 @click.argument("name", required=False)
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output (every detail).")
 @handles_errors
@@ -29,7 +31,7 @@ def filters_command(name: str | None, as_json: bool) -> None:
 
 
 
-@click.command("check")
+@click.command("check", short_help=COMMANDS["check"][2])
 @click.argument("chain_path", metavar="CHAIN")
 @click.option("--compat", type=click.Choice(FLAVOURS), help="Read the chain as this laser_filters release.")
 @click.option("--node", metavar="NODE", help=NODE_HELP)

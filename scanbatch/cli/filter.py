@@ -8,7 +8,7 @@ from typing import Any
 import click
 
 from scanbatch.api.output_choice import ALL_COMPRESSIONS
-from scanbatch.chain.config import FLAVOURS
+from scanbatch.cli import COMMANDS
 from scanbatch.cli.options import (
     NODE_HELP,
     max_chunk_option,
@@ -20,10 +20,11 @@ from scanbatch.cli.options import (
 )
 from scanbatch.cli.shell import command_line, emit_json, handles_errors, json_mode, refuse_terminals, warn
 from scanbatch.errors import EXIT_DAMAGED, EXIT_TOO_CHANGED, ScanbatchError
+from scanbatch.flavour import FLAVOURS
 from scanbatch.io import FAMILIES, STDIO
 
 
-@click.command("filter")
+@click.command("filter", short_help=COMMANDS["filter"][2])
 @click.argument("input_path", metavar="INPUT")
 @click.argument("output_path", metavar="OUTPUT", required=False)
 @click.option("-o", "--output", "output_option", metavar="OUTPUT", help="OUTPUT, as an option (as mcap filter -o).")
@@ -238,7 +239,7 @@ def _one_output(positional: str | None, option: str | None) -> str:
         raise ScanbatchError(
             "missing OUTPUT: give it after INPUT or as -o OUTPUT, - for stdout (see 'scanbatch filter --help')"
         )
-    return positional if positional is not None else option
+    return positional if positional is not None else str(option)
 
 
 class _Progress:

@@ -7,12 +7,13 @@ import sys
 
 import click
 
+from scanbatch.cli import COMMANDS
 from scanbatch.cli.options import max_chunk_option, stdout_open
 from scanbatch.cli.shell import handles_errors, warn
 from scanbatch.errors import EXIT_DAMAGED, ScanbatchError
 
 
-@click.command("info")
+@click.command("info", short_help=COMMANDS["info"][2])
 @click.argument("input_paths", metavar="INPUT...", nargs=-1, required=True)
 @click.option("--full", is_flag=True, help="Read every message (default: the recording's summary where it has one).")
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output (a list with several INPUTs).")

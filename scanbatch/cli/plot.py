@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import click
 
-from scanbatch.chain.config import FLAVOURS, load_chain
+from scanbatch.chain.config import load_chain
+from scanbatch.cli import COMMANDS
 from scanbatch.cli.options import NODE_HELP, say_chain_warnings, stdout_open
 from scanbatch.cli.shell import handles_errors
 from scanbatch.errors import ScanbatchError
+from scanbatch.flavour import FLAVOURS
 
 
-@click.command("plot")
+@click.command("plot", short_help=COMMANDS["plot"][2])
 @click.argument("input_path", metavar="INPUT")
 @click.option("-t", "--topic", help="The LaserScan topic to plot (default: the recording's only one, else /scan).")
 @click.option(

@@ -154,7 +154,7 @@ def run_plot(request: PlotRequest) -> PlotResult:
     else:
         result = _with_output(request)
         title = f"{request.topic} against {_filtered_topic(request)}"
-    result.topic = request.topic
+    result.topic = _topic(request)
     from scanbatch.plot.figures import figure_bytes, scan_figure, timeline_figure
     from scanbatch.report.files import write_file
 
@@ -185,6 +185,7 @@ def _scan_title(request: PlotRequest, result: PlotResult) -> str:
 
 
 def _with_chain(request: PlotRequest) -> PlotResult:
+    assert request.chain is not None
     chain = FilterChain(request.chain, request.disabled, request.compat)
     feed: TfFeed | None = tf_feed() if chain.tf_frames() else None  # the recording's transforms, read as they pass
     context = FilterContext(tf=feed.buffer if feed is not None else None)
@@ -321,14 +322,14 @@ def _with_output(request: PlotRequest) -> PlotResult:
                     if twin is not None:
                         break
         if picker.picked is None or twin is None:
-            messages.check_scan_topic(request.topic)
+            messages.check_scan_topic(_topic(request))
         filtered_topic = _filtered_topic(request)
         if twin is None and filtered_topic not in messages.seen:
             raise ScanbatchError(
                 f"topic {filtered_topic} is not in the recording: give --chain to run a chain, "
                 "or --filtered-topic for the filtered scans' topic"
             )
-        picked = picker.finish(request.topic)
+        picked = picker.finish(_topic(request))
     finally:
         reader.close()
     trace = trace_pair(picked.scan, twin, chain_label(filtered_topic), "output")
@@ -349,12 +350,12 @@ def _pair_timeline(request: PlotRequest) -> Timeline:
     reader = open_reader(request.input)
     try:
         messages = TopicMessages(reader, lambda c: c.topic in (request.topic, filtered_topic))
-        counts = pair_counts(iter(messages), request.topic, filtered_topic)
+        counts = pair_counts(iter(messages), _topic(request), filtered_topic)
     finally:
         reader.close()
     stamps, beams, changed, dropped = as_arrays(counts)
     failed_by = dropped.astype("int16") - 1  # 0 (the chain) where dropped, NOT_FAILED elsewhere
-    return Timeline(request.topic, [chain_label(filtered_topic)], stamps, beams, changed, failed_by)
+    return Timeline(_topic(request), [chain_label(filtered_topic)], stamps, beams, changed, failed_by)
 
 
 def chain_label(filtered_topic: str) -> str:

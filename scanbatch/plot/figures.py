@@ -86,6 +86,7 @@ def scan_figure(trace: ScanTrace, title: str, shapes: Sequence[Shape] = (), note
         for filler in dict.fromkeys(trace.filled_by[moved & (trace.changed_by == stage)].tolist()):
             changed = moved & (trace.changed_by == stage) & (trace.filled_by == filler)
             beams = trace.final_beam[changed]
+            assert trace.final is not None  # (moved points are points of the output)
             fx, fy = xy(trace.final)
             filled = "" if filler in (NONE, stage) else f", filled in by {trace.names[filler]}"
             ax.scatter(

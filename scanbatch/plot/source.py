@@ -79,7 +79,8 @@ class TopicMessages:
 
     def _decided(self, undecided: list[Connection], ids: set[int]) -> None:
         decide, self.decide = self.decide, None
-        decide(self.seen)
+        if decide is not None:
+            decide(self.seen)
         ids.update(c.id for c in undecided if self.wanted(c))
 
     def check_scan_topic(self, topic: str) -> None:
@@ -156,6 +157,7 @@ class ScanPicker:
                 return []
             return [candidate]
         before, self.held = self.held, candidate
+        assert self.at is not None  # no --index: --at
         if candidate.seconds >= self.at:
             if before is not None and self.at - before.seconds <= candidate.seconds - self.at:
                 self.picked = before

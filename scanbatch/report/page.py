@@ -109,7 +109,7 @@ def _input_identity(summary: RunSummary) -> str:
     if info is None:
         return f"{summary.input} ({summary.input_format}; not indexed, so its time span is not shown)"
     span = ""
-    if info.start_ns is not None:
+    if info.start_ns is not None and info.end_ns is not None:
         span = f", {info.duration_s:.3f} s from {info.start_ns / 1e9:.3f} to {info.end_ns / 1e9:.3f}"
     return f"{summary.input} ({info.format}, {info.compression}, {info.size_bytes:,} bytes{span})"
 
