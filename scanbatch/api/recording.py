@@ -4,16 +4,16 @@ come as batches."""
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Collection, Iterator
 from dataclasses import dataclass
 from types import TracebackType
 from typing import TYPE_CHECKING
 
-from scanbatch.codec import CodecError, layout_of
+from scanbatch.codec import CodecError
 from scanbatch.errors import DamagedInputError, ScanbatchError
-from scanbatch.io import Connection, Extra, RawMessage, Reader, detect_input, open_reader, reads_once
+from scanbatch.io import Chunk, Connection, Extra, RawMessage, Reader, detect_input, open_reader, reads_once
 from scanbatch.io.inflate import DEFAULT_MAX_CHUNK
-from scanbatch.job.batching import Batcher, decode_batch
+from scanbatch.job.batching import Batcher, Layouts, decode_batch
 from scanbatch.job.options import DEFAULT_BATCH_SIZE
 from scanbatch.job.topics import check_scan_topic
 from scanbatch.scan import ScanBatch
@@ -23,6 +23,7 @@ if TYPE_CHECKING:
     from scanbatch.tf.buffer import TransformBuffer
 
 _Wanted = Callable[[Connection], bool]  # which connections' messages a pass takes
+_Record = Connection | RawMessage | Extra | Chunk
 
 
 @dataclass(frozen=True)
@@ -90,26 +91,38 @@ class Recording:
 
         A batch holds up to ``batch_size`` scans of one beam count and intensities count (a scan of another
         starts the next batch; very wide scans make smaller batches, to bound memory). Each batch's
-        ``log_times_ns`` are the scans' log times. A scan that is no
-        well-formed LaserScan is left out and counted in ``damage``.
+        ``log_times_ns`` are the scans' log times. A scan that is no well-formed LaserScan is left out and
+        counted in ``damage``.
         """
+        for _, batch in self.batches([self._scan_topic(topic)], batch_size):
+            yield batch
+
+    def batches(
+        self, topics: Collection[str] | None = None, batch_size: int = DEFAULT_BATCH_SIZE
+    ) -> Iterator[tuple[str, ScanBatch]]:
+        """The scans of several topics (default: every LaserScan topic) in one pass, as (topic, batch) pairs:
+        each topic's batches as ``scans`` gives them, in the order their last scan comes in the recording."""
         if batch_size < 1:
             raise ScanbatchError(f"batch_size {batch_size}: give at least 1")
-        topic = self._scan_topic(topic)
-        batcher = Batcher(batch_size)
-        undecodable = 0
-        for message in self._messages(lambda c: c.topic == topic, _Standard()):
+        wanted = [self._scan_topic(t) for t in topics] if topics is not None else self.scan_topics
+        batchers = {topic: Batcher(batch_size) for topic in wanted}
+        layouts = Layouts()
+        undecodable: dict[str, int] = {}
+        for message in self._messages(lambda c: c.topic in batchers, _Standard()):
+            topic = message.connection.topic
             try:
-                layout = layout_of(message.data, message.connection.encoding)
+                layout = layouts.of(message.data, message.connection.encoding)
             except CodecError:
-                undecodable += 1
+                undecodable[topic] = undecodable.get(topic, 0) + 1
                 continue
-            for scans in batcher.add(message, layout):
-                yield decode_batch(scans)
-        if scans := batcher.take():
-            yield decode_batch(scans)
-        if undecodable:
-            self.damage.append(f"{topic}: {undecodable} messages are no well-formed LaserScan; left out")
+            if done := batchers[topic].add(message, layout):
+                for scans in done:
+                    yield topic, decode_batch(scans)
+        for topic, batcher in batchers.items():
+            if scans := batcher.take():
+                yield topic, decode_batch(scans)
+        for topic, count in undecodable.items():
+            self.damage.append(f"{topic}: {count} messages are no well-formed LaserScan; left out")
 
     def transforms(self, until_ns: int | None = None) -> TransformBuffer:
         """The recording's transforms (/tf and /tf_static), for ``Chain.apply``; ``until_ns``: only those logged
@@ -136,11 +149,12 @@ class Recording:
         return open_reader(self.path, self.strict, self.max_chunk_size)
 
     def _messages(self, wanted: _Wanted, standard: _Standard | None = None) -> Iterator[RawMessage]:
-        """The messages of the connections ``wanted`` accepts, in file order (chunks read through their index)."""
+        """The messages of the connections ``wanted`` accepts, in file order (chunks read through their index,
+        each decompressed on a thread while the messages of the one before are taken)."""
         reader = self._open()
         try:
             ids: set[int] = set()
-            for record in reader.records():
+            for record in _read_ahead(reader.records(), ids):
                 if isinstance(record, Connection):
                     if wanted(record) and (standard is None or standard.add(record, reader)):
                         ids.add(record.id)
@@ -154,8 +168,10 @@ class Recording:
                         note = f"its {record.message_count} messages could not be read"
                         reader.damage.note(str(err), note, lost=True)
                         continue
-                    for message in messages:
-                        yield standard.convert(message) if standard else message
+                    record.release()  # the messages are copies
+                    if standard is not None and standard.transcoders:
+                        messages = [standard.convert(message) for message in messages]
+                    yield from messages
         finally:
             self.damage.extend(note for note in reader.damage.notes if note not in self.damage)
             reader.close()
@@ -219,6 +235,27 @@ class _Standard:
             return message._replace(data=transcoder.to_standard(message.data))
         except ValueError:
             return message._replace(data=b"")  # not decodable: layout_of refuses it
+
+
+def _read_ahead(records: Iterator[_Record], ids: set[int]) -> Iterator[_Record]:
+    """``records`` in order, each chunk that holds messages of ``ids`` decompressed and checked on a thread
+    (zstd and zlib let go of the GIL) while the one before it is used: one chunk ahead at most."""
+    from concurrent.futures import Future, ThreadPoolExecutor
+
+    held: tuple[Chunk, Future[None]] | None = None
+    with ThreadPoolExecutor(1, thread_name_prefix="scanbatch-read") as pool:
+        for record in records:
+            chunk = not isinstance(record, Connection | RawMessage | Extra) and bool(record.channel_ids & ids)
+            ahead = (record, pool.submit(record.validate)) if chunk else None  # type: ignore[union-attr]
+            if held is not None:
+                held[1].exception()  # done (a damaged chunk raises again where its messages are taken)
+                yield held[0]
+            held = ahead  # type: ignore[assignment]
+            if ahead is None:
+                yield record
+        if held is not None:
+            held[1].exception()
+            yield held[0]
 
 
 def _count(reader: Reader) -> tuple[list[Connection], dict[str, tuple[int, int | None, int | None]]]:

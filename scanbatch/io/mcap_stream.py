@@ -13,6 +13,7 @@ import io
 import struct
 from typing import IO, Any
 
+import numpy as np
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile, McapError
 from mcap.opcode import Opcode
@@ -43,7 +44,6 @@ _READERS: dict[int, Any] = {
     Opcode.CHANNEL: Channel.read,
     Opcode.CHUNK: Chunk.read,
     Opcode.MESSAGE: Message.read,
-    Opcode.MESSAGE_INDEX: MessageIndex.read,
     Opcode.CHUNK_INDEX: ChunkIndex.read,
     Opcode.ATTACHMENT: Attachment.read,
     Opcode.ATTACHMENT_INDEX: AttachmentIndex.read,
@@ -53,6 +53,20 @@ _READERS: dict[int, Any] = {
     Opcode.SUMMARY_OFFSET: SummaryOffset.read,
     Opcode.DATA_END: DataEnd.read,
 }
+
+
+def _message_index(data: ReadDataStream) -> MessageIndex:
+    """A message index record, its (log time, offset) entries read at once: the mcap library reads each number
+    on its own, which costs more than decompressing the chunk the index is for."""
+    channel_id = data.read2()
+    length = data.read4()
+    if length % 16:
+        raise McapError(f"a message index of {length} bytes, not whole (log time, offset) entries")
+    entries = np.frombuffer(data.read(length), "<u8").tolist()
+    return MessageIndex(channel_id, list(zip(entries[0::2], entries[1::2], strict=True)))
+
+
+_READERS[Opcode.MESSAGE_INDEX] = _message_index
 
 
 class ZeroFilled(McapError):

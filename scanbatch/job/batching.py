@@ -10,7 +10,7 @@ from collections.abc import Callable, Iterator
 
 import numpy as np
 
-from scanbatch.codec import Layout, decode_scans
+from scanbatch.codec import Layout, decode_scans, layout_of, message_dtype
 from scanbatch.io import RawMessage
 from scanbatch.scan import ScanBatch
 
@@ -53,7 +53,7 @@ class Batcher:
     def add(self, message: RawMessage, layout: Layout) -> list[list[Pending]]:
         """Queue a scan; a scan of another layout key first ends the batch before it."""
         done = []
-        if self.pending and batch_key(self.pending[-1][1]) != batch_key(layout):
+        if self.pending and (last := self.pending[-1][1]) is not layout and batch_key(last) != batch_key(layout):
             done.append(self.take())
         self.pending.append((message, layout))
         self.budget.bytes += len(message.data)
@@ -90,6 +90,35 @@ class Batcher:
                 end += 1
             yield scans[start:end]
             start = end
+
+
+class Layouts:
+    """``layout_of`` for many scans of a few layouts: each layout is read once, then known again by the bytes that
+    fix it (encapsulation, frame_id length, beam and intensities counts, at the offsets it gives) and the payload's
+    size, so that a scan is told for exactly what ``layout_of`` would tell it, at a fraction of the cost."""
+
+    def __init__(self) -> None:
+        self._known: dict[tuple[str, int, bytes, bytes], tuple[int, int, dict[bytes, Layout]]] = {}
+
+    def of(self, data: bytes, encoding: str) -> Layout:
+        """The payload's layout; CodecError if it is no well-formed LaserScan."""
+        key = (encoding, len(data), data[0:2], data[12:16])
+        known = self._known.get(key)
+        if known is not None:
+            beams_at, intensities_at, layouts = known
+            counts = data[beams_at : beams_at + 4] + data[intensities_at : intensities_at + 4]
+            layout = layouts.get(counts)
+            if layout is not None:
+                return layout
+        layout = layout_of(data, encoding)
+        fields = message_dtype(layout).fields
+        assert fields is not None
+        beams_at, intensities_at = fields["beams"][1], fields["n_intensities"][1]
+        if known is None:
+            known = self._known[key] = (beams_at, intensities_at, {})
+        counts = data[beams_at : beams_at + 4] + data[intensities_at : intensities_at + 4]
+        known[2][counts] = layout
+        return layout
 
 
 def decode_batch(scans: list[Pending]) -> ScanBatch:
