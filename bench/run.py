@@ -4,9 +4,11 @@
 
 For each format it times, as separate processes in the same run (median of --repeat runs):
 scanbatch filter, the copy floor (bench/baselines.py copy) and the naive script (bench/baselines.py
-naive), and reports scans/s, MB/s of input, peak RSS, and the ratios. Then it times each filter's
-update() on batches of 256 scans beside the C++ timings of tests/data/parity/TIMINGS.md. The table is
-printed and written to OUT/results.json.
+naive), and reports scans/s, MB/s of input, peak RSS, and the ratios. On the MCAP it times reading every
+scan through the Python API against rosbags' AnyReader and against decompressing the chunks only
+(bench/readers.py); on a tiny file, the start-up of ``--help``, ``check`` and ``filter``. Then it times each
+filter's update() on batches of 256 scans beside the C++ timings of tests/data/parity/TIMINGS.md. The table
+is printed and written to OUT/results.json.
 """
 
 from __future__ import annotations
@@ -161,6 +163,50 @@ def bench_format(fmt: str, source: Path, work: Path, chain: Path, repeat: int, s
     }
 
 
+def _seconds(args: list[str]) -> float:
+    return _run(args)[0]
+
+
+def _scanbatch_command() -> list[str]:
+    """The console script beside this Python (as users run it), else ``python -m scanbatch``."""
+    script = Path(sys.executable).with_name("scanbatch")
+    return [str(script)] if script.exists() else [sys.executable, "-m", "scanbatch"]
+
+
+def bench_startup(tiny: Path, work: Path, chain: Path, repeat: int) -> dict:
+    """Whole-process seconds (median of ``repeat`` runs) of commands that do almost nothing: start-up cost."""
+    scanbatch = _scanbatch_command()
+    commands = {
+        "python -c pass": [sys.executable, "-c", "pass"],
+        "scanbatch --help": [*scanbatch, "--help"],
+        "scanbatch check": [*scanbatch, "check", str(chain)],
+        "scanbatch filter (tiny file)": [*scanbatch, "filter", str(tiny), str(work / "tiny.mcap"), "-qfc", str(chain)],
+    }
+    medians = {name: statistics.median(_seconds(args) for _ in range(repeat)) for name, args in commands.items()}
+    _remove(work / "tiny.mcap")
+    return {"runs": repeat, "seconds": medians, "tiny_input_bytes": tiny.stat().st_size}
+
+
+def bench_api_read(source: Path, repeat: int) -> dict:
+    """Every scan of the MCAP read three ways, each in its own process, timed once its imports are done
+    (bench/readers.py): scanbatch's API as batches, rosbags' AnyReader + deserialize, decompressing only."""
+    readers = HERE / "readers.py"
+    runs: dict[str, list[float]] = {"scanbatch": [], "rosbags": [], "decompress": []}
+    for k in range(repeat):
+        for name in runs:
+            if name == "rosbags" and k >= max(1, repeat // 2):
+                continue  # slow and steady
+            done = subprocess.run([sys.executable, str(readers), name, str(source)], check=True, capture_output=True)
+            runs[name].append(json.loads(done.stdout)["seconds"])
+    median = {name: statistics.median(values) for name, values in runs.items()}
+    return {
+        "seconds": median,
+        "runs": {name: len(values) for name, values in runs.items()},
+        "rosbags_to_scanbatch": median["rosbags"] / median["scanbatch"],
+        "scanbatch_to_decompress": median["scanbatch"] / median["decompress"],
+    }
+
+
 def cpp_timings() -> dict[str, tuple[float, float]]:
     if not TIMINGS.exists():
         return {}
@@ -220,6 +266,25 @@ def _static_tf_context():
     return FilterContext(tf=buffer)
 
 
+def _extra_table(startup: dict | None, api: dict | None) -> str:
+    lines = []
+    if api:
+        s = api["seconds"]
+        lines += [
+            "",
+            "| read every scan of the MCAP | s | |",
+            "|---|---:|---|",
+            f"| scanbatch API (Recording.batches) | {s['scanbatch']:.2f} | |",
+            f"| rosbags AnyReader + deserialize | {s['rosbags']:.2f} | {api['rosbags_to_scanbatch']:.1f}x the API's |",
+            f"| decompressing the chunks only | {s['decompress']:.2f} | "
+            f"API {api['scanbatch_to_decompress']:.2f}x this |",
+        ]
+    if startup:
+        lines += ["", f"| start-up (median of {startup['runs']}, whole processes) | s |", "|---|---:|"]
+        lines += [f"| {name} | {value:.3f} |" for name, value in startup["seconds"].items()]
+    return "\n".join(lines)
+
+
 def _table(results: list[dict], costs: list[dict]) -> str:
     columns = [
         "format",
@@ -263,10 +328,12 @@ def main() -> None:
         type=Path,
         help="where outputs are written (default --out; e.g. /dev/shm to take a noisy disk out of the ratios)",
     )
-    parser.add_argument("--skip-formats", action="store_true", help="only the per-filter costs")
+    parser.add_argument("--skip-formats", action="store_true", help="no format runs (nor the API's reading)")
+    parser.add_argument("--skip-startup", action="store_true", help="no start-up timings")
     args = parser.parse_args()
     formats = args.formats.split(",")
     results = []
+    api = startup = None
     if not args.skip_formats:
         started = time.perf_counter()
         # In a child process: the forked children's peak RSS would otherwise include this process's.
@@ -292,6 +359,19 @@ def main() -> None:
             scratch = args.scratch or args.out
             results.append(bench_format(fmt, sources[fmt], scratch, args.chain, args.repeat, args.scans))
             print(json.dumps(results[-1]), file=sys.stderr)
+        if "mcap" in sources:
+            api = bench_api_read(sources["mcap"], args.repeat)
+            print(json.dumps(api), file=sys.stderr)
+    if not args.skip_startup:
+        generate = [sys.executable, str(HERE / "generate.py"), "--scans", "20", "--formats", "mcap"]
+        tiny = subprocess.run(
+            [*generate, "--out", str(args.out / "data")],
+            check=True,
+            capture_output=True,
+            text=True,
+        ).stdout.split("\t")[1].strip()
+        startup = bench_startup(Path(tiny), args.scratch or args.out, args.chain, max(7, args.repeat))
+        print(json.dumps(startup), file=sys.stderr)
     costs = filter_costs()
     machine = {
         "python": platform.python_version(),
@@ -307,12 +387,15 @@ def main() -> None:
         "repeat": args.repeat,
         "chain": args.chain.read_text(),
         "formats": results,
+        "api_read": api,
+        "startup": startup,
         "filters": costs,
     }
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "results.json").write_text(json.dumps(report, indent=2))
     print(f"machine: {machine}")
     print(_table(results, costs))
+    print(_extra_table(startup, api))
 
 
 def _cpu_name() -> str:

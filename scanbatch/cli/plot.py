@@ -49,7 +49,6 @@ def plot_command(
     With --chain the chain runs on that scan filter by filter; without, TOPIC is compared with the
     recording's TOPIC_filtered (a `scanbatch filter` output). Needs matplotlib (scanbatch[plot]).
     """
-    from scanbatch.chain.chain import FilterChain, check_disabled
     from scanbatch.plot.command import PlotRequest, result_lines, run_plot
 
     if at is not None and index is not None:
@@ -58,11 +57,10 @@ def plot_command(
     if chain_path is None and (disabled or compat or node):
         raise ScanbatchError("--disable, --compat and --node need --chain")
     chain = load_chain(chain_path, compat, node) if chain_path else None
-    if chain is not None:
-        check_disabled([chain], disabled)
-        say_chain_warnings(FilterChain(chain, disabled, compat).warnings, strict=False)
     request = PlotRequest(
         input_path, output_path, topic, chain, disabled, compat, filtered_topic, at, index, timeline, force
     )
+    if request.chains is not None:
+        say_chain_warnings(request.chains.warnings, strict=False)
     result = run_plot(request)
     click.echo("\n".join(result_lines(result)))

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from scanbatch.chain.chain import FilterChain
+from scanbatch.chain.chain_set import ChainSet
 from scanbatch.chain.config import ChainConfig
 from scanbatch.codec import CodecError, layout_of
 from scanbatch.errors import ScanbatchError
@@ -54,6 +55,11 @@ class PlotRequest:
     index: int | None = None
     timeline: bool = False
     force: bool = False  # replace existing figures
+    chains: ChainSet | None = field(init=False, default=None)  # ``chain``, built and checked once
+
+    def __post_init__(self) -> None:
+        if self.chain is not None:
+            self.chains = ChainSet({None: self.chain}, self.disabled, self.compat)
 
 
 @dataclass
@@ -185,8 +191,8 @@ def _scan_title(request: PlotRequest, result: PlotResult) -> str:
 
 
 def _with_chain(request: PlotRequest) -> PlotResult:
-    assert request.chain is not None
-    chain = FilterChain(request.chain, request.disabled, request.compat)
+    assert request.chains is not None
+    chain = request.chains.take(request.topic or "")  # the one chain, for whichever topic is plotted
     feed: TfFeed | None = tf_feed() if chain.tf_frames() else None  # the recording's transforms, read as they pass
     context = FilterContext(tf=feed.buffer if feed is not None else None)
     history = _History(chain, context) if chain.stateful else None
@@ -273,8 +279,8 @@ def _chain_timeline(request: PlotRequest) -> Timeline:
     filters look up the recording's transforms, all of them (where ``filter`` waits --tf-wait for each scan's)."""
     from scanbatch.api.recording import Recording
 
-    assert request.chain is not None
-    chain = FilterChain(request.chain, request.disabled, request.compat)
+    assert request.chains is not None
+    chain = request.chains.replica(_topic(request))  # a chain of its own: the whole topic, from its first scan
     recorder = chain.record()
     with Recording(request.input) as recording:
         context = FilterContext(tf=recording.transforms() if chain.tf_frames() else None)

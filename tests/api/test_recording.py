@@ -124,3 +124,16 @@ def test_import_scanbatch_loads_nothing_heavy():
     heavy = "{'numpy', 'scipy', 'yaml', 'mcap', 'rosbags', 'matplotlib', 'lz4', 'zstandard'}"
     done = subprocess.run([sys.executable, "-c", f"HEAVY = {heavy}; {code}"], capture_output=True, text=True)
     assert done.returncode == 0 and done.stdout.strip() == "[]", done.stderr
+
+
+def test_several_scan_topics_in_one_pass(tmp_path):
+    rear = [Scan([2.0, 2.5], sec=100 + k, nsec=5) for k in range(7)]
+    source = write_recording(tmp_path / "in.mcap", "mcap", "cdr", _scans(), more_scans={"/rear": rear})
+    with scanbatch.open(source) as rec:
+        assert sorted(rec.scan_topics) == ["/rear", "/scan"]
+        got: dict[str, list[int]] = {}
+        for topic, batch in rec.batches(batch_size=4):
+            got.setdefault(topic, []).extend(batch.stamps_ns.tolist())
+        assert got["/rear"] == [(100 + k) * 10**9 + 5 for k in range(7)]
+        assert got["/scan"] == [s.sec * 10**9 + s.nsec for s in _scans()]
+        assert [len(b) for _, b in rec.batches(["/rear"], batch_size=4)] == [4, 3]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 import subprocess
 import sys
@@ -601,3 +602,33 @@ def test_several_laserscan_topics_without_scan_are_named(run_cli, chain_file, tm
     )
     result = run_cli("plot", source, "--chain", chain_file, "--topic", "/rear", "-o", tmp_path / "a.png")
     assert result.exit_code == 0 and result.output.startswith("/rear: scan 0 ")
+
+
+def test_figures_are_outputs_checked_as_output_is(run_cli, tmp_path):
+    """-o goes through OUTPUT's checks: never through a symbolic link, never an input, an existing figure
+    replaced only with --force, and written whole or not at all."""
+    scans = [Scan([1.0, 2.0, 3.0], sec=100 + k) for k in range(3)]
+    source = write_recording(tmp_path / "in.mcap", "mcap", "cdr", scans)
+    chain = tmp_path / "c.png"  # a chain file, oddly named: never to be written over
+    chain.write_text("scan_filter_chain:\n- name: r\n  type: laser_filters/LaserScanRangeFilter\n")
+    run_cli = functools.partial(run_cli, "plot", source, "--chain", chain)
+    target = tmp_path / "elsewhere.png"
+    target.write_bytes(b"keep me")
+    link = tmp_path / "link.png"
+    link.symlink_to(target)
+    result = run_cli("-o", link)
+    assert result.exit_code == 2 and "is a symbolic link" in result.stderr, result.stderr
+    assert target.read_bytes() == b"keep me"
+    result = run_cli("-o", target)
+    assert result.exit_code == 2 and "exists; use --force" in result.stderr
+    result = run_cli("-o", target, "-f")
+    assert result.exit_code == 0, result.stderr
+    assert target.read_bytes()[:4] == b"\x89PNG" and not list(tmp_path.glob(".*scanbatch-*"))
+    result = run_cli("-o", source.with_suffix(".png"), "--timeline")
+    assert result.exit_code == 0 and (tmp_path / "in_timeline.png").exists()
+    (tmp_path / "in.png").unlink()
+    result = run_cli("-o", source.with_suffix(".png"), "--timeline")  # the timeline's file is there
+    assert result.exit_code == 2 and "in_timeline.png exists; use --force" in result.stderr
+    result = run_cli("-o", chain, "-f")
+    assert result.exit_code == 2 and "is the chain file" in result.stderr, result.stderr
+    assert chain.read_text().startswith("scan_filter_chain:")

@@ -1,0 +1,64 @@
+"""Start-up: each command imports only what it needs (their times are measured in bench/run.py, not here), and an
+interrupt while the arguments are parsed ends as every interrupt does."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+
+import pytest
+
+HEAVY = ("numpy", "scipy", "rosbags", "matplotlib", "mcap", "yaml", "lz4", "zstandard")
+_IMPORTS = """
+import sys
+sys.argv = ["scanbatch", *ARGS]
+from scanbatch.console import main
+try:
+    main()
+except SystemExit:
+    pass
+print(sorted({m.split(".")[0] for m in sys.modules} & set(HEAVY)), file=sys.stderr)
+"""
+
+
+def _heavy(*args: str) -> list[str]:
+    code = f"ARGS = {list(args)!r}; HEAVY = {HEAVY!r}\n{_IMPORTS}"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    return eval(done.stderr.strip().splitlines()[-1])  # the list printed last
+
+
+def test_help_imports_nothing_heavy():
+    assert _heavy("--help") == []
+    assert _heavy("--version") == []
+    # a command's help loads its option choices (the recording families' table), not its work
+    assert set(_heavy("filter", "--help")) <= {"lz4", "zstandard"}
+
+
+def test_check_needs_no_recording_library(tmp_path):
+    chain = tmp_path / "c.yaml"
+    chain.write_text("scan_filter_chain:\n- name: r\n  type: laser_filters/LaserScanRangeFilter\n")
+    assert set(_heavy("check", str(chain))) <= {"numpy", "yaml"}
+
+
+_PARSE_INTERRUPTED = """
+import os, signal, sys
+import click
+real = click.Command.parse_args
+def parse_args(self, ctx, args):
+    os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C while click parses the arguments
+    return real(self, ctx, args)
+click.Command.parse_args = parse_args
+sys.argv = ["scanbatch", "check", "chain.yaml"]
+from scanbatch.console import main
+main()
+"""
+
+
+@pytest.mark.parametrize("where", ["group", "command"])
+def test_ctrl_c_while_parsing_is_one_line_and_130(tmp_path, where):
+    code = _PARSE_INTERRUPTED if where == "command" else _PARSE_INTERRUPTED.replace("click.Command", "click.Group")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert done.returncode == 128 + signal.SIGINT, done.stderr
+    assert done.stderr == "scanbatch: error: interrupted (SIGINT); nothing is left half-written\n", done.stderr
+    assert "Aborted" not in done.stderr
