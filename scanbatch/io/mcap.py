@@ -16,7 +16,6 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import IO, Any
 
-import numpy as np
 import zstandard
 from mcap.exceptions import DecoderNotFoundError, EndOfFile, McapError
 from mcap.reader import make_reader
@@ -41,12 +40,6 @@ MAGIC = b"\x89MCAP0\r\n"
 _MESSAGE_OPCODE = 0x05
 _INDEX_OPCODE = 0x07
 _MESSAGE_HEADER = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log time, publish time
-_HEADER_DTYPE = np.dtype(  # _MESSAGE_HEADER as numpy reads it, packed
-    {
-        "names": ["opcode", "length", "channel", "sequence", "log_time", "publish_time"],
-        "formats": ["u1", "<u8", "<u2", "<u4", "<u8", "<u8"],
-    }
-)
 _RECORD_HEADER = struct.Struct("<BQ")
 # MemoryError too: a damaged length field can ask for terabytes.
 _READ_ERRORS = (
@@ -115,42 +108,25 @@ class McapChunk:
         return self.messages_of(self.channel_ids)
 
     def messages_of(self, channel_ids: Iterable[int]) -> list[RawMessage]:
-        """The messages of some channels, taken straight from their offsets in the chunk (their headers read at
-        once: a chunk holds hundreds of scans)."""
+        """The messages of some channels, taken straight from their offsets in the chunk."""
         connections = self.connections
         wanted = set(channel_ids)
-        offsets = [offset for index in self.indexes if index.channel_id in wanted for _, offset in index.records]
-        if not offsets:
+        entries = sorted(offset for index in self.indexes if index.channel_id in wanted for _, offset in index.records)
+        if not entries:
             return []
         content = self.content()
-        if max(offsets) > len(content) - _MESSAGE_HEADER.size:
+        if entries[-1] > len(content) - _MESSAGE_HEADER.size:
             raise DamagedInputError(f"{self.path}: message index points past the end of its chunk")
-        entries = np.sort(np.array(offsets, np.int64))
-        raw = np.frombuffer(content, np.uint8)
-        heads = raw[entries[:, None] + np.arange(_MESSAGE_HEADER.size)].view(_HEADER_DTYPE)[:, 0]
-        lengths = heads["length"]
-        ends = entries + 9 + np.minimum(lengths, len(content)).astype(np.int64)
-        bad = (heads["opcode"] != _MESSAGE_OPCODE) | (lengths > len(content)) | (ends > len(content))
-        if bad.any():
-            channel = int(heads["channel"][int(np.argmax(bad))])
-            raise DamagedInputError(f"{self.path}: message index points at no message of channel {channel}")
-        channels = heads["channel"].tolist()
-        if unknown := set(channels) - connections.keys():
-            channel = min(unknown)
-            raise DamagedInputError(f"{self.path}: a message of channel {channel}, which the file never defines")
-        starts = (entries + _MESSAGE_HEADER.size).tolist()
-        return [
-            RawMessage(connections[channel], log_time, publish_time, content[start:end], sequence)
-            for channel, log_time, publish_time, start, end, sequence in zip(
-                channels,
-                heads["log_time"].tolist(),
-                heads["publish_time"].tolist(),
-                starts,
-                ends.tolist(),
-                heads["sequence"].tolist(),
-                strict=True,
-            )
-        ]
+        out = []
+        for offset in entries:
+            opcode, length, channel, sequence, log_time, publish_time = _MESSAGE_HEADER.unpack_from(content, offset)
+            if opcode == _MESSAGE_OPCODE and channel not in connections:
+                raise DamagedInputError(f"{self.path}: a message of channel {channel}, which the file never defines")
+            if opcode != _MESSAGE_OPCODE or offset + 9 + length > len(content):
+                raise DamagedInputError(f"{self.path}: message index points at no message of channel {channel}")
+            data = content[offset + _MESSAGE_HEADER.size : offset + 9 + length]
+            out.append(RawMessage(connections[channel], log_time, publish_time, data, sequence))
+        return out
 
 
 def _index_chunk(content: bytes) -> tuple[list[MessageIndex], list[Schema | Channel]]:
