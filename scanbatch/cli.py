@@ -25,8 +25,8 @@ from scanbatch.errors import (
     ScanbatchError,
 )
 from scanbatch.io import FAMILIES, MCAP, STDIO, Reader, Writer, detect_input, open_reader, open_writer
-from scanbatch.io.atomic import atomic_output
-from scanbatch.io.destination import Destination, check_output, check_stdout, input_guards, stdout_guard
+from scanbatch.io.paths.atomic import atomic_output
+from scanbatch.io.paths.destination import Destination, check_output, check_stdout, input_guards, stdout_guard
 from scanbatch.output_choice import ALL_COMPRESSIONS, OutputChoice, choose_output
 from scanbatch.pipeline import FilterOptions, RunSummary, run_filter
 from scanbatch.shell import (

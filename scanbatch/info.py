@@ -19,7 +19,7 @@ from scanbatch.codec import CodecError, decode_scans, frame_bytes, layout_of
 from scanbatch.errors import DamagedInputError
 from scanbatch.io import ROSBAG2, STDIO, Connection, Extra, RawMessage, Reader, SourceInfo, open_reader
 from scanbatch.io.inflate import DEFAULT_MAX_CHUNK
-from scanbatch.io.recording import check_promised
+from scanbatch.io.records import check_promised
 from scanbatch.scan_definition import DefinitionError, transcoder_for
 
 _FRAME_AT = 16  # header.frame_id's bytes start here in ros1 and cdr LaserScans alike

@@ -172,7 +172,7 @@ def _bag2_counts(
 ) -> tuple[dict[str, TopicCount], FirstMessage] | None:
     """Per storage file: a .db3's counts and times by one query over its messages table (no payload read), an
     .mcap's from its summary. A bag compressed by rosbag2 (file or message mode) is read in full instead."""
-    from scanbatch.io.rosbag2 import storage_files
+    from scanbatch.io.rosbag2.reader import storage_files
 
     if compression_mode:
         return None
@@ -217,7 +217,7 @@ _SQL_FIRST = (
 
 
 def _query(db: Path, sql: str, args: tuple = ()) -> list[tuple]:
-    from scanbatch.io.sqlite_copy import read_only
+    from scanbatch.io.rosbag2.sqlite_copy import read_only
 
     connection = read_only(db)
     try:

@@ -19,7 +19,7 @@ from scanbatch.errors import DamagedInputError, ScanbatchError
 from scanbatch.filters.base import FilterContext
 from scanbatch.io import Connection, Extra, RawMessage, Reader, Writer
 from scanbatch.io.definitions import modern_laserscan
-from scanbatch.io.recording import Chunk, DamageLog
+from scanbatch.io.records import Chunk, DamageLog
 from scanbatch.scan import ScanBatch
 from scanbatch.scan_definition import DefinitionError, Transcoder, transcoder_for
 from scanbatch.tf.gate import DEFAULT_WAIT_NS, TfGate

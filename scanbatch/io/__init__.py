@@ -10,7 +10,7 @@ from typing import BinaryIO
 
 from scanbatch.errors import ScanbatchError, UnreadableInputError
 from scanbatch.io.inflate import DEFAULT_MAX_CHUNK
-from scanbatch.io.recording import (
+from scanbatch.io.records import (
     FAMILIES,
     MCAP,
     ROSBAG1,
@@ -54,7 +54,7 @@ def detect_input(path: str) -> tuple[str, Path]:
     if not target.exists():
         raise ScanbatchError(f"{path}: no such file or directory")
     if target.is_dir():
-        from scanbatch.io.folders import check_one_bag
+        from scanbatch.io.rosbag2.folders import check_one_bag
 
         if not (target / "metadata.yaml").is_file():
             check_one_bag(target)
@@ -101,7 +101,7 @@ def _head(path: Path) -> bytes:
 
 
 def _is_mcap(head: bytes) -> bool:
-    from scanbatch.io.mcap import MAGIC
+    from scanbatch.io.mcap.reader import MAGIC
 
     return head.startswith(MAGIC)
 
@@ -112,7 +112,7 @@ def open_reader(path: str, strict: bool = False, max_chunk: int = DEFAULT_MAX_CH
     family, target = detect_input(path)
     try:
         if family == MCAP:
-            from scanbatch.io.mcap import McapReader
+            from scanbatch.io.mcap.reader import McapReader
 
             if path == STDIO:
                 stream = sys.stdin.buffer
@@ -122,10 +122,10 @@ def open_reader(path: str, strict: bool = False, max_chunk: int = DEFAULT_MAX_CH
                 stream = target.open("rb")
             return McapReader(stream, path, strict, max_chunk=max_chunk)
         if family == ROSBAG1:
-            from scanbatch.io.rosbag1 import Rosbag1Reader
+            from scanbatch.io.rosbag1.reader import Rosbag1Reader
 
             return Rosbag1Reader(target, strict, max_chunk)
-        from scanbatch.io.rosbag2 import open_rosbag2
+        from scanbatch.io.rosbag2.reader import open_rosbag2
 
         return open_rosbag2(target, strict, max_chunk)
     except PermissionError as err:
@@ -161,7 +161,7 @@ def open_writer(
     it, else stdout). ``compression`` (none, lz4, zstd, bz2 as the family allows) recompresses what is copied
     where it differs; None: like the input."""
     if family == MCAP:
-        from scanbatch.io.mcap_writer import McapFileWriter
+        from scanbatch.io.mcap.writer import McapFileWriter
 
         if target is None:
             if stream is not None:
@@ -171,13 +171,13 @@ def open_writer(
     if target is None:
         raise ScanbatchError("only MCAP can be written to stdout")
     if family == ROSBAG1:
-        from scanbatch.io.rosbag1 import Rosbag1Writer
+        from scanbatch.io.rosbag1.writer import Rosbag1Writer
 
         return Rosbag1Writer(target, source, compression)
     if (storage or "mcap") == "mcap":
-        from scanbatch.io.rosbag2_mcap import Rosbag2McapWriter
+        from scanbatch.io.rosbag2.mcap_storage import Rosbag2McapWriter
 
         return Rosbag2McapWriter(target, source, compression)
-    from scanbatch.io.rosbag2 import Rosbag2Writer
+    from scanbatch.io.rosbag2.reader import Rosbag2Writer
 
     return Rosbag2Writer(target, source, "sqlite3", compression)

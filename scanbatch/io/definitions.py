@@ -12,7 +12,7 @@ import dataclasses
 import functools
 
 from scanbatch.errors import ScanbatchError
-from scanbatch.io.recording import Connection
+from scanbatch.io.records import Connection
 
 _SCHEMA_ENCODINGS = ("ros2msg", "ros2idl")
 

@@ -15,7 +15,7 @@ An output (OUTPUT, or the ``--report`` FILE) is refused, in one line with exit c
 
 A character device or FIFO (``/dev/null``, a named pipe, ``/dev/stdout`` on a pipe) is written as a stream, as
 ``-`` is: never created, never replaced. Everything else is written beside the output and renamed into
-place (scanbatch.io.atomic), and only if what is there is still what these checks saw.
+place (scanbatch.io.paths.atomic), and only if what is there is still what these checks saw.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import IO, BinaryIO
 
 from scanbatch.errors import ScanbatchError
-from scanbatch.io.rename import Identity, identity
+from scanbatch.io.paths.rename import Identity, identity
 
 TEMPORARY_NAME = re.compile(r"\.(?P<name>.+)\.scanbatch-(?P<pid>\d+)")
 _STREAMS = (stat.S_IFCHR, stat.S_IFIFO)

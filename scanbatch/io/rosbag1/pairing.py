@@ -24,8 +24,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from scanbatch.io.bag1_format import INDEX_ENTRY
-from scanbatch.io.recording import RawMessage
+from scanbatch.io.records import RawMessage
+from scanbatch.io.rosbag1.format import INDEX_ENTRY
 
 _U32 = struct.Struct("<I")
 HOLD = 32 << 20  # bytes of held chunk content (and the scans taken from it)

@@ -42,8 +42,8 @@ from mcap.records import (
 
 from scanbatch import __version__
 from scanbatch.errors import DamagedInputError, ScanbatchError
-from scanbatch.io.mcap import MAGIC, McapChunk
-from scanbatch.io.recording import MCAP, ROSBAG1, Connection, Extra, RawMessage, SourceInfo
+from scanbatch.io.mcap.reader import MAGIC, McapChunk
+from scanbatch.io.records import MCAP, ROSBAG1, Connection, Extra, RawMessage, SourceInfo
 from scanbatch.io.worker import WriteWorker
 
 LIBRARY = f"scanbatch {__version__}"

@@ -1,8 +1,8 @@
 """Outputs that appear only when complete, and only where nothing else appeared meanwhile.
 
 An output is written in a hidden folder beside it, ``.NAME.scanbatch-PID`` (locked for as long as the run
-lives), and moved into place by a rename that cannot replace anything (scanbatch.io.rename). With
-``--force`` the entry found at the start (scanbatch.io.destination) is retired only if it is still the
+lives), and moved into place by a rename that cannot replace anything (scanbatch.io.paths.rename). With
+``--force`` the entry found at the start (scanbatch.io.paths.destination) is retired only if it is still the
 very same one: same device, inode, size and times. SIGINT and SIGTERM wait while the output is moved
 into place and while the temporary is removed, so that an interrupt leaves either no output or a whole
 one, and no temporary. Temporaries left by runs that died (SIGKILL, power loss) are removed by the next
@@ -21,8 +21,8 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from scanbatch.errors import OutputError, ScanbatchError
-from scanbatch.io.destination import TEMPORARY_NAME, Destination
-from scanbatch.io.rename import exchange, identity, place
+from scanbatch.io.paths.destination import TEMPORARY_NAME, Destination
+from scanbatch.io.paths.rename import exchange, identity, place
 
 try:
     import fcntl

@@ -25,9 +25,8 @@ from rosbags.rosbag2.metadata import dump_qos_v8, parse_qos
 from scanbatch import bounded_yaml
 from scanbatch.errors import DamagedInputError, UnreadableInputError
 from scanbatch.io.definitions import Ros2Definition, check_ros2_topic, ros2_definition
-from scanbatch.io.folders import STORAGE_SUFFIXES, storage_files
 from scanbatch.io.inflate import DEFAULT_MAX_CHUNK, inflate, inflate_file
-from scanbatch.io.recording import (
+from scanbatch.io.records import (
     ROSBAG2,
     Connection,
     DamageLog,
@@ -38,7 +37,8 @@ from scanbatch.io.recording import (
     SourceInfo,
     check_promised,
 )
-from scanbatch.io.sqlite_copy import FileAdoption, Spans, copy_table, has_log, read_only, same_schema, writing
+from scanbatch.io.rosbag2.folders import STORAGE_SUFFIXES, storage_files
+from scanbatch.io.rosbag2.sqlite_copy import FileAdoption, Spans, copy_table, has_log, read_only, same_schema, writing
 
 _SCHEMA_ENCODING = {MessageDefinitionFormat.MSG: "ros2msg", MessageDefinitionFormat.IDL: "ros2idl"}
 _DEFINITION_FORMAT = {encoding: format for format, encoding in _SCHEMA_ENCODING.items()}
@@ -68,7 +68,7 @@ def open_rosbag2(path: Path, strict: bool = False, max_chunk: int = DEFAULT_MAX_
     found = _mcap_storage(path) if path.is_dir() else None
     if found is None:
         return Rosbag2Reader(path, strict, max_chunk)
-    from scanbatch.io.rosbag2_mcap import McapBagReader
+    from scanbatch.io.rosbag2.mcap_storage import McapBagReader
 
     meta, files, problem = found
     damage = DamageLog(str(path), strict)

@@ -20,11 +20,10 @@ import zstandard
 from mcap.records import Channel, Metadata, Schema, Statistics
 
 from scanbatch.errors import DamagedInputError, ScanbatchError
-from scanbatch.io.bag2_metadata import TopicEntry, bag_information, dump, write_metadata
 from scanbatch.io.definitions import check_ros2_topic, ros2_definition
-from scanbatch.io.mcap import McapChunk, McapReader, _connection
-from scanbatch.io.mcap_writer import McapFileWriter
-from scanbatch.io.recording import (
+from scanbatch.io.mcap.reader import McapChunk, McapReader, _connection
+from scanbatch.io.mcap.writer import McapFileWriter
+from scanbatch.io.records import (
     MCAP,
     Connection,
     DamageLog,
@@ -34,7 +33,8 @@ from scanbatch.io.recording import (
     SourceInfo,
     check_promised,
 )
-from scanbatch.io.rosbag2 import compression_mode
+from scanbatch.io.rosbag2.metadata import TopicEntry, bag_information, dump, write_metadata
+from scanbatch.io.rosbag2.reader import compression_mode
 
 BAG_RECORD = "rosbag2"  # the metadata record rosbag2's mcap storage describes its bag with
 

@@ -23,8 +23,8 @@ from mcap.records import Attachment, Channel, Chunk, DataEnd, Header, Message, M
 
 from scanbatch.errors import DamagedInputError, UnreadableInputError
 from scanbatch.io.inflate import DEFAULT_MAX_CHUNK, format_size, inflate, inflate_prefix, stored_limit
-from scanbatch.io.mcap_stream import McapRecords, Oversized, ZeroFilled
-from scanbatch.io.recording import (
+from scanbatch.io.mcap.stream import McapRecords, Oversized, ZeroFilled
+from scanbatch.io.records import (
     MCAP,
     Connection,
     DamageLog,

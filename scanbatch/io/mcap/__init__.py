@@ -1,0 +1,1 @@
+"""MCAP files and streams: scanbatch's own reader (chunks whole, only scans unpacked) and writer."""

@@ -1,0 +1,1 @@
+"""Path safety: where OUTPUT may go, and writing it atomically beside its final name."""
