@@ -60,7 +60,7 @@ def copy_mcap(source: Path, target: Path, transform: Transform | None) -> None:
 
 
 def copy_rosbag1(source: Path, target: Path, transform: Transform | None) -> None:
-    from scanbatch.io.bag1_format import ros_lz4_compress
+    from scanbatch.io.rosbag1.format import ros_lz4_compress
 
     writer = Bag1Writer(target)
     writer.set_compression(Bag1Writer.CompressionFormat.LZ4)

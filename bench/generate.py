@@ -22,7 +22,7 @@ from rosbags.rosbag2 import Writer as Bag2Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from scanbatch.codec import CDR_LE, ROS1, encode_scans
-from scanbatch.io.bag1_format import ros_lz4_compress
+from scanbatch.io.rosbag1.format import ros_lz4_compress
 from scanbatch.simulate import pose_at, simulate_scans
 
 ROS1_STORE = get_typestore(Stores.ROS1_NOETIC)

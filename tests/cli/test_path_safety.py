@@ -355,7 +355,7 @@ def test_a_symlink_output_is_never_replaced_nor_written_through(tmp_path, chain,
 @pytest.fixture(params=["renameat2", "portable", "portable-no-hard-links"])
 def rename_kind(request, monkeypatch):
     """The native no-replace rename, and the portable fallbacks a system without renameat2 uses."""
-    import scanbatch.io.rename as rename
+    import scanbatch.io.paths.rename as rename
 
     if request.param != "renameat2":
         monkeypatch.setattr(rename, "_renameat2", None)
@@ -505,7 +505,7 @@ def test_a_fifo_or_process_substitution_input_is_read_once(tmp_path, chain):
 
 _HOOKED = """
 import os, signal, sys
-import scanbatch.io.atomic as atomic
+import scanbatch.io.paths.atomic as atomic
 where = sys.argv.pop(1)
 real_place, real_remove = atomic.place, atomic._Scratch.remove
 def place(*args):

@@ -182,7 +182,7 @@ def test_ros1_lz4_pairing_with_scans_the_chain_dropped(tmp_path, run_cli):
 
 def test_ros1_pairing_over_its_memory_bound_writes_what_it_holds(tmp_path, chain, run_cli, monkeypatch):
     """A bound of 1 byte: every held chunk goes at once; the filtered scans then take chunks of their own."""
-    import scanbatch.io.bag1_pairing as pairing
+    import scanbatch.io.rosbag1.pairing as pairing
 
     monkeypatch.setattr(pairing, "HOLD", 1)
     source = write_recording(tmp_path / "in.bag", "rosbag1", "lz4", _scans(200), chunk_size=200_000)
@@ -207,8 +207,8 @@ def test_ros1_message_records_read_at_once_match_record_by_record(tmp_path):
     import numpy as np
     from conftest import REAL
 
-    from scanbatch.io.bag1_format import message_records, read_u32, record_at, time_ns
-    from scanbatch.io.rosbag1 import Rosbag1Reader
+    from scanbatch.io.rosbag1.format import message_records, read_u32, record_at, time_ns
+    from scanbatch.io.rosbag1.reader import Rosbag1Reader
 
     written = write_recording(tmp_path / "in.bag", "rosbag1", "lz4", _scans(), chunk_size=20_000)
     bags = [written, *sorted(REAL.glob("*.bag"))]
@@ -236,7 +236,7 @@ def test_ros1_message_records_read_at_once_match_record_by_record(tmp_path):
             reader.close()
     assert checked > 100
     # two records whose headers order their fields differently: read one by one instead
-    from scanbatch.io.bag1_format import build_record, time_bytes, u32
+    from scanbatch.io.rosbag1.format import build_record, time_bytes, u32
 
     first = build_record({"op": b"\x02", "conn": u32(1), "time": time_bytes(5)}, b"abc")
     second = build_record({"conn": u32(1), "op": b"\x02", "time": time_bytes(6)}, b"de")
