@@ -24,9 +24,22 @@ from scanbatch.errors import (
     RefusedDamageError,
     ScanbatchError,
 )
-from scanbatch.io import FAMILIES, MCAP, STDIO, Reader, Writer, detect_input, open_reader, open_writer
-from scanbatch.io.paths.atomic import atomic_output
-from scanbatch.io.paths.destination import Destination, check_output, check_stdout, input_guards, stdout_guard
+from scanbatch.io import (
+    FAMILIES,
+    MCAP,
+    STDIO,
+    Destination,
+    Reader,
+    Writer,
+    atomic_output,
+    check_output,
+    check_stdout,
+    detect_input,
+    input_guards,
+    open_reader,
+    open_writer,
+    stdout_guard,
+)
 from scanbatch.output_choice import ALL_COMPRESSIONS, OutputChoice, choose_output
 from scanbatch.pipeline import FilterOptions, RunSummary, run_filter
 from scanbatch.shell import (
@@ -196,7 +209,7 @@ def _stdout_open(what: str) -> None:
 
 def _max_chunk_option(command: Callable) -> Callable:
     """``--max-chunk-size SIZE``: the most a chunk (or compressed message) may decompress to; larger is damage."""
-    from scanbatch.io.inflate import DEFAULT_MAX_CHUNK, format_size, parse_size
+    from scanbatch.io import DEFAULT_MAX_CHUNK, format_size, parse_size
 
     def parse(_ctx: click.Context, _param: click.Parameter, value: Any) -> int:
         try:
@@ -469,12 +482,8 @@ def _run(
     options: FilterOptions,
     quiet: bool,
 ) -> RunSummary:
-    reader = open_reader(input_path, strict, max_chunk)
-    try:
-        with _progress(reader.info.message_count, quiet) as progress:
-            return _filter_into(reader, destination, choice, options, progress)
-    finally:
-        reader.close()
+    with open_reader(input_path, strict, max_chunk) as reader, _progress(reader.info.message_count, quiet) as progress:
+        return _filter_into(reader, destination, choice, options, progress)
 
 
 def _filter_into(
@@ -513,12 +522,8 @@ def _write(
     family: str,
     progress: Callable[[int], None] | None,
 ) -> RunSummary:
-    try:
+    with writer:  # finished on leaving, aborted when an exception leaves
         summary = run_filter(reader, writer, options, output_path, family, progress)
-        writer.close()
-    except BaseException:
-        writer.abort()
-        raise
     for note, messages in writer.lost:  # chunks the writer found damaged while copying them
         note = note.removeprefix(f"{reader.info.path}: ")  # printed after the input's path, as every note is
         if reader.damage.strict:

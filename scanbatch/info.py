@@ -17,9 +17,17 @@ from pathlib import Path
 
 from scanbatch.codec import CodecError, decode_scans, frame_bytes, layout_of
 from scanbatch.errors import DamagedInputError
-from scanbatch.io import ROSBAG2, STDIO, Connection, Extra, RawMessage, Reader, SourceInfo, open_reader
-from scanbatch.io.inflate import DEFAULT_MAX_CHUNK
-from scanbatch.io.records import check_promised
+from scanbatch.io import (
+    DEFAULT_MAX_CHUNK,
+    STDIO,
+    Connection,
+    Extra,
+    RawMessage,
+    Reader,
+    SourceInfo,
+    TopicCount,
+    open_reader,
+)
 from scanbatch.scan_definition import DefinitionError, transcoder_for
 
 _FRAME_AT = 16  # header.frame_id's bytes start here in ros1 and cdr LaserScans alike
@@ -76,33 +84,24 @@ def inspect(path: str, full: bool = False, max_chunk: int = DEFAULT_MAX_CHUNK) -
     """What the recording at ``path`` holds, and whether data could not be read (damage that lost some);
     ``max_chunk``: the most a chunk may decompress to (--max-chunk-size)."""
     if not full and path != STDIO:
-        reader = open_reader(path, max_chunk=max_chunk)
-        try:
+        with open_reader(path, max_chunk=max_chunk) as reader:
             info = _from_summary(reader)
             if info is not None:
                 info.damage = list(dict.fromkeys(reader.damage.notes))  # a chunk read twice is noted twice
                 info.size_bytes = _size(Path(path))
                 return info, reader.damage.lost
-        finally:
-            reader.close()
-    reader = open_reader(path, max_chunk=max_chunk)  # anew: the summary's attempt has begun reading its records
-    try:
+    with open_reader(path, max_chunk=max_chunk) as reader:  # anew: the summary's attempt may have read some
         info = inspect_recording(reader)
         info.size_bytes = _size(Path(path)) if path != STDIO else None
         return info, reader.damage.lost
-    finally:
-        reader.close()
 
 
 def summary_of(path: str) -> RecordingInfo | None:
     """What the recording's summary alone says (no full pass); None for stdin or a recording without one."""
     if path == STDIO:
         return None
-    reader = open_reader(path)
-    try:
+    with open_reader(path) as reader:
         info = _from_summary(reader)
-    finally:
-        reader.close()
     if info is not None:
         info.size_bytes = _size(Path(path))
     return info
@@ -204,28 +203,13 @@ def _shape(message: RawMessage) -> ScanShape | None:
 
 def compression_words(info: SourceInfo) -> str:
     """How the recording is compressed, in words: 'zstd chunks', 'uncompressed', 'zstd (rosbag2 message
-    compression)', or for a ROS 2 bag in mcap storage the chunks of its first storage file."""
-    if info.family == ROSBAG2:
-        if info.compression:
-            return f"{info.compression} (rosbag2 {info.compression_mode or 'file'} compression)"
-        chunks = _storage_chunks(Path(info.path)) if info.storage == "mcap" else ""
+    compression)', or for a ROS 2 bag in mcap storage the chunks of its (first) storage file."""
+    if info.compression_mode:
+        return f"{info.compression} (rosbag2 {info.compression_mode} compression)"
+    if info.storage == "mcap":
+        chunks = info.chunk_compression
         return f"{chunks} chunks in its mcap storage" if chunks else "uncompressed"
     return f"{info.compression} chunks" if info.compression else "uncompressed"
-
-
-def _storage_chunks(path: Path) -> str:
-    """The chunk compression of a ROS 2 bag's first .mcap storage file ('' when none or unreadable)."""
-    from mcap.reader import make_reader
-
-    files = sorted(path.glob("*.mcap")) if path.is_dir() else [path]
-    if not files:
-        return ""
-    try:
-        with files[0].open("rb") as stream:
-            summary = make_reader(stream).get_summary()
-    except Exception:  # the reader reports a damaged file; the words need not
-        return ""
-    return ", ".join(sorted({c.compression for c in summary.chunk_indexes if c.compression})) if summary else ""
 
 
 # -- from the recording's summary --------------------------------------------------------------------------
@@ -234,12 +218,10 @@ def _storage_chunks(path: Path) -> str:
 def _from_summary(reader: Reader) -> RecordingInfo | None:
     """The counts and times the recording's summary holds, plus each scan topic's first scan; None when it
     has no usable summary (then every message is read)."""
-    from scanbatch.info_summary import TopicCount, summary_counts
-
-    found = summary_counts(reader)
+    found = reader.summary()
     if found is None:
         return None
-    counts, connections, first_scan = found
+    counts, connections, first_scan = found.counts, found.connections, found.first_message
     info = reader.info
     result = RecordingInfo(info.path, info.family, info.storage, compression_words(info))
     topics: dict[str, TopicInfo] = {}
@@ -258,10 +240,7 @@ def _from_summary(reader: Reader) -> RecordingInfo | None:
         count = counts.get(name, TopicCount())
         topic.messages, topic.first_ns, topic.last_ns = count.messages, count.first_ns, count.last_ns
     result.topics = sorted(topics.values(), key=lambda t: t.topic)
-    result = _finish(result)
-    if info.family == ROSBAG2:  # metadata.yaml's count, against what its storage files hold
-        check_promised(reader.damage, info.message_count, result.messages, "metadata.yaml's message counts")
-    return result
+    return _finish(result)
 
 
 # -- for people and for CI ---------------------------------------------------------------------------------

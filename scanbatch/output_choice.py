@@ -7,15 +7,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from scanbatch.errors import ScanbatchError
-from scanbatch.io import MCAP, ROSBAG1, ROSBAG2, STDIO, output_family
+from scanbatch.io import STDIO, STREAMING, TABLE, family_of, named_by, output_family, suffix_words
 
-# What each family can be compressed with: MCAP chunks as `mcap filter --compression`, ROS1 chunks as
-# `rosbag record` (--bz2, --lz4), ROS 2 bags as rosbags-convert --compress (zstd; see README).
-COMPRESSIONS = {MCAP: ("none", "lz4", "zstd"), ROSBAG1: ("none", "bz2", "lz4"), ROSBAG2: ("none", "zstd")}
-ALL_COMPRESSIONS = ("none", "bz2", "lz4", "zstd")
-_FAMILY_OF_SUFFIX = {".mcap": MCAP, ".bag": ROSBAG1, ".db3": ROSBAG2}
-_NAMES = {MCAP: "an MCAP file", ROSBAG1: "a ROS1 bag", ROSBAG2: "a ROS 2 bag"}
-_SUFFIX_NAMES = {".mcap": _NAMES[MCAP], ".bag": _NAMES[ROSBAG1], ".db3": "a ROS 2 bag's sqlite3 file"}
+ALL_COMPRESSIONS = tuple(sorted({c for family in TABLE for c in family.compressions}))  # none, bz2, lz4, zstd
 
 
 @dataclass(frozen=True)
@@ -31,22 +25,23 @@ def choose_output(
     """The output's family by ``--format`` or OUTPUT's extension (MCAP for a ``stream``: a device or FIFO),
     checked against ``--storage`` and ``--compression``."""
     family = output_family(path, fmt, stream)
+    row = family_of(family)
     suffix = Path(path).suffix.lower() if path != STDIO else ""
-    named = _FAMILY_OF_SUFFIX.get(suffix)
-    if fmt and named and (named != fmt or suffix == ".db3"):
-        hint = "a ROS 2 bag is a folder: name it without an extension" if fmt == ROSBAG2 else "rename it"
+    named = named_by(suffix) if suffix else None
+    if fmt and named and (named.name != fmt or suffix != named.output_suffix):
+        wanted = family_of(fmt)
+        hint = "rename it" if wanted.output_suffix else f"{wanted.title} is a folder: name it without an extension"
         raise ScanbatchError(
-            f"--format {fmt}: OUTPUT {path} is named like {_SUFFIX_NAMES[suffix]}; {hint}, or drop --format"
+            f"--format {fmt}: OUTPUT {path} is named like {suffix_words(suffix)}; {hint}, or drop --format"
         )
-    if path == STDIO and family != MCAP:
-        raise ScanbatchError(f"--format {family}: only MCAP can be written to stdout (OUTPUT -)")
-    if storage and family != ROSBAG2:
+    if path == STDIO and not row.streams:
+        raise ScanbatchError(f"--format {family}: only {STREAMING.label} can be written to stdout (OUTPUT -)")
+    if storage and not row.storages:
+        stored = next(f for f in TABLE if f.storages)
         raise ScanbatchError(
-            f"--storage {storage} is for ROS 2 bag outputs; OUTPUT {path} is {_NAMES[family]} "
-            "(a ROS 2 bag is a folder: name OUTPUT without an extension, or give --format rosbag2)"
+            f"--storage {storage} is for {stored.kind} outputs; OUTPUT {path} is {row.title} ({stored.title} is a "
+            f"folder: name OUTPUT without an extension, or give --format {stored.name})"
         )
-    if compression and compression not in COMPRESSIONS[family]:
-        raise ScanbatchError(
-            f"--compression {compression}: {_NAMES[family]} takes {', '.join(COMPRESSIONS[family])}"
-        )
+    if compression and compression not in row.compressions:
+        raise ScanbatchError(f"--compression {compression}: {row.title} takes {', '.join(row.compressions)}")
     return OutputChoice(family, storage, compression)

@@ -17,9 +17,7 @@ from scanbatch.chain.record import ChainRecorder
 from scanbatch.codec import CodecError, Layout, decode_scans, encode_groups, layout_of
 from scanbatch.errors import DamagedInputError, ScanbatchError
 from scanbatch.filters.base import FilterContext
-from scanbatch.io import Connection, Extra, RawMessage, Reader, Writer
-from scanbatch.io.definitions import modern_laserscan
-from scanbatch.io.records import Chunk, DamageLog
+from scanbatch.io import Chunk, Connection, DamageLog, Extra, RawMessage, Reader, Table, Writer, modern_laserscan
 from scanbatch.scan import ScanBatch
 from scanbatch.scan_definition import DefinitionError, Transcoder, transcoder_for
 from scanbatch.tf.gate import DEFAULT_WAIT_NS, TfGate
@@ -340,7 +338,7 @@ class _FilterJob:
         why = self.writer.copy_extra(extra)
         if why is not None:
             self.damage.note(
-                f"{extra.kind} {getattr(extra.native, 'name', '')!r} was not copied: {why}",
+                f"{extra.kind} {extra.name!r} was not copied: {why}",
                 "write MCAP or a ROS 2 bag in mcap storage to keep it",
                 lost=False,
             )
@@ -387,21 +385,25 @@ class _FilterJob:
                     other.flush(self.emit)
         return True
 
-    def chunk(self, chunk: Chunk) -> None:
-        """Copy a chunk whole where the writer can, taking out only its scans; else message by message.
+    def chunk(self, chunk: Chunk | Table) -> None:
+        """Copy a chunk (or a table) whole where the writer can, taking out only its scans; else message by message.
 
         A chunk holding scans is read first (decompressed and checked), so a damaged one is left out rather
-        than copied into an output other tools would refuse; the writer checks the ones it copies unread.
+        than copied into an output other tools would refuse; the writer checks the ones it copies unread. A
+        table is never held: its scans are read out of it once it is copied.
         """
         wanted = chunk.channel_ids & self.scan_runs.keys()
         if self.feed is not None:
             wanted |= chunk.channel_ids & self.feed.connection_ids  # tf
         try:
-            taken = list(chunk.messages_of(wanted)) if wanted and chunk.bounded else None
-            copied = not (self.options.replace and wanted & self.scan_runs.keys()) and self.writer.copy_chunk(chunk)
+            taken = list(chunk.messages_of(wanted)) if wanted and isinstance(chunk, Chunk) else None
+            copied = not (self.options.replace and wanted & self.scan_runs.keys()) and (
+                self.writer.copy_chunk(chunk) if isinstance(chunk, Chunk) else self.writer.copy_table(chunk)
+            )
             if not copied:
                 messages = chunk.messages()
-                chunk.release()  # the messages are copies: the decompressed content can go
+                if isinstance(chunk, Chunk):
+                    chunk.release()  # the messages are copies: the decompressed content can go
                 for message in messages:
                     self.message(message)
                 return

@@ -18,8 +18,7 @@ from scanbatch.chain.chain import FilterChain
 from scanbatch.chain.config import ChainConfig
 from scanbatch.chain.record import ChainRecorder
 from scanbatch.errors import ScanbatchError
-from scanbatch.io.paths.atomic import atomic_output
-from scanbatch.io.paths.destination import Destination
+from scanbatch.io import Destination, atomic_output
 from scanbatch.pipeline import FilterOptions, RunSummary, TopicSummary
 from scanbatch.report import totals_line
 

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from scanbatch.errors import ScanbatchError
-from scanbatch.io.records import Connection
+from scanbatch.io import Connection
 
 SCAN = "sensor_msgs/msg/LaserScan"
 # What a filter may change (beyond these, every field of the original message is written back as it was).

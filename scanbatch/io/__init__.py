@@ -1,95 +1,151 @@
-"""Recordings: detect the family of an input from its content, open readers and writers."""
+"""Recordings: detect the family of an input from its content, open readers and writers (see families.py for
+the table of families this dispatches on), and the path-safety helpers OUTPUT is written with.
+
+Everything outside scanbatch.io imports io through this module. The path-safety names are loaded when first
+used, so that importing this module stays cheap.
+"""
 
 from __future__ import annotations
 
-import io
-import os
-import sys
 from pathlib import Path
-from typing import BinaryIO
+from typing import TYPE_CHECKING, Any, BinaryIO
 
 from scanbatch.errors import ScanbatchError, UnreadableInputError
-from scanbatch.io.inflate import DEFAULT_MAX_CHUNK
+from scanbatch.io.inflate import DEFAULT_MAX_CHUNK, format_size, parse_size
 from scanbatch.io.records import (
     FAMILIES,
     MCAP,
     ROSBAG1,
     ROSBAG2,
+    STDIO,
+    Chunk,
     Connection,
+    DamageLog,
     Extra,
+    Native,
     RawMessage,
     Reader,
+    Record,
     SourceInfo,
+    Summary,
+    Table,
+    TopicCount,
     Writer,
+    check_promised,
 )
 
+if TYPE_CHECKING:
+    from scanbatch.io.definitions import modern_laserscan
+    from scanbatch.io.families import STREAMING, TABLE, Family, named_by, suffix_words
+    from scanbatch.io.paths.atomic import atomic_output
+    from scanbatch.io.paths.destination import Destination, check_output, check_stdout, input_guards, stdout_guard
+
 __all__ = [
+    "DEFAULT_MAX_CHUNK",
     "FAMILIES",
     "MCAP",
     "ROSBAG1",
     "ROSBAG2",
     "STDIO",
+    "STREAMING",
+    "TABLE",
+    "Chunk",
     "Connection",
+    "DamageLog",
+    "Destination",
     "Extra",
+    "Family",
+    "Native",
     "RawMessage",
     "Reader",
+    "Record",
     "SourceInfo",
+    "Summary",
+    "Table",
+    "TopicCount",
     "Writer",
+    "atomic_output",
+    "check_output",
+    "check_promised",
+    "check_stdout",
     "detect_input",
+    "family_of",
+    "format_size",
+    "input_guards",
+    "modern_laserscan",
+    "named_by",
     "open_reader",
     "open_writer",
     "output_family",
+    "parse_size",
     "reads_once",
+    "stdout_guard",
+    "suffix_words",
 ]
 
-STDIO = "-"
-_SQLITE_MAGIC = b"SQLite format 3\x00"
+_LAZY = {
+    "STREAMING": "scanbatch.io.families",
+    "TABLE": "scanbatch.io.families",
+    "Family": "scanbatch.io.families",
+    "named_by": "scanbatch.io.families",
+    "suffix_words": "scanbatch.io.families",
+    "modern_laserscan": "scanbatch.io.definitions",
+    "atomic_output": "scanbatch.io.paths.atomic",
+    "Destination": "scanbatch.io.paths.destination",
+    "check_output": "scanbatch.io.paths.destination",
+    "check_stdout": "scanbatch.io.paths.destination",
+    "input_guards": "scanbatch.io.paths.destination",
+    "stdout_guard": "scanbatch.io.paths.destination",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def family_of(name: str) -> Family:
+    """The row of the family table for a family's name (mcap, rosbag1, rosbag2)."""
+    from scanbatch.io.families import family
+
+    return family(name)
 
 
 def detect_input(path: str) -> tuple[str, Path]:
     """The family of the recording at ``path`` (from its bytes, not its name) and the path to open."""
+    from scanbatch.io.families import STREAMING, TABLE, one_of
+
     if path == STDIO:
-        return MCAP, Path(STDIO)  # stdin: checked for the MCAP magic when opened
+        return STREAMING.name, Path(STDIO)  # stdin: checked for its family's magic when opened
     target = Path(path)
     if not target.exists():
         raise ScanbatchError(f"{path}: no such file or directory")
     if target.is_dir():
-        from scanbatch.io.rosbag2.folders import check_one_bag
-
-        if not (target / "metadata.yaml").is_file():
-            check_one_bag(target)
-        return ROSBAG2, target
+        for family in TABLE:
+            if (found := family.detect(target, None)) is not None:
+                return family.name, found
+        raise UnreadableInputError(f"{path}: a directory, not a recording")
     if reads_once(path):
-        return MCAP, target  # checked for the MCAP magic when opened, as stdin: a second open would find nothing
+        return STREAMING.name, target  # checked when opened, as stdin: a second open would find nothing
     head = _head(target)
-    folder = Path(os.path.realpath(target)).parent  # a storage file's bag, also when it is named through a link
-    if (folder / "metadata.yaml").is_file() and (head.startswith(_SQLITE_MAGIC) or _is_mcap(head)):
-        return ROSBAG2, folder
-    if _is_mcap(head):
-        return MCAP, target
-    if head.startswith(b"#ROSBAG V2.0\n"):
-        return ROSBAG1, target
-    if head.startswith(b"#ROSBAG V") or head.startswith(b"#ROSRECORD V"):
-        version = head.split(b"\n", 1)[0].decode("ascii", "replace")
-        raise UnreadableInputError(f"{path}: {version!r} is not supported; only ROS1 bag format 2.0 is")
-    if head.startswith(_SQLITE_MAGIC):
-        return ROSBAG2, target  # a .db3 without metadata.yaml beside it: that file is read on its own
+    for family in TABLE:
+        if family.part_of is not None and (whole := family.part_of(target, head)) is not None:
+            return family.name, whole
+    for family in TABLE:
+        if (found := family.detect(target, head)) is not None:
+            return family.name, found
     if not head:
         raise UnreadableInputError(f"{path}: empty file, not a recording")
-    raise UnreadableInputError(f"{path}: not an MCAP file, ROS1 bag or ROS 2 bag")
+    raise UnreadableInputError(f"{path}: not {one_of()}")
 
 
 def reads_once(path: str) -> bool:
     """Whether INPUT can be read only once, from start to end: stdin, a FIFO, ``<(...)``, a character device."""
     target = Path(path)
     return path == STDIO or (target.exists() and not target.is_file() and not target.is_dir())
-
-
-class _Once(io.FileIO):
-    """A FIFO or device opened for reading, which the readers must not seek (a device may seem to allow it)."""
-
-    def seekable(self) -> bool:
-        return False
 
 
 def _head(path: Path) -> bytes:
@@ -100,53 +156,35 @@ def _head(path: Path) -> bytes:
         raise ScanbatchError(f"{path}: cannot read: {err.strerror}") from None
 
 
-def _is_mcap(head: bytes) -> bool:
-    from scanbatch.io.mcap.reader import MAGIC
-
-    return head.startswith(MAGIC)
-
-
 def open_reader(path: str, strict: bool = False, max_chunk: int = DEFAULT_MAX_CHUNK) -> Reader:
     """Open the recording at ``path`` (``-`` reads an MCAP stream from stdin); ``strict``: damage is an error;
-    ``max_chunk``: the most a chunk (or compressed message) may decompress to (see scanbatch.io.inflate)."""
-    family, target = detect_input(path)
+    ``max_chunk``: the most a chunk (or compressed message) may decompress to (see scanbatch.io.inflate).
+    Use it as a context manager."""
+    name, target = detect_input(path)
     try:
-        if family == MCAP:
-            from scanbatch.io.mcap.reader import McapReader
-
-            if path == STDIO:
-                stream = sys.stdin.buffer
-            elif reads_once(path):
-                stream = io.BufferedReader(_Once(target, "rb"))
-            else:
-                stream = target.open("rb")
-            return McapReader(stream, path, strict, max_chunk=max_chunk)
-        if family == ROSBAG1:
-            from scanbatch.io.rosbag1.reader import Rosbag1Reader
-
-            return Rosbag1Reader(target, strict, max_chunk)
-        from scanbatch.io.rosbag2.reader import open_rosbag2
-
-        return open_rosbag2(target, strict, max_chunk)
+        return family_of(name).open_reader(path, target, strict, max_chunk, reads_once(path))
     except PermissionError as err:
         raise ScanbatchError(f"{err.filename or path}: permission denied") from None
 
 
 def output_family(path: str, override: str | None, stream: bool = False) -> str:
     """The family to write: ``override``, else by OUTPUT's extension (none: a ROS 2 bag directory; MCAP for
-    ``-`` and for a ``stream``, a device or FIFO, unless its name ends in .bag)."""
+    ``-`` and for a ``stream``, a device or FIFO, unless its name is a file family's)."""
+    from scanbatch.io.families import STREAMING, TABLE
+
     if override:
         return override
-    suffix = Path(path).suffix.lower()
-    if path == STDIO or (stream and suffix != ".bag"):
-        return MCAP
-    by_suffix = {".mcap": MCAP, ".bag": ROSBAG1, "": ROSBAG2}
-    if suffix not in by_suffix:
+    suffix = Path(path).suffix.lower() if path != STDIO else ""
+    named = next((f for f in TABLE if f.output_suffix == suffix), None)
+    if path == STDIO or (stream and (named is None or not named.output_suffix)):
+        return STREAMING.name  # a stream is no folder
+    if named is None:
+        names = ", ".join(f.output_suffix for f in TABLE if f.output_suffix)
         raise ScanbatchError(
             f"{path}: cannot tell the output format from {suffix!r}; "
-            "use .mcap, .bag, no extension (ROS 2 bag directory) or --format"
+            f"use {names}, no extension (ROS 2 bag directory) or --format"
         )
-    return by_suffix[suffix]
+    return named.name
 
 
 def open_writer(
@@ -157,27 +195,12 @@ def open_writer(
     stream: BinaryIO | None = None,
     compression: str | None = None,
 ) -> Writer:
-    """A writer of ``family`` at ``target`` (None: an MCAP stream into ``stream``, a device or FIFO opened for
-    it, else stdout). ``compression`` (none, lz4, zstd, bz2 as the family allows) recompresses what is copied
-    where it differs; None: like the input."""
-    if family == MCAP:
-        from scanbatch.io.mcap.writer import McapFileWriter
+    """A writer of ``family`` at ``target`` (None: a stream into ``stream``, a device or FIFO opened for it, else
+    stdout). ``compression`` (none, lz4, zstd, bz2 as the family allows) recompresses what is copied where it
+    differs; None: like the input. Use it as a context manager."""
+    from scanbatch.io.families import STREAMING
 
-        if target is None:
-            if stream is not None:
-                return McapFileWriter(stream, source, owns_stream=True, compression=compression)
-            return McapFileWriter(sys.stdout.buffer, source, owns_stream=False, compression=compression)
-        return McapFileWriter(target.open("wb"), source, owns_stream=True, compression=compression)
-    if target is None:
-        raise ScanbatchError("only MCAP can be written to stdout")
-    if family == ROSBAG1:
-        from scanbatch.io.rosbag1.writer import Rosbag1Writer
-
-        return Rosbag1Writer(target, source, compression)
-    if (storage or "mcap") == "mcap":
-        from scanbatch.io.rosbag2.mcap_storage import Rosbag2McapWriter
-
-        return Rosbag2McapWriter(target, source, compression)
-    from scanbatch.io.rosbag2.reader import Rosbag2Writer
-
-    return Rosbag2Writer(target, source, "sqlite3", compression)
+    row = family_of(family)
+    if target is None and not row.streams:
+        raise ScanbatchError(f"only {STREAMING.label} can be written to stdout")
+    return row.open_writer(target, source, storage, stream, compression)

@@ -1,16 +1,38 @@
-"""What every recording family reads and writes: connections, raw messages, and extra records."""
+"""What every recording family reads and writes: connections, raw messages, extra records, chunks and tables,
+and the reader and writer protocols.
+
+A reader yields records in file order (see ``Reader.records``); a writer takes them. A record that a writer
+of the same family can copy whole (a chunk, a table) says which connections it holds, so that the job can
+take out only the scans; each family's own classes (its ``Native`` of a connection, its chunks) are known
+only to that family's reader and writer, never compared with another family's.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator, Mapping
+import abc
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
-from typing import Any, BinaryIO, NamedTuple, Protocol
+from types import TracebackType
+from typing import TYPE_CHECKING, Any, BinaryIO, NamedTuple, Protocol
+
+if TYPE_CHECKING:
+    from typing_extensions import Self
 
 LASERSCAN_TYPES = frozenset({"sensor_msgs/LaserScan", "sensor_msgs/msg/LaserScan"})
 TF_TYPES = frozenset({"tf2_msgs/TFMessage", "tf2_msgs/msg/TFMessage", "tf/tfMessage", "tf/msg/tfMessage"})
 
 MCAP, ROSBAG1, ROSBAG2 = "mcap", "rosbag1", "rosbag2"
 FAMILIES = (MCAP, ROSBAG1, ROSBAG2)
+STDIO = "-"  # INPUT or OUTPUT: standard input or output
+
+
+class Native:
+    """A family's own record of a connection (an MCAP channel and its schema, a ROS1 connection record, a row of
+    a sqlite3 bag's topics table), for a writer of that family to copy from. Each family subclasses it; a
+    writer looks only for its own family's class, and builds any other connection from the Connection's fields.
+    """
+
+    __slots__ = ()
 
 
 @dataclass(frozen=True)
@@ -19,8 +41,8 @@ class Connection:
 
     ``metadata`` holds the family's connection metadata as MCAP channel metadata spells it
     (``callerid``/``latching`` for ROS1, ``offered_qos_profiles`` for ROS 2), so writers of another
-    family can carry it over; ``native`` is the reader library's own record, for writers of the same
-    family that copy everything.
+    family can carry it over; ``native`` is the reader's own record (see ``Native``), None for a connection
+    scanbatch makes (filtered scans, clouds).
     """
 
     id: int
@@ -31,7 +53,7 @@ class Connection:
     schema_encoding: str  # ros1msg, ros2msg, ros2idl, or '' when unknown
     digest: str = ""  # md5sum (ROS1) or type hash (ROS 2), '' when unknown
     metadata: Mapping[str, str] = field(default_factory=dict)
-    native: Any = field(default=None, compare=False, repr=False)
+    native: Native | None = field(default=None, compare=False, repr=False)
 
     @property
     def is_laserscan(self) -> bool:
@@ -53,43 +75,65 @@ class RawMessage(NamedTuple):
 
 
 class Extra(NamedTuple):
-    """A record that is not a message (MCAP attachment or metadata), copied as is within a family."""
+    """A record that is not a message (an MCAP attachment or metadata record), copied as is within a family."""
 
     family: str
-    kind: str
-    native: Any
+    kind: str  # attachment or metadata
+    name: str
+    native: object  # the family's own record
 
 
-class Chunk(Protocol):
-    """A block of stored messages a writer of the same family can copy whole (an MCAP chunk)."""
-
-    family: str
-    bounded: bool  # small enough to read whole (a chunk); False for a whole bag's table
+class Stored(abc.ABC):
+    """Stored messages a writer of the same family can copy whole; anyone else reads them out."""
 
     @property
-    def channel_ids(self) -> frozenset[int]: ...
+    @abc.abstractmethod
+    def channel_ids(self) -> frozenset[int]:
+        """The connections with messages here."""
 
     @property
+    @abc.abstractmethod
     def message_count(self) -> int: ...
 
-    def messages(self) -> list[RawMessage]:
-        """Every message in the chunk."""
-        ...
+    @abc.abstractmethod
+    def messages(self) -> Iterable[RawMessage]:
+        """Every message."""
 
-    def messages_of(self, connection_ids: frozenset[int] | set[int]) -> Iterable[RawMessage]:
-        """The messages of these connections only (cheap: read through the chunk's index), in file order."""
-        ...
+    @abc.abstractmethod
+    def messages_of(self, connection_ids: Iterable[int]) -> Iterable[RawMessage]:
+        """The messages of these connections only (cheap: read through an index), in file order."""
 
+
+class Chunk(Stored):
+    """A block of stored messages small enough to hold whole (an MCAP or ROS1 bag chunk), with its index."""
+
+    @abc.abstractmethod
+    def messages(self) -> list[RawMessage]: ...
+
+    @abc.abstractmethod
+    def messages_of(self, connection_ids: Iterable[int]) -> list[RawMessage]: ...
+
+    @abc.abstractmethod
     def validate(self) -> None:
         """Raise DamagedInputError if the chunk does not decompress (or fails its checksum)."""
-        ...
 
+    @abc.abstractmethod
     def release(self) -> None:
         """Forget the decompressed content, if kept (the messages taken out of it are copies)."""
-        ...
 
 
-Record = Connection | RawMessage | Extra | Chunk
+class Table(Stored):
+    """Every message of a storage that is read as it is needed, never held (a sqlite3 bag's messages table):
+    copied whole by a writer of the same storage, read row by row by any other."""
+
+    @abc.abstractmethod
+    def messages(self) -> Iterator[RawMessage]: ...
+
+    @abc.abstractmethod
+    def messages_of(self, connection_ids: Iterable[int]) -> Iterator[RawMessage]: ...
+
+
+Record = Connection | RawMessage | Extra | Chunk | Table
 
 
 @dataclass
@@ -98,7 +142,7 @@ class SourceInfo:
 
     family: str
     path: str
-    profile: str = ""  # MCAP profile: ros1, ros2
+    profile: str = ""  # the ROS profile of its messages: ros1, ros2 (an MCAP file: its header's)
     compression: str = ""  # MCAP: zstd/lz4/''; ROS1: bz2/lz4/''; ROS 2: zstd or ''
     compression_mode: str = ""  # ROS 2 bags: file or message
     storage: str = ""  # ROS 2 bags: sqlite3 or mcap
@@ -157,28 +201,76 @@ def check_promised(damage: DamageLog, promised: int | None, read: int, counter: 
         )
 
 
+@dataclass
+class TopicCount:
+    """One topic as a recording's summary tells it (several storage files add up)."""
+
+    messages: int = 0
+    first_ns: int | None = None
+    last_ns: int | None = None
+
+    def add(self, messages: int, first_ns: int | None, last_ns: int | None) -> None:
+        self.messages += messages
+        if first_ns is not None:
+            self.first_ns = first_ns if self.first_ns is None else min(self.first_ns, first_ns)
+        if last_ns is not None:
+            self.last_ns = last_ns if self.last_ns is None else max(self.last_ns, last_ns)
+
+
+@dataclass
+class Summary:
+    """What a recording's own summary or index tells without reading its messages: every connection, per topic
+    its count and first and last log times, and a way to read one topic's first message by log time (which may
+    raise DamagedInputError: then the recording is read message by message, and the damage named)."""
+
+    connections: list[Connection]
+    counts: dict[str, TopicCount]
+    first_message: Callable[[str], RawMessage | None]
+
+
+Handle = Any  # what a writer's add_connection returns, for its write and write_block
+
+
 class Reader(Protocol):
+    """Reads one recording; use it as a context manager (closed on leaving)."""
+
     info: SourceInfo
     damage: DamageLog
 
     def records(self) -> Iterator[Record]:
-        """Connections (each before its first message), messages, and extras, in file order."""
+        """Connections (each before its first message), messages, extras, chunks and tables, in file order."""
+        ...
+
+    def summary(self) -> Summary | None:
+        """The recording's own counts, without reading its messages; None when it keeps none that can be used
+        (then read its records). Call it before ``records``, or instead of it."""
         ...
 
     def close(self) -> None: ...
 
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self, kind: type[BaseException] | None, error: BaseException | None, trace: TracebackType | None
+    ) -> None:
+        self.close()
+
 
 class Writer(Protocol):
+    """Writes one recording; as a context manager it is closed (finished) on leaving, or aborted when an
+    exception leaves it (the caller removes what was written)."""
+
     lost: list[tuple[str, int]]  # after close(): copied chunks found damaged and left out (note, messages)
     kept_metadata: frozenset[str] | None  # the connection metadata keys the output can hold (None: every one)
 
-    def add_connection(self, like: Connection, topic: str) -> Any:
+    def add_connection(self, like: Connection, topic: str) -> Handle:
         """Register a connection like ``like`` under ``topic``; returns the handle ``write`` takes."""
         ...
 
-    def write(self, handle: Any, log_time: int, publish_time: int, data: bytes, sequence: int = 0) -> None: ...
+    def write(self, handle: Handle, log_time: int, publish_time: int, data: bytes, sequence: int = 0) -> None: ...
 
-    def write_block(self, handle: Any, like: list[RawMessage], payloads: Any) -> None:
+    def write_block(self, handle: Handle, like: list[RawMessage], payloads: Any) -> None:
         """Write one message per row of ``payloads`` (an (n, size) uint8 array) with the times and sequence
         numbers of the messages in ``like``."""
         ...
@@ -188,7 +280,11 @@ class Writer(Protocol):
         ...
 
     def copy_chunk(self, chunk: Chunk) -> bool:
-        """Copy a chunk whole if this writer can (same family, same connection ids); else False."""
+        """Copy a chunk whole if this writer can (its own family's, same connection ids); else False."""
+        ...
+
+    def copy_table(self, table: Table) -> bool:
+        """Copy a table whole if this writer can (its own storage's, same topics); else False."""
         ...
 
     def close(self) -> None:
@@ -198,3 +294,18 @@ class Writer(Protocol):
     def abort(self) -> None:
         """Stop without finishing; the caller removes what was written."""
         ...
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self, kind: type[BaseException] | None, error: BaseException | None, trace: TracebackType | None
+    ) -> None:
+        if kind is not None:
+            self.abort()
+            return
+        try:
+            self.close()
+        except BaseException:
+            self.abort()
+            raise

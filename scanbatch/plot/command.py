@@ -173,8 +173,7 @@ def _with_chain(request: PlotRequest) -> PlotResult:
     feed = _tf_feed(chain)
     context = FilterContext(tf=feed.buffer if feed is not None else None)
     history = _History(chain, context) if chain.stateful else None
-    reader = open_reader(request.input)
-    try:
+    with open_reader(request.input) as reader:
         messages = TopicMessages(
             reader, lambda c: c.topic == request.topic or (feed is not None and c.is_tf), _topic_chooser(request)
         )
@@ -202,8 +201,6 @@ def _with_chain(request: PlotRequest) -> PlotResult:
         if picker.picked is None:
             messages.check_scan_topic(request.topic)
         picked = picker.finish(request.topic)
-    finally:
-        reader.close()
     notes = []
     if history is not None:
         history.flush()
@@ -276,11 +273,8 @@ def _chain_timeline(request: PlotRequest) -> Timeline:
         compat=request.compat,
         recorders=recorders,
     )
-    reader = open_reader(request.input)
-    try:
+    with open_reader(request.input) as reader:
         run_filter(reader, _NoOutput(), options, "(none)", "none")
-    finally:
-        reader.close()
     return Timeline.from_recorder(request.topic, recorders[request.topic])
 
 
@@ -305,6 +299,9 @@ class _NoOutput:
     def copy_chunk(self, chunk: Any) -> bool:
         return True
 
+    def copy_table(self, table: Any) -> bool:
+        return True
+
     def close(self) -> None:
         pass
 
@@ -316,8 +313,7 @@ class _NoOutput:
 
 
 def _with_output(request: PlotRequest) -> PlotResult:
-    reader = open_reader(request.input)
-    try:
+    with open_reader(request.input) as reader:
         messages = TopicMessages(
             reader, lambda c: c.topic in (request.topic, _filtered_topic(request)), _topic_chooser(request, True)
         )
@@ -354,8 +350,6 @@ def _with_output(request: PlotRequest) -> PlotResult:
                 "or --filtered-topic for the filtered scans' topic"
             )
         picked = picker.finish(request.topic)
-    finally:
-        reader.close()
     trace = trace_pair(picked.scan, twin, chain_label(filtered_topic), "output")
     notes = [] if twin is not None else [f"no scan on {filtered_topic} has its log time or stamp: the chain dropped it"]
     return PlotResult(picked, trace, [], notes=notes)
@@ -371,12 +365,9 @@ def _stamp_key(picked: Picked) -> tuple[str, int]:
 
 def _pair_timeline(request: PlotRequest) -> Timeline:
     filtered_topic = _filtered_topic(request)
-    reader = open_reader(request.input)
-    try:
+    with open_reader(request.input) as reader:
         messages = TopicMessages(reader, lambda c: c.topic in (request.topic, filtered_topic))
         counts = pair_counts(iter(messages), request.topic, filtered_topic)
-    finally:
-        reader.close()
     stamps, beams, changed, dropped = as_arrays(counts)
     failed_by = dropped.astype("int16") - 1  # 0 (the chain) where dropped, NOT_FAILED elsewhere
     return Timeline(request.topic, [chain_label(filtered_topic)], stamps, beams, changed, failed_by)

@@ -218,9 +218,10 @@ def test_clouds_into_a_ros2_bag_keep_the_input_topic_ids(tmp_path, chain, run_cl
     assert sum(m.topic == "/cloud" for m in read_back(output)) == 10
 
 
-def test_a_write_ahead_log_rosbags_must_read_is_reported(tmp_path, chain, run_cli):
-    """Where messages go through rosbags' reader (here: a bag of two storage files), a log's rows are
-    skipped: that is reported as data lost (exit 1), not passed over in silence."""
+def test_rows_in_a_write_ahead_log_are_read_message_by_message_too(tmp_path, chain, run_cli):
+    """Where messages are read row by row (here: a bag of two storage files), a log's rows are read too (rosbags'
+    reader, which scanbatch used there, skipped them, and scanbatch reported them lost); nothing is written
+    beside the database."""
     import sqlite3
 
     import yaml
@@ -242,8 +243,21 @@ def test_a_write_ahead_log_rosbags_must_read_is_reported(tmp_path, chain, run_cl
             "INSERT INTO messages (topic_id, timestamp, data) SELECT topic_id, timestamp + 1, data FROM messages"
         )
         recorder.commit()
-        result = run_cli("filter", bag, tmp_path / "out", "--chain", chain)
-        assert result.exit_code == 1, result.output
-        assert "in_1.db3-wal: rows in this write-ahead log are not read" in result.stderr
+        rows = [
+            (topic, t, bytes(data))
+            for conn in (sqlite3.connect(f"file:{db}?mode=ro", uri=True), recorder)
+            for topic, t, data in conn.execute(
+                "SELECT t.name, m.timestamp, m.data FROM messages m JOIN topics t ON m.topic_id = t.id"
+            )
+        ]
+        beside = sorted(p.name for p in bag.iterdir())
+        output = tmp_path / "out"
+        result = run_cli("filter", bag, output, "--chain", chain, "--json")
+        assert result.exit_code == 0, result.output
+        assert json.loads(result.stdout)["messages_in"] == len(rows) == 33
+        assert sorted(p.name for p in bag.iterdir()) == beside
     finally:
         recorder.close()
+    kept = [m for m in read_back(output) if not m.topic.endswith("_filtered")]
+    assert sorted((m.topic, m.log_time, m.data) for m in kept) == sorted(rows)
+    assert sum(m.topic == "/scan_filtered" for m in read_back(output)) == 15

@@ -63,9 +63,10 @@ def digest(data: bytes) -> str:
 # -- MCAP -------------------------------------------------------------------------------------------------
 
 
-def view_mcap(path: Path, into: View | None = None) -> View:
+def view_mcap(path: Path, into: View | None = None, payload=bytes) -> View:
     """Every record of an MCAP file in order (chunks opened, CRCs checked), resolved as the spec says: a channel's
-    schema by id, wherever its record is."""
+    schema by id, wherever its record is; ``payload``: what a message's data is (decompressed, in a ROS 2 bag
+    compressed message by message)."""
     view = into or View("mcap")
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
@@ -97,7 +98,7 @@ def view_mcap(path: Path, into: View | None = None) -> View:
             ),
         )
     for m in messages:
-        view.messages[(channels[m.channel_id].topic, m.log_time, m.publish_time, digest(m.data))] += 1
+        view.messages[(channels[m.channel_id].topic, m.log_time, m.publish_time, digest(payload(m.data)))] += 1
     return view
 
 
@@ -180,8 +181,13 @@ def view_bag1(path: Path) -> View:
 
 
 def view_bag2(path: Path) -> View:
-    """A bag directory (or a lone .db3): sqlite3 databases through sqlite3, mcap storage through the mcap library,
-    compressed bags through rosbags (which decompresses them)."""
+    """A bag directory (or a lone .db3): sqlite3 databases through sqlite3, mcap storage through the mcap library;
+    a bag compressed per file read from its files decompressed (with zstandard), one compressed per message with
+    each payload decompressed."""
+    import tempfile
+
+    import zstandard
+
     view = View("rosbag2")
     if path.is_file():
         _view_db3(path, view)
@@ -189,19 +195,25 @@ def view_bag2(path: Path) -> View:
     meta = {}
     if (path / "metadata.yaml").exists():
         meta = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    if meta.get("compression_mode"):
-        return _view_rosbags(path)
+    mode = (meta.get("compression_mode") or "").lower()
+    payload = zstandard.ZstdDecompressor().decompress if mode == "message" else bytes
     names = meta.get("relative_file_paths") or sorted(p.name for p in path.iterdir() if p.suffix in (".db3", ".mcap"))
-    for name in names:
-        file = path / name
-        if file.suffix == ".mcap":
-            view_mcap(file, view)
-        else:
-            _view_db3(file, view)
+    with tempfile.TemporaryDirectory() as unpacked:
+        for name in names:
+            file = path / Path(name).name
+            if mode == "file":
+                plain = Path(unpacked, file.name.removesuffix(".zstd"))
+                with file.open("rb") as packed, plain.open("wb") as out:
+                    zstandard.ZstdDecompressor().copy_stream(packed, out)
+                file = plain
+            if file.suffix == ".mcap":
+                view_mcap(file, view, payload)
+            else:
+                _view_db3(file, view, payload)
     return view
 
 
-def _view_db3(db: Path, view: View) -> None:
+def _view_db3(db: Path, view: View, payload=bytes) -> None:
     conn = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
     try:
         tables = {row[0] for row in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
@@ -222,25 +234,9 @@ def _view_db3(db: Path, view: View) -> None:
             meta = (("offered_qos_profiles", qos),) + ((("topic_type_hash", type_hash),) if type_hash else ())
             view.add_connection(name, ConnectionView(msgtype, fmt, text, encoding, meta))
         for topic_id, t, data in conn.execute("SELECT topic_id, timestamp, data FROM messages"):
-            view.messages[(topics[topic_id], t, None, digest(bytes(data)))] += 1
+            view.messages[(topics[topic_id], t, None, digest(payload(bytes(data))))] += 1
     finally:
         conn.close()
-
-
-def _view_rosbags(path: Path) -> View:
-    from rosbags.rosbag2 import Reader
-    from rosbags.rosbag2.metadata import dump_qos_v8
-
-    view = View("rosbag2", verbatim=False)
-    with Reader(path) as reader:
-        for c in reader.connections:
-            meta = (("offered_qos_profiles", dump_qos_v8(c.ext.offered_qos_profiles)),)
-            view.add_connection(
-                c.topic, ConnectionView(c.msgtype, c.ext.serialization_format, c.msgdef.data, None, meta)
-            )
-        for c, t, data in reader.messages():
-            view.messages[(c.topic, t, None, digest(bytes(data)))] += 1
-    return view
 
 
 def view_any(path: Path) -> View:

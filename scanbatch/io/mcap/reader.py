@@ -14,29 +14,36 @@ import struct
 import zlib
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import IO, Any
 
 import zstandard
 from mcap.exceptions import DecoderNotFoundError, EndOfFile, McapError
 from mcap.reader import make_reader
-from mcap.records import Attachment, Channel, Chunk, DataEnd, Header, Message, MessageIndex, Metadata, Schema
+from mcap.records import Attachment, Channel, DataEnd, Header, Message, MessageIndex, Metadata, Schema
+from mcap.records import Chunk as ChunkRecord
+from mcap.summary import Summary as McapSummary
 
 from scanbatch.errors import DamagedInputError, UnreadableInputError
 from scanbatch.io.inflate import DEFAULT_MAX_CHUNK, format_size, inflate, inflate_prefix, stored_limit
+from scanbatch.io.mcap import MAGIC
 from scanbatch.io.mcap.stream import McapRecords, Oversized, ZeroFilled
 from scanbatch.io.records import (
     MCAP,
+    Chunk,
     Connection,
     DamageLog,
     Extra,
+    Native,
     RawMessage,
+    Reader,
     Record,
     SourceInfo,
+    Summary,
     check_promised,
     zeros_from,
 )
 
-MAGIC = b"\x89MCAP0\r\n"
 _MESSAGE_OPCODE = 0x05
 _INDEX_OPCODE = 0x07
 _MESSAGE_HEADER = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log time, publish time
@@ -56,16 +63,22 @@ _READ_ERRORS = (
 )
 
 
+@dataclass(frozen=True)
+class McapNative(Native):
+    """An MCAP connection as its file stores it: the channel record and its schema (None: schema id 0)."""
+
+    channel: Channel
+    schema: Schema | None
+
+
 @dataclass
-class McapChunk:
+class McapChunk(Chunk):
     """One input chunk: the record as read, its message indexes, and (on demand) its content."""
 
-    record: Chunk
+    record: ChunkRecord
     indexes: list[MessageIndex]
     path: str
     connections: dict[int, Connection]  # the reader's, by channel id
-    family: str = MCAP
-    bounded: bool = True
     max_chunk: int = DEFAULT_MAX_CHUNK  # --max-chunk-size: the most a chunk may decompress to
     _content: bytes | None = field(default=None, repr=False)
     _checked: bool = False  # its content decompressed and checked out (it may have been released since)
@@ -186,7 +199,7 @@ def _records_in(content: bytes) -> Iterator[tuple[Any, int]]:
             stream.read(length)
 
 
-class McapReader:
+class McapReader(Reader):
     """Reads every record of an MCAP file or stream in file order; chunks come whole.
 
     A channel is announced once its schema is known, wherever the schema's record is (summary, data section,
@@ -219,6 +232,7 @@ class McapReader:
         self._data_ended = False  # the DataEnd record was read: every message is behind us
         self._ended = False  # the last record was read (or the rest could not be)
         self.promised: int | None = None  # the statistics' message count
+        self._summary: McapSummary | None = None  # the file's summary section, when it has a readable one
         self.delivered = 0  # messages yielded, loose or in chunks
         _check_magic(stream, path)
         if stream.seekable():
@@ -244,6 +258,7 @@ class McapReader:
             self._stream.seek(start)
         if summary is None:
             return
+        self._summary = summary
         self.schemas.update(summary.schemas)
         self.info.channel_ids = frozenset(summary.channels)
         self.info.schema_ids = frozenset(summary.schemas)
@@ -298,7 +313,7 @@ class McapReader:
             self._define(channel)
 
     def _define(self, channel: Channel) -> None:
-        connection = _connection(channel, self.schemas.get(channel.schema_id))
+        connection = connection_of(channel, self.schemas.get(channel.schema_id))
         self.connections[channel.id] = connection
         self._announced.append(connection)
 
@@ -415,7 +430,7 @@ class McapReader:
         record = self._next()
         while record is not None:
             following = None
-            if isinstance(record, Chunk):
+            if isinstance(record, ChunkRecord):
                 indexes = []
                 while self._records.peek_opcode() == _INDEX_OPCODE:  # its indexes; the next chunk is not read yet
                     index = self._next()
@@ -433,9 +448,9 @@ class McapReader:
             elif isinstance(record, Message):
                 yield from self._message(record)
             elif isinstance(record, Attachment):
-                yield Extra(MCAP, "attachment", record)
+                yield Extra(MCAP, "attachment", record.name, record)
             elif isinstance(record, Metadata):
-                yield Extra(MCAP, "metadata", record)
+                yield Extra(MCAP, "metadata", record.name, record)
             elif isinstance(record, DataEnd):
                 self._data_ended = True
             record = following if following is not None else self._next()
@@ -466,7 +481,7 @@ class McapReader:
             elif item.channel_id in self.connections or item.channel_id in self._waiting:
                 yield from self._message(item)
 
-    def _chunk(self, record: Chunk, indexes: list[MessageIndex]) -> Iterator[Record]:
+    def _chunk(self, record: ChunkRecord, indexes: list[MessageIndex]) -> Iterator[Record]:
         chunk = McapChunk(record, indexes, self.path, self.connections, max_chunk=self.max_chunk)
         if not self.info.compression:  # a file without chunk index: its chunks say
             self.info.compression = self.info.chunk_compression = record.compression
@@ -504,6 +519,15 @@ class McapReader:
         announced, self._announced = self._announced, []
         yield from announced
 
+    def summary(self) -> Summary | None:
+        """Counts and times from the file's summary and message indexes (no chunk is decompressed); None for a
+        stream, or a file whose summary does not list every channel."""
+        if self._summary is None or not self.info.connections_first:
+            return None
+        from scanbatch.io.mcap.summary import summary_of
+
+        return summary_of(Path(self.path), self._summary, list(self.connections.values()), self.max_chunk)
+
     def close(self) -> None:
         self._stream.close()
 
@@ -539,7 +563,8 @@ def _explain(err: BaseException) -> str:
     return "a record is malformed"
 
 
-def _connection(channel: Channel, schema: Schema | None) -> Connection:
+def connection_of(channel: Channel, schema: Schema | None) -> Connection:
+    """The connection of an MCAP channel and its schema (None: the channel names none)."""
     return Connection(
         id=channel.id,
         topic=channel.topic,
@@ -548,5 +573,5 @@ def _connection(channel: Channel, schema: Schema | None) -> Connection:
         msgdef=schema.data.decode("utf-8", "replace") if schema else "",
         schema_encoding=schema.encoding if schema else "",
         metadata=dict(channel.metadata),
-        native=(channel, schema),
+        native=McapNative(channel, schema),
     )

@@ -34,7 +34,8 @@ from mcap.records import (
     SummaryOffset,
 )
 
-MAGIC = b"\x89MCAP0\r\n"
+from scanbatch.io.mcap import MAGIC
+
 _PREFIX = struct.Struct("<BQ")
 _READERS: dict[int, Any] = {
     Opcode.HEADER: Header.read,

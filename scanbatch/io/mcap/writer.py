@@ -25,9 +25,9 @@ import zstandard
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import (
+    Attachment,
     AttachmentIndex,
     Channel,
-    Chunk,
     ChunkIndex,
     DataEnd,
     Footer,
@@ -39,11 +39,13 @@ from mcap.records import (
     Statistics,
     SummaryOffset,
 )
+from mcap.records import Chunk as ChunkRecord
 
 from scanbatch import __version__
 from scanbatch.errors import DamagedInputError, ScanbatchError
-from scanbatch.io.mcap.reader import MAGIC, McapChunk
-from scanbatch.io.records import MCAP, ROSBAG1, Connection, Extra, RawMessage, SourceInfo
+from scanbatch.io.mcap import MAGIC
+from scanbatch.io.mcap.reader import McapChunk, McapNative
+from scanbatch.io.records import Chunk, Connection, Extra, RawMessage, SourceInfo, Table, Writer
 from scanbatch.io.worker import WriteWorker
 
 LIBRARY = f"scanbatch {__version__}"
@@ -150,7 +152,7 @@ class _NewChunk:
         return b"".join(self.parts)
 
 
-class McapFileWriter:
+class McapFileWriter(Writer):
     """Writes an MCAP file: copied input chunks plus chunks of new messages, then a full summary."""
 
     kept_metadata = None  # channel metadata holds every key
@@ -163,7 +165,7 @@ class McapFileWriter:
         compression: str | None = None,
         profile: str | None = None,
     ) -> None:
-        """``profile``: the header's (default: the input's, or the ROS version of a bag's messages)."""
+        """``profile``: the header's (default: the input's)."""
         self._raw = stream
         self._owns_stream = owns_stream
         self._out = _CountingStream(stream)
@@ -193,9 +195,8 @@ class McapFileWriter:
         self._worker = WriteWorker("mcap-writer")
         # Called on the worker once every message is written: a metadata record to end the data section with.
         self.closing_metadata: Callable[[Statistics], Metadata] | None = None
-        if profile is None:
-            profile = source.profile if source.family == MCAP else ("ros1" if source.family == ROSBAG1 else "ros2")
-        self._emit(lambda builder: Header(profile, LIBRARY).write(builder), magic=True)
+        header = Header(source.profile if profile is None else profile, LIBRARY)
+        self._emit(header.write, magic=True)
 
     @property
     def bytes_written(self) -> int:
@@ -205,9 +206,9 @@ class McapFileWriter:
     # -- connections -------------------------------------------------------------------------------
 
     def add_connection(self, like: Connection, topic: str) -> int:
-        native = like.native if isinstance(like.native, tuple) and isinstance(like.native[0], Channel) else None
-        if native is not None and self._mirror and topic == native[0].topic:
-            channel, schema = native
+        native = like.native if isinstance(like.native, McapNative) else None
+        if native is not None and self._mirror and topic == native.channel.topic:
+            channel, schema = native.channel, native.schema
             if channel.id in self._channels and channel.id not in self._new_channel_ids:
                 return channel.id
             if channel.id in self._new_channel_ids:
@@ -220,8 +221,8 @@ class McapFileWriter:
             self._add_channel(channel)
             return channel.id
         schema_id = self._schema_for(like, native)
-        metadata = dict(native[0].metadata) if native else dict(like.metadata)
-        encoding = native[0].message_encoding if native else like.encoding
+        metadata = dict(native.channel.metadata) if native else dict(like.metadata)
+        encoding = native.channel.message_encoding if native else like.encoding
         key = (topic, encoding, schema_id, tuple(sorted(metadata.items())))
         if key not in self._new_channels:  # input connections alike (one topic, several publishers) share one
             channel_id = self._new_id()
@@ -231,12 +232,12 @@ class McapFileWriter:
             self._new_channels[key] = channel_id
         return self._new_channels[key]
 
-    def _schema_for(self, like: Connection, native: tuple | None) -> int:
-        if native is not None and native[1] is None:
-            return 0
-        if native is not None:  # an input MCAP channel: its schema keeps its id
-            self._add_schema(native[1])
-            return native[1].id
+    def _schema_for(self, like: Connection, native: McapNative | None) -> int:
+        if native is not None:  # an input MCAP channel: its schema keeps its id (0: none)
+            if native.schema is None:
+                return 0
+            self._add_schema(native.schema)
+            return native.schema.id
         encoding = like.schema_encoding or (_SCHEMA_ENCODING.get(like.encoding, "") if like.msgdef else "")
         key = (like.msgtype, encoding, like.msgdef.encode())
         if key not in self._schema_ids:
@@ -293,9 +294,12 @@ class McapFileWriter:
         if self._chunk.size >= CHUNK_SIZE:
             self._finish_chunk()
 
-    def copy_chunk(self, chunk: McapChunk) -> bool:
-        """Write an input chunk as it is; False when its channels were not all kept with their ids."""
-        if not self._mirror or not chunk.channel_ids <= self._channels.keys() - self._new_channel_ids:
+    def copy_chunk(self, chunk: Chunk) -> bool:
+        """Write an input chunk as it is; False when it is not an MCAP chunk whose channels were all kept with
+        their ids."""
+        if not isinstance(chunk, McapChunk) or not self._mirror:
+            return False
+        if not chunk.channel_ids <= self._channels.keys() - self._new_channel_ids:
             return False
         chunk.release()  # its content, if it was read, is not needed to copy it
         self._worker.submit(lambda: self._copy(chunk), chunk.size)
@@ -347,7 +351,7 @@ class McapFileWriter:
 
         def job() -> None:
             data = compress(content) if compress else content
-            record = Chunk(
+            record = ChunkRecord(
                 compression=compression,
                 data=data,
                 message_end_time=end,
@@ -359,7 +363,7 @@ class McapFileWriter:
 
         self._worker.submit(job, 2 * len(content))
 
-    def _write_chunk(self, record: Chunk, indexes: list) -> None:
+    def _write_chunk(self, record: ChunkRecord, indexes: list) -> None:
         """Worker thread: a chunk record, its message indexes, and its entry for the summary.
 
         The record's fields are packed as mcap.records.Chunk.write does, but its data is written straight
@@ -407,9 +411,14 @@ class McapFileWriter:
         """What was written (complete once ``close`` returns)."""
         return self._stats
 
+    def copy_table(self, table: Table) -> bool:
+        return False  # no family with tables stores MCAP
+
     def copy_extra(self, extra: Extra) -> str | None:
         record = extra.native
-        if extra.kind == "attachment":
+        if not isinstance(record, Attachment | Metadata):
+            return f"an MCAP file has no place for a {extra.family} {extra.kind} record"
+        if isinstance(record, Attachment):
             self._stats.attachment_count += 1
 
             def index(offset: int, length: int) -> None:

@@ -12,7 +12,6 @@ import numpy as np
 
 from scanbatch.errors import DamagedInputError
 
-MAGIC = b"#ROSBAG V2.0\n"
 OP_MESSAGE, OP_BAG_HEADER, OP_INDEX, OP_CHUNK, OP_CHUNK_INFO, OP_CONNECTION = 0x02, 0x03, 0x04, 0x05, 0x06, 0x07
 BAG_HEADER_SIZE = 4096  # the bag header record is padded to this size, so it can be rewritten in place
 INDEX_ENTRY = np.dtype([("sec", "<u4"), ("nsec", "<u4"), ("offset", "<u4")])

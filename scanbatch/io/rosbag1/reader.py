@@ -22,18 +22,22 @@ from scanbatch.errors import DamagedInputError, UnreadableInputError
 from scanbatch.io.inflate import DEFAULT_MAX_CHUNK, format_size, inflate, stored_limit
 from scanbatch.io.records import (
     ROSBAG1,
+    Chunk,
     Connection,
     DamageLog,
+    Native,
     RawMessage,
+    Reader,
     Record,
     SourceInfo,
+    Summary,
     check_promised,
     zeros_from,
 )
+from scanbatch.io.rosbag1 import MAGIC
 from scanbatch.io.rosbag1.format import (
     COMPRESSORS,
     INDEX_ENTRY,
-    MAGIC,
     OP_BAG_HEADER,
     OP_CHUNK,
     OP_CHUNK_INFO,
@@ -55,7 +59,6 @@ from scanbatch.io.rosbag1.format import (
     u32,
 )
 
-CHUNK_THRESHOLD = 768 * 1024  # rosbag record's default chunk size
 # A damaged record shows as a missing or short field, or a field of the wrong kind.
 _FIELD_ERRORS = (KeyError, struct.error, ValueError, IndexError, UnicodeDecodeError, OverflowError)
 
@@ -76,7 +79,7 @@ def _describe(err: BaseException) -> str:
 
 
 @dataclass(frozen=True)
-class ConnectionRecord:
+class ConnectionRecord(Native):
     """A connection as stored: its record header (conn, topic) and its connection header bytes."""
 
     conn: int
@@ -102,7 +105,7 @@ def _connection(record: ConnectionRecord) -> Connection:
 
 
 @dataclass
-class Bag1Chunk:
+class Bag1Chunk(Chunk):
     """One chunk as stored (header fields and compressed data) with its per-connection index."""
 
     fields: dict[str, bytes]
@@ -110,8 +113,6 @@ class Bag1Chunk:
     indexes: dict[int, np.ndarray]  # conn -> INDEX_ENTRY array (time, offset into the content)
     connections: dict[int, Connection]
     path: str
-    family: str = ROSBAG1
-    bounded: bool = True
     max_chunk: int = DEFAULT_MAX_CHUNK  # --max-chunk-size: the most a chunk may decompress to
     _content: bytes | None = field(default=None, repr=False)
     _checked: bool = False  # its content decompressed (it may have been released since)
@@ -222,7 +223,7 @@ def _index_content(content: bytes) -> tuple[dict[int, np.ndarray], list[Connecti
     return {conn: np.array(items, dtype=INDEX_ENTRY) for conn, items in entries.items()}, found
 
 
-class Rosbag1Reader:
+class Rosbag1Reader(Reader):
     """Reads a ROS1 bag in file order: connections first (from the index when there is one), then chunks."""
 
     def __init__(self, path: Path, strict: bool = False, max_chunk: int = DEFAULT_MAX_CHUNK) -> None:
@@ -258,7 +259,7 @@ class Rosbag1Reader:
         self._index_pos = int.from_bytes(fields.get("index_pos", b""), "little")
         # The data section ends where the index begins, even when the index itself cannot be read.
         self._data_end = self._index_pos if 0 < self._index_pos <= os.fstat(self._file.fileno()).st_size else 0
-        self.info = SourceInfo(family=ROSBAG1, path=self.path)
+        self.info = SourceInfo(family=ROSBAG1, path=self.path, profile="ros1")
         self._delivered = 0  # messages yielded, loose or in chunks
         if self._data_end:
             self._read_index(read_u32(fields["conn_count"]), read_u32(fields["chunk_count"]))
@@ -468,7 +469,16 @@ class Rosbag1Reader:
         indexes: dict[int, np.ndarray] = {}
         while (following := self._next_record()) is not None and op_of(following[0]) == OP_INDEX:
             indexes[read_u32(following[0]["conn"])] = np.frombuffer(following[1], INDEX_ENTRY)
-        return Bag1Chunk(record[0], record[1], indexes, self.connections, self.path)
+        return Bag1Chunk(record[0], record[1], indexes, self.connections, self.path, max_chunk=self.max_chunk)
+
+    def summary(self) -> Summary | None:
+        """Counts and times from the bag's index (reading only the index data of the chunks that hold each
+        connection's first and last messages); None for a bag without a readable index."""
+        if not self.info.connections_first:
+            return None
+        from scanbatch.io.rosbag1.summary import summary_of
+
+        return summary_of(self)
 
     def close(self) -> None:
         self._file.close()

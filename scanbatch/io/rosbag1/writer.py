@@ -10,12 +10,12 @@ from pathlib import Path
 import numpy as np
 
 from scanbatch.errors import DamagedInputError, ScanbatchError
-from scanbatch.io.records import ROSBAG1, Connection, Extra, RawMessage, SourceInfo
+from scanbatch.io.records import ROSBAG1, Chunk, Connection, Extra, RawMessage, SourceInfo, Table, Writer
+from scanbatch.io.rosbag1 import MAGIC
 from scanbatch.io.rosbag1.format import (
     BAG_HEADER_SIZE,
     COMPRESSORS,
     INDEX_ENTRY,
-    MAGIC,
     OP_BAG_HEADER,
     OP_CHUNK,
     OP_CHUNK_INFO,
@@ -35,6 +35,7 @@ from scanbatch.io.rosbag1.reader import Bag1Chunk, ConnectionRecord
 from scanbatch.io.worker import WriteWorker
 
 CHUNK_THRESHOLD = 768 * 1024  # rosbag record's default chunk size
+
 
 class _Parts:
     """The content of a chunk being filled: its pieces, joined once when the chunk is finished."""
@@ -76,7 +77,7 @@ def _message_record(size: int) -> np.dtype:
     )
 
 
-class Rosbag1Writer:
+class Rosbag1Writer(Writer):
     """Writes a ROS1 bag: copied input chunks, chunks of new messages (compressed like the input), index."""
 
     kept_metadata = frozenset({"callerid", "latching", "md5sum"})  # connection metadata a connection header keeps
@@ -253,7 +254,7 @@ class Rosbag1Writer:
 
         self._worker.submit(job, 2 * len(content))
 
-    def copy_chunk(self, chunk) -> bool:
+    def copy_chunk(self, chunk: Chunk) -> bool:
         if not (self._mirror and isinstance(chunk, Bag1Chunk) and chunk.channel_ids <= self._connections.keys()):
             return False
         self._in_chunks.update(chunk.channel_ids)
@@ -294,6 +295,9 @@ class Rosbag1Writer:
             parts.append(build_record(fields, np.ascontiguousarray(entries, dtype=INDEX_ENTRY).tobytes()))
         self._file.write(b"".join(parts))
         self._chunk_infos.append((position, start, end, {conn: len(e) for conn, e in indexes.items()}))
+
+    def copy_table(self, table: Table) -> bool:
+        return False  # a ROS1 bag holds chunks only
 
     def copy_extra(self, extra: Extra) -> str | None:
         return f"a ROS1 bag has no {extra.kind} records"

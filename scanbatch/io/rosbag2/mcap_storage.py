@@ -3,8 +3,8 @@
 Their storage files are MCAP files, so they are read as MCAP is read (chunks whole, schemas and channels
 wherever their records are, every channel metadata key and QoS text as stored) and written as MCAP is
 written (input chunks copied, attachments and metadata records kept), with a metadata.yaml beside them.
-rosbags' reader misses the messages of files written by other tools (the Go mcap library's, for one) and
-its writer keeps neither channel metadata nor attachments.
+A bag compressed by rosbag2 per file is read from its files decompressed (see reader.py), one compressed
+per message message by message.
 """
 
 from __future__ import annotations
@@ -12,8 +12,10 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import os
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import zstandard
@@ -21,50 +23,65 @@ from mcap.records import Channel, Metadata, Schema, Statistics
 
 from scanbatch.errors import DamagedInputError, ScanbatchError
 from scanbatch.io.definitions import check_ros2_topic, ros2_definition
-from scanbatch.io.mcap.reader import McapChunk, McapReader, _connection
+from scanbatch.io.inflate import inflate
+from scanbatch.io.mcap.reader import McapChunk, McapNative, McapReader, connection_of
 from scanbatch.io.mcap.writer import McapFileWriter
 from scanbatch.io.records import (
-    MCAP,
+    Chunk,
     Connection,
     DamageLog,
     Extra,
     RawMessage,
+    Reader,
     Record,
     SourceInfo,
+    Summary,
+    Table,
+    Writer,
     check_promised,
 )
-from scanbatch.io.rosbag2.metadata import TopicEntry, bag_information, dump, write_metadata
-from scanbatch.io.rosbag2.reader import compression_mode
+from scanbatch.io.rosbag2.metadata import TopicEntry, bag_information, compression_mode, dump, write_metadata
 
 BAG_RECORD = "rosbag2"  # the metadata record rosbag2's mcap storage describes its bag with
 
 
-class McapBagReader:
+class McapBagReader(Reader):
     """The storage files of one ROS 2 bag, read one after the other as one recording.
 
     Split files number their channels and schemas on their own: a channel of a later file that is one the
     bag already has (same topic, schema and metadata) is that connection; another takes the file's id if
     it is free, else a new one. A chunk is passed on whole when its channels keep their ids (rosbag2's
-    splits do), else message by message.
+    splits do), else message by message; so is every chunk of a bag compressed message by message (rosbag2's
+    message mode), whose messages are decompressed one by one, each within --max-chunk-size.
     """
 
     def __init__(
-        self, files: list[Path], damage: DamageLog, info: SourceInfo, promised: int | None, max_chunk: int
+        self,
+        files: list[Path],
+        damage: DamageLog,
+        info: SourceInfo,
+        max_chunk: int,
+        unpacked: tempfile.TemporaryDirectory[str] | None = None,
     ) -> None:
+        """``info.message_count``: metadata.yaml's (None: without metadata.yaml, the files' statistics are
+        checked); ``unpacked``: the temporary folder of files decompressed from per-file compression, removed on
+        close."""
         self.damage = damage
         self.info = info
         self.max_chunk = max_chunk  # --max-chunk-size, for each file's reader
         self._files = files
-        self._promised = promised  # metadata.yaml's count (None: without metadata.yaml, the files' statistics)
+        self._unpacked = unpacked
+        self._promised = info.message_count  # metadata.yaml's
+        self._skipped: dict[str, list[Any]] = {}  # message mode: topic -> [count, first reason] not decompressed
+        self._inflate = info.compression_mode == "message"
         self._connections: dict[int, Connection] = {}  # the bag's, by id
-        self._by_key: dict[tuple, Connection] = {}
-        self._schemas: dict[tuple, Schema] = {}  # (name, encoding, data) -> the bag's schema
+        self._by_key: dict[tuple[object, ...], Connection] = {}
+        self._schemas: dict[tuple[str, str, bytes], Schema] = {}  # (name, encoding, data) -> the bag's schema
         self._schema_ids: set[int] = set()
         self._first = self._open(files[0]) if files else None
+        info.profile, info.storage, info.mcap_channels = "ros2", "mcap", True
         if self._first is not None:
             first = self._first.info
-            info.profile = first.profile
-            info.mcap_channels = True
             info.chunk_compression = first.chunk_compression
             info.channel_ids, info.schema_ids = first.channel_ids, first.schema_ids
             info.connections_first = first.connections_first and len(files) == 1
@@ -86,20 +103,20 @@ class McapBagReader:
             return None
 
     def records(self) -> Iterator[Record]:
-        delivered, promised = 0, 0
+        delivered: int = 0
+        promised: int | None = 0
         for number, file in enumerate(self._files):
             reader = self._first if number == 0 else self._open(file)
             if reader is None:
                 promised = None
                 continue
-            try:
+            with reader:
                 yield from self._file_records(reader)
-            finally:
-                reader.close()
             delivered += reader.delivered
             promised = None if promised is None or reader.promised is None else promised + reader.promised
             if not self.info.chunk_compression:
                 self.info.chunk_compression = reader.info.chunk_compression
+        self._note_skipped()
         counter = "metadata.yaml's message counts" if self._promised is not None else "the files' statistics"
         check_promised(self.damage, self._promised if self._promised is not None else promised, delivered, counter)
 
@@ -112,21 +129,44 @@ class McapBagReader:
                 if new:
                     yield connection
             elif isinstance(record, RawMessage):
-                yield record._replace(connection=mapping[record.connection.id])
+                yield from self._message(record._replace(connection=mapping[record.connection.id]))
             elif isinstance(record, McapChunk):
-                if _keeps_ids(record, reader, mapping):
+                if not self._inflate and _keeps_ids(record, reader, mapping):
                     record.connections = self._connections
                     yield record
                 else:
                     for message in record.messages():
-                        yield message._replace(connection=mapping[message.connection.id])
+                        yield from self._message(message._replace(connection=mapping[message.connection.id]))
             else:
                 yield record
 
+    def _message(self, message: RawMessage) -> Iterator[RawMessage]:
+        """A message as it is; in message mode decompressed (one that does not, within its allowance, is noted)."""
+        if not self._inflate:
+            yield message
+            return
+        topic = message.connection.topic
+        try:
+            data = inflate(f"a zstd message on {topic}", "zstd", message.data, self.max_chunk)
+        except DamagedInputError as err:
+            self._skipped.setdefault(topic, [0, str(err)])[0] += 1
+            return
+        yield message._replace(data=data)
+
+    def _note_skipped(self) -> None:
+        for topic, (count, first) in self._skipped.items():
+            self.damage.note(
+                f"{count} messages on {topic} do not decompress within their allowance ({first})",
+                "they were left out",
+                lost=True,
+            )
+
     def _adopt(self, connection: Connection) -> tuple[Connection, bool]:
         """The bag's connection for a file's channel, and whether it is new."""
-        channel, schema = connection.native
-        schema = self._schema(schema) if schema is not None else None
+        native = connection.native
+        assert isinstance(native, McapNative)  # a connection of scanbatch's MCAP reader
+        channel = native.channel
+        schema = self._schema(native.schema) if native.schema is not None else None
         schema_id = schema.id if schema is not None else 0
         key = (channel.topic, channel.message_encoding, schema_id, tuple(channel.metadata.items()))
         if key in self._by_key:
@@ -141,7 +181,7 @@ class McapBagReader:
             message_encoding=channel.message_encoding,
             metadata=channel.metadata,
         )
-        adopted = _connection(ours, schema)
+        adopted = connection_of(ours, schema)
         self._connections[channel_id] = self._by_key[key] = adopted
         return adopted, True
 
@@ -153,22 +193,36 @@ class McapBagReader:
             self._schema_ids.add(schema_id)
         return self._schemas[key]
 
+    def summary(self) -> Summary | None:
+        """A one-file bag's: its file's summary, with metadata.yaml's count checked against it; None for split
+        files or a bag compressed by rosbag2 (then read in full)."""
+        if self._first is None or len(self._files) != 1 or self.info.compression_mode:
+            return None
+        found = self._first.summary()
+        if found is not None:
+            total = sum(count.messages for count in found.counts.values())
+            check_promised(self.damage, self._promised, total, "metadata.yaml's message counts")
+        return found
+
     def close(self) -> None:
         if self._first is not None:
             with contextlib.suppress(Exception):
                 self._first.close()
+        if self._unpacked is not None:
+            self._unpacked.cleanup()
 
 
 def _keeps_ids(chunk: McapChunk, reader: McapReader, mapping: dict[int, Connection]) -> bool:
     """Whether the chunk's channels (and their schemas) have the same ids in the bag as in their file."""
     for channel_id in chunk.channel_ids:
-        ours, theirs = mapping[channel_id].native[0], reader.connections[channel_id].native[0]
-        if ours.id != theirs.id or ours.schema_id != theirs.schema_id:
+        ours, theirs = mapping[channel_id].native, reader.connections[channel_id].native
+        assert isinstance(ours, McapNative) and isinstance(theirs, McapNative)
+        if ours.channel.id != theirs.channel.id or ours.channel.schema_id != theirs.channel.schema_id:
             return False
     return True
 
 
-class Rosbag2McapWriter:
+class Rosbag2McapWriter(Writer):
     """A ROS 2 bag directory in mcap storage: ``<bag>_0.mcap`` as McapFileWriter writes MCAP (input chunks copied
     whole, schemas and channel metadata as the input has them, attachments and metadata records kept) with
     rosbag2's ``rosbag2`` metadata record, and metadata.yaml.
@@ -202,7 +256,7 @@ class Rosbag2McapWriter:
     def add_connection(self, like: Connection, topic: str) -> int:
         check_ros2_topic(like)
         definition = ros2_definition(like)
-        if not (isinstance(like.native, tuple) and isinstance(like.native[0], Channel)):
+        if not isinstance(like.native, McapNative):  # an MCAP channel keeps its schema; others get a ROS 2 one
             like = dataclasses.replace(like, msgdef=definition.text, schema_encoding=definition.encoding)
         handle = self._mcap.add_connection(like, topic)
         if handle not in self._topics:
@@ -224,11 +278,14 @@ class Rosbag2McapWriter:
         for message, payload in zip(like, payloads, strict=True):
             self.write(handle, message.log_time, message.publish_time, payload.tobytes(), message.sequence)
 
-    def copy_chunk(self, chunk) -> bool:
+    def copy_chunk(self, chunk: Chunk) -> bool:
         return self._zstd is None and self._mcap.copy_chunk(chunk)
 
+    def copy_table(self, table: Table) -> bool:
+        return False  # its storage is MCAP
+
     def copy_extra(self, extra: Extra) -> str | None:
-        if extra.family == MCAP and extra.kind == "metadata" and extra.native.name == BAG_RECORD:
+        if extra.kind == "metadata" and extra.name == BAG_RECORD:
             return None  # the input bag's description: this bag's own replaces it
         return self._mcap.copy_extra(extra)
 
