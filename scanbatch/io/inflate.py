@@ -13,9 +13,9 @@ from __future__ import annotations
 import bz2
 import re
 from collections.abc import Callable, Iterator
-from typing import BinaryIO
+from typing import BinaryIO, Protocol
 
-import lz4.frame
+import lz4.frame  # type: ignore[import-untyped]
 import zstandard
 
 from scanbatch.errors import DamagedInputError, ScanbatchError
@@ -83,9 +83,10 @@ def inflate(what: str, compression: str, data: bytes, max_chunk: int, stated: in
     return out
 
 
-def inflate_prefix(compression: str, data: bytes, limit: int) -> bytes:
+def inflate_prefix(compression: str, data: bytes | memoryview, limit: int) -> bytes:
     """As much as decompresses of ``data`` that may be cut off anywhere, at most ``limit`` bytes; never an error
     (a chunk the file cuts off: its whole records can still be recovered)."""
+    data = bytes(data)  # a view of the cut chunk's record
     try:
         if compression in ("", "none"):
             return data[:limit]
@@ -147,14 +148,29 @@ def _zstd_frames(data: bytes, limit: int) -> bytes:
     return b"".join(pieces)
 
 
-def _stream(new: Callable[[], object]) -> Callable[[bytes, int], bytes]:
+class _Decompressor(Protocol):
+    """What bz2's and lz4's stream decompressors have in common."""
+
+    @property
+    def eof(self) -> bool: ...
+
+    @property
+    def needs_input(self) -> bool: ...
+
+    @property
+    def unused_data(self) -> bytes: ...
+
+    def decompress(self, data: bytes, max_length: int = -1, /) -> bytes: ...
+
+
+def _stream(new: Callable[[], _Decompressor]) -> Callable[[bytes, int], bytes]:
     def decompress(data: bytes, limit: int) -> bytes:
         return b"".join(_pieces(new, data, limit))
 
     return decompress
 
 
-def _pieces(new: Callable[[], object], data: bytes, limit: int, complete: bool = True) -> Iterator[bytes]:
+def _pieces(new: Callable[[], _Decompressor], data: bytes, limit: int, complete: bool = True) -> Iterator[bytes]:
     """Decompressed pieces of concatenated streams (bz2, lz4 frames). ``complete``: TooLarge past ``limit``,
     EOFError when the data ends inside a stream; else the pieces stop quietly at either. Each call asks for
     the whole allowance left, so an honest stream comes out in one piece."""
@@ -177,7 +193,7 @@ def _pieces(new: Callable[[], object], data: bytes, limit: int, complete: bool =
         data = decompressor.unused_data
 
 
-_STREAMS: dict[str, Callable[[], object]] = {"bz2": bz2.BZ2Decompressor, "lz4": lz4.frame.LZ4FrameDecompressor}
+_STREAMS: dict[str, Callable[[], _Decompressor]] = {"bz2": bz2.BZ2Decompressor, "lz4": lz4.frame.LZ4FrameDecompressor}
 _DECOMPRESS: dict[str, Callable[[bytes, int], bytes]] = {
     "zstd": _zstd,
     "bz2": _stream(bz2.BZ2Decompressor),

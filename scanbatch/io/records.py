@@ -13,7 +13,7 @@ import abc
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from types import TracebackType
-from typing import TYPE_CHECKING, Any, BinaryIO, NamedTuple, Protocol
+from typing import IO, TYPE_CHECKING, Any, NamedTuple, Protocol
 
 if TYPE_CHECKING:
     from typing_extensions import Self
@@ -155,7 +155,7 @@ class SourceInfo:
     chunk_compression: str = ""  # MCAP chunks (mcap_channels): their compression, once the first one is seen
 
 
-def zeros_from(stream: BinaryIO, start: int) -> int:
+def zeros_from(stream: IO[bytes], start: int) -> int:
     """How many zero bytes a seekable stream holds from ``start`` on (read in blocks: a zero-filled tail, where
     a recorder lost power, can be long)."""
     stream.seek(start)

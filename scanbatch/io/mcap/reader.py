@@ -9,13 +9,14 @@ from the summary when the file has one, otherwise from the chunk's own records.
 from __future__ import annotations
 
 import contextlib
+import io
 import os
 import struct
 import zlib
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, cast
 
 import zstandard
 from mcap.exceptions import DecoderNotFoundError, EndOfFile, McapError
@@ -540,7 +541,7 @@ def _check_magic(stream: IO[bytes], path: str) -> None:
         head = stream.read(len(MAGIC))
         stream.seek(start)
     else:
-        head = stream.peek(len(MAGIC))[: len(MAGIC)]
+        head = cast(io.BufferedReader, stream).peek(len(MAGIC))[: len(MAGIC)]  # stdin, FIFOs: opened buffered
     if not head.startswith(MAGIC):
         if path == "-" or not stream.seekable():
             what = "standard input" if path == "-" else "a pipe or device"

@@ -16,10 +16,10 @@ import functools
 import struct
 import threading
 import zlib
-from collections.abc import Callable
-from typing import IO
+from collections.abc import Callable, Sequence
+from typing import IO, TYPE_CHECKING, cast
 
-import lz4.frame
+import lz4.frame  # type: ignore[import-untyped]
 import numpy as np
 import zstandard
 from mcap.data_stream import RecordBuilder
@@ -48,6 +48,9 @@ from scanbatch.io.mcap.reader import McapChunk, McapNative
 from scanbatch.io.records import Chunk, Connection, Extra, RawMessage, SourceInfo, Table, Writer
 from scanbatch.io.worker import WriteWorker
 
+if TYPE_CHECKING:
+    from typing_extensions import Buffer
+
 LIBRARY = f"scanbatch {__version__}"
 CHUNK_SIZE = 4 * 1024 * 1024
 _SCHEMA_ENCODING = {"ros1": "ros1msg", "cdr": "ros2msg"}
@@ -55,7 +58,11 @@ _MAX_ID = 0xFFFF
 _CHUNK_FIELDS = struct.Struct("<QQQII")  # start, end, uncompressed size, uncompressed CRC, compression length
 
 
-def _compressor(compression: str):
+Compress = Callable[[bytes], bytes]
+_SummaryRecord = Schema | Channel | Statistics | ChunkIndex | AttachmentIndex | MetadataIndex
+
+
+def _compressor(compression: str) -> Compress | None:
     if compression == "zstd":
         # Level 1: on scan data it compresses 2.3x faster than the library's level 3 for a 0.5% larger file.
         return zstandard.ZstdCompressor(level=1).compress
@@ -147,15 +154,16 @@ class _NewChunk:
 
     def content(self) -> bytes | memoryview:
         """The chunk's records, joined (a chunk of one block of new scans, a wide scan's: a view, not a copy)."""
+        # numpy arrays are buffers (numpy's stubs say so from Python 3.12 on)
         if len(self.parts) == 1 and isinstance(self.parts[0], np.ndarray):
-            return memoryview(self.parts[0].view(np.uint8))
-        return b"".join(self.parts)
+            return memoryview(cast("Buffer", self.parts[0].view(np.uint8)))
+        return b"".join(cast("list[Buffer]", self.parts))
 
 
 class McapFileWriter(Writer):
     """Writes an MCAP file: copied input chunks plus chunks of new messages, then a full summary."""
 
-    kept_metadata = None  # channel metadata holds every key
+    kept_metadata: frozenset[str] | None = None  # channel metadata holds every key
 
     def __init__(
         self,
@@ -316,7 +324,7 @@ class McapFileWriter(Writer):
             )
             return
         record = chunk.record
-        if self._recompress and record.compression != self._compression:
+        if self._compression is not None and self._recompress and record.compression != self._compression:
             content = chunk.content()
             data = self._compress(content) if self._compress else content
             record = dataclasses.replace(record, compression=self._compression, data=data)
@@ -350,10 +358,10 @@ class McapFileWriter(Writer):
         compression, compress = self._compression, self._compress
 
         def job() -> None:
-            data = compress(content) if compress else content
+            data = compress(content) if compress else content  # type: ignore[arg-type]  # a view of new records
             record = ChunkRecord(
                 compression=compression,
-                data=data,
+                data=cast(bytes, data),  # written as it is: a view needs no copy
                 message_end_time=end,
                 message_start_time=start,
                 uncompressed_crc=zlib.crc32(content),
@@ -444,6 +452,7 @@ class McapFileWriter(Writer):
 
     def _write_closing_metadata(self) -> None:
         """Worker thread: the ``closing_metadata`` record, with its index entry."""
+        assert self.closing_metadata is not None
         record = self.closing_metadata(self._stats)
         self._stats.metadata_count += 1
         builder = RecordBuilder()
@@ -491,7 +500,9 @@ class McapFileWriter(Writer):
         # counted from two threads: sorted, so the same input always gives the same bytes
         stats.channel_message_counts = dict(sorted(stats.channel_message_counts.items()))
         summary_start = self._out.position
-        groups = [
+        groups: list[
+            tuple[int, Sequence[Schema | Channel | Statistics | ChunkIndex | AttachmentIndex | MetadataIndex]]
+        ] = [
             (Opcode.SCHEMA, list(self._schemas.values())),
             (Opcode.CHANNEL, list(self._channels.values())),
             (Opcode.STATISTICS, [stats]),

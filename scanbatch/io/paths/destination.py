@@ -192,7 +192,12 @@ def _check_guard(
     if g.folder and g.real is not None and (g.real in place.parents or g.own in _ancestor_ids(place)):
         raise ScanbatchError(f"{subject} lies inside {g.label}")
     folder = found is not None and found.kind == stat.S_IFDIR
-    if folder and g.real is not None and (place in g.real.parents or (found.dev, found.ino) in _ancestor_ids(g.real)):
+    if (
+        found is not None
+        and folder
+        and g.real is not None
+        and (place in g.real.parents or (found.dev, found.ino) in _ancestor_ids(g.real))
+    ):
         raise ScanbatchError(f"{subject} holds {g.label}; scanbatch will not replace it")
     if held & ({g.own} | g.members):
         raise ScanbatchError(f"{subject} holds a hard link of {g.label}; scanbatch will not replace it")

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import bz2
 import struct
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import BinaryIO
 
-import lz4.frame
+import lz4.frame  # type: ignore[import-untyped]
 import numpy as np
 
 from scanbatch.errors import DamagedInputError
@@ -172,9 +172,13 @@ def ros_lz4_compress(data: bytes) -> bytes:
     """lz4 frames as ``rosbag record --lz4`` (roslz4) writes them: 1 MB independent blocks, a content
     checksum and no content size. ROS1's own readers refuse lz4's default frames (linked 64 KB blocks
     with a content size), which is what rosbags writes."""
-    return lz4.frame.compress(
+    return lz4.frame.compress(  # type: ignore[no-any-return]
         data, block_size=lz4.frame.BLOCKSIZE_MAX1MB, block_linked=False, content_checksum=True, store_size=False
     )
 
 
-COMPRESSORS = {"none": None, "bz2": lambda data: bz2.compress(data, 9), "lz4": ros_lz4_compress}
+def _bz2_compress(data: bytes) -> bytes:
+    return bz2.compress(data, 9)
+
+
+COMPRESSORS: dict[str, Callable[[bytes], bytes] | None] = {"none": None, "bz2": _bz2_compress, "lz4": ros_lz4_compress}

@@ -21,10 +21,14 @@ import struct
 from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from scanbatch.io.records import RawMessage
+
+if TYPE_CHECKING:
+    from scanbatch.io.rosbag1.reader import Bag1Chunk
 from scanbatch.io.rosbag1.format import INDEX_ENTRY
 
 _U32 = struct.Struct("<I")
@@ -36,7 +40,7 @@ class HeldChunk:
     """A copied chunk waiting for its filtered scans, and the records to put after its originals."""
 
     seq: int
-    chunk: object  # a rosbag1.Bag1Chunk
+    chunk: Bag1Chunk
     waiting: dict[int, int]  # input connection -> its scans in the chunk not answered yet
     size: int
     added: list[tuple[int, int, int, bytes]] = field(default_factory=list)  # (after offset, conn, time, record)

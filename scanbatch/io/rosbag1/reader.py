@@ -90,7 +90,7 @@ class ConnectionRecord(Native):
 def _connection(record: ConnectionRecord) -> Connection:
     fields = parse_header(record.header)
     text = {name: value.decode("utf-8", "replace") for name, value in fields.items()}
-    metadata = {name: text[name] for name in ("callerid", "latching") if name in text}
+    metadata: dict[str, str] = {name: text[name] for name in ("callerid", "latching") if name in text}
     return Connection(
         id=record.conn,
         topic=record.topic,

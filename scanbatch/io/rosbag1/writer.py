@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import functools
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -34,6 +35,9 @@ from scanbatch.io.rosbag1.pairing import HeldChunk, Pairing, merged
 from scanbatch.io.rosbag1.reader import Bag1Chunk, ConnectionRecord
 from scanbatch.io.worker import WriteWorker
 
+if TYPE_CHECKING:
+    from typing_extensions import Buffer
+
 CHUNK_THRESHOLD = 768 * 1024  # rosbag record's default chunk size
 
 
@@ -53,7 +57,7 @@ class _Parts:
         return self.size
 
     def join(self) -> bytes:
-        return b"".join(self.parts)
+        return b"".join(cast("list[Buffer]", self.parts))  # arrays are buffers (numpy types it from Python 3.12)
 
 
 _MESSAGE_HEADER_SIZE = 8 + 13 + 17  # the fields op (1 byte), conn (4) and time (8), each with its length
@@ -156,7 +160,8 @@ class Rosbag1Writer(Writer):
     def _new_chunk(self) -> None:
         self._buffer = _Parts()
         self._entries: dict[int, list[tuple[int, int]]] = {}
-        self._start, self._end = None, 0
+        self._start: int | None = None
+        self._end = 0
 
     def write(self, handle: int, log_time: int, publish_time: int, data: bytes, sequence: int = 0) -> None:
         if handle not in self._in_chunks:
@@ -220,13 +225,17 @@ class Rosbag1Writer(Writer):
 
     def _release(self, force: bool = False) -> None:
         """Pairing: write the held chunks that are ready (all of them with ``force``), in file order."""
+        assert self._pairing is not None
         for held in self._pairing.ready(force):
-            self._worker.submit(lambda held=held: self._write_held(held), held.size)
+            self._worker.submit(functools.partial(self._write_held, held), held.size)
+
+    def _compressed(self, content: bytes) -> bytes:
+        return self._compress(content) if self._compress is not None else content
 
     def _write_held(self, held: HeldChunk) -> None:
         """Worker thread: a held chunk with its filtered scans beside their originals, compressed anew."""
         content, indexes = merged(held)
-        data = self._compress(content)
+        data = self._compressed(content)
         fields = {"op": bytes([OP_CHUNK]), "compression": self._compression.encode(), "size": u32(len(content))}
         times = [e["sec"].astype(np.int64) * 10**9 + e["nsec"] for e in indexes.values() if len(e)]
         start, end = (int(min(t.min() for t in times)), int(max(t.max() for t in times))) if times else (0, 0)
@@ -240,15 +249,16 @@ class Rosbag1Writer(Writer):
     def _finish_chunk(self) -> None:
         if not self._entries:
             return
-        content, entries, start, end = self._buffer.join(), self._entries, self._start, self._end
+        content, entries, end = self._buffer.join(), self._entries, self._end
+        start = self._start if self._start is not None else 0
         self._new_chunk()
-        indexes = {}
+        indexes: dict[int, np.ndarray] = {}
         for conn, items in entries.items():
             times, offsets = np.array(items, dtype=np.int64).T
             indexes[conn] = np.rec.fromarrays([times // 10**9, times % 10**9, offsets], dtype=INDEX_ENTRY)
 
         def job() -> None:
-            data = self._compress(content) if self._compress else content
+            data = self._compressed(content)
             fields = {"op": bytes([OP_CHUNK]), "compression": self._compression.encode(), "size": u32(len(content))}
             self._write_chunk((record_prefix(fields, len(data)), data), indexes, start, end)
 
@@ -279,8 +289,8 @@ class Rosbag1Writer(Writer):
             )
             return
         entries = [e for e in chunk.indexes.values() if len(e)]
-        times = np.concatenate([e["sec"].astype(np.int64) * 10**9 + e["nsec"] for e in entries]) if entries else []
-        start, end = (int(min(times)), int(max(times))) if len(times) else (0, 0)
+        times = np.concatenate([e["sec"].astype(np.int64) * 10**9 + e["nsec"] for e in entries]) if entries else None
+        start, end = (int(times.min()), int(times.max())) if times is not None else (0, 0)
         self._write_chunk(record, chunk.indexes, start, end)
 
     def _write_chunk(self, record: tuple[bytes, bytes], indexes: dict[int, np.ndarray], start: int, end: int) -> None:

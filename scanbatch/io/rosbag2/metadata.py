@@ -67,11 +67,12 @@ def read_metadata(directory: Path) -> BagMetadata:
     compression = str(info.get("compression_format") or "").lower()
     if mode not in ("", "file", "message") or (mode and compression != "zstd"):
         raise MetadataError(f"metadata.yaml: compression {compression or 'none'} in {mode} mode is not supported")
-    storage = info.get("storage_identifier")
-    if storage not in STORAGE_SUFFIXES.values():
+    named = info.get("storage_identifier")
+    storage = named if isinstance(named, str) and named in STORAGE_SUFFIXES.values() else None
+    if storage is None:  # none named, or another: as the files are named
         storage = STORAGE_SUFFIXES.get(PurePath(files[0].name.removesuffix(COMPRESSED_SUFFIX)).suffix)
         if storage is None:
-            raise MetadataError(f"metadata.yaml: storage {info.get('storage_identifier')!r} is not supported")
+            raise MetadataError(f"metadata.yaml: storage {named!r} is not supported")
     count = info.get("message_count")
     return BagMetadata(
         files=files,

@@ -159,7 +159,8 @@ def salvage(conn: sqlite3.Connection, db: Path, targets: dict[int, int]) -> tupl
                 span[0] += 1
                 span[1], span[2] = min(span[1], stamp), max(span[2], stamp)
     total = sum(count for count, _, _ in copied.values())
-    return [(topic_id, *span) for topic_id, span in copied.items()], max(expected - total, 0)
+    spans = [(topic_id, count, first, last) for topic_id, (count, first, last) in copied.items()]
+    return spans, max(expected - total, 0)
 
 
 def copy_table(database: BagDatabase, db: Path, spans: Spans, targets: dict[int, int]) -> None:
