@@ -197,10 +197,9 @@ def _standard_store(ros1: bool) -> Any:
 def _own_store(definition: str, schema_encoding: str, ros1: bool) -> Any:
     """A typestore of the recording's own definition; the types it names but leaves out (ROS1's ``time``) come
     from the standard store."""
-    from rosbags.typesys import get_types_from_idl, get_types_from_msg
-    from rosbags.typesys.store import Typestore
+    from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 
-    store = Typestore()
+    store = get_typestore(Stores.EMPTY)
     store.register(
         get_types_from_idl(definition) if schema_encoding == "ros2idl" else get_types_from_msg(definition, SCAN)
     )

@@ -51,11 +51,10 @@ def ros2_definition(like: Connection) -> Ros2Definition:
 
 def _rihs01(msgtype: str, text: str) -> str:
     """The RIHS01 hash of a ROS 2 message definition, or '' when rosbags cannot parse it (it is never needed)."""
-    from rosbags.typesys import get_types_from_msg
-    from rosbags.typesys.store import Typestore
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     try:
-        store = Typestore()
+        store = get_typestore(Stores.EMPTY)
         store.register(get_types_from_msg(text, msgtype))
         return store.hash_rihs01(msgtype)
     except Exception:  # service types, types rosbags' parser does not take: the hash stays unknown

@@ -54,11 +54,10 @@ _ROS2_TYPES = {
 def _definition(ros1: bool) -> tuple[str, str]:
     """PointCloud2's message definition and its md5sum (ROS1) or RIHS01 type hash (ROS 2), from rosbags."""
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-    from rosbags.typesys.store import Typestore
 
     if ros1:
         return get_typestore(Stores.ROS1_NOETIC).generate_msgdef(POINTCLOUD2, ros_version=1)
-    store = Typestore()
+    store = get_typestore(Stores.EMPTY)
     for name, text in _ROS2_TYPES.items():
         store.register(get_types_from_msg(text, name))
     return store.generate_msgdef(POINTCLOUD2, ros_version=2)[0], store.hash_rihs01(POINTCLOUD2)

@@ -351,12 +351,11 @@ def _md5_of(like: Connection) -> str:
     """An MCAP ros1 channel carries no md5sum unless its metadata has one: compute it from the schema."""
     if md5 := like.metadata.get("md5sum"):
         return md5
-    from rosbags.typesys import get_types_from_msg
-    from rosbags.typesys.store import Typestore
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     package, _, name = _ros1_name(like.msgtype).rpartition("/")
     typename = f"{package}/msg/{name}"
-    store = Typestore()
+    store = get_typestore(Stores.EMPTY)
     try:
         store.register(get_types_from_msg(like.msgdef, typename))
         return store.generate_msgdef(typename)[1]
