@@ -26,8 +26,8 @@ from scanbatch.errors import (
 )
 from scanbatch.io import (
     FAMILIES,
-    MCAP,
     STDIO,
+    STREAMING,
     Destination,
     Reader,
     Writer,
@@ -35,6 +35,7 @@ from scanbatch.io import (
     check_output,
     check_stdout,
     detect_input,
+    family_of,
     input_guards,
     open_reader,
     open_writer,
@@ -419,8 +420,9 @@ def filter_command(
         check_stdout(guards)
     stream = destination is not None and destination.stream
     choice = choose_output(output_path, fmt, storage, compression, stream=stream)
-    if stream and choice.family != MCAP:
-        raise ScanbatchError(f"{output_path}: a device or pipe takes only MCAP (--format mcap)")
+    if stream and not family_of(choice.family).streams:
+        only = STREAMING
+        raise ScanbatchError(f"{output_path}: a device or pipe takes only {only.label} (--format {only.name})")
     report = None
     if report_path:  # plot: per-scan counts for the report's figures
         from scanbatch.report_page import check_report
