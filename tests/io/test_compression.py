@@ -214,8 +214,7 @@ def test_ros1_message_records_read_at_once_match_record_by_record(tmp_path):
     bags = [written, *sorted(REAL.glob("*.bag"))]
     checked = 0
     for path in bags:
-        reader = Rosbag1Reader(path)
-        try:
+        with Rosbag1Reader(path) as reader:
             for record in reader.records():
                 if not hasattr(record, "indexes"):
                     continue
@@ -232,8 +231,6 @@ def test_ros1_message_records_read_at_once_match_record_by_record(tmp_path):
                         size,
                     )
                     checked += 1
-        finally:
-            reader.close()
     assert checked > 100
     # two records whose headers order their fields differently: read one by one instead
     from scanbatch.io.rosbag1.format import build_record, time_bytes, u32

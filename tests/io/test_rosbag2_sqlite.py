@@ -134,7 +134,8 @@ def test_a_lone_database_is_read_on_its_own(tmp_path):
 
 @pytest.mark.parametrize("mode", ["message", "file"])
 def test_compressed_bags_give_their_messages_decompressed(tmp_path, mode):
-    plain = _messages(open_reader(str(_bag(tmp_path / "plain"))).records())
+    with open_reader(str(_bag(tmp_path / "plain"))) as reader:
+        plain = _messages(reader.records())
     bag = _bag(tmp_path / "in", mode)
     with open_reader(str(bag)) as reader:
         assert (reader.info.compression, reader.info.compression_mode) == ("zstd", mode)

@@ -109,11 +109,8 @@ def test_report_sections_carry_the_most_changed_scan(recording, chain_file):
     from scanbatch.report_page import build_sections
 
     options = FilterOptions(chains={None: load_chain(chain_file)}, recorders={})
-    reader = open_reader(str(recording))
-    try:
+    with open_reader(str(recording)) as reader:
         summary = run_filter(reader, _NoOutput(), options, "-", "mcap")
-    finally:
-        reader.close()
     (section,) = build_sections(summary, options, options.recorders)
     recorder = options.recorders["/scan"]
     totals = recorder.changed.sum(axis=1)
@@ -173,11 +170,8 @@ def test_filter_without_report_records_nothing(recording, chain_file):
     from scanbatch.plot.command import _NoOutput
 
     options = FilterOptions(chains={None: load_chain(chain_file)})
-    reader = open_reader(str(recording))
-    try:
+    with open_reader(str(recording)) as reader:
         run_filter(reader, _NoOutput(), options, "-", "mcap")
-    finally:
-        reader.close()
     assert options.recorders is None
 
 
