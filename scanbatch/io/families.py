@@ -40,40 +40,40 @@ class Family:
 
 TABLE: tuple[Family, ...] = (
     Family(
-        MCAP,
-        "MCAP",
-        "MCAP file",
-        "an MCAP file",
-        ".mcap",
-        ("none", "lz4", "zstd"),  # as `mcap filter --compression`
-        mcap.detect,
-        mcap.open_reader,
-        mcap.open_writer,
+        name=MCAP,
+        label="MCAP",
+        kind="MCAP file",
+        title="an MCAP file",
+        output_suffix=".mcap",
+        compressions=("none", "lz4", "zstd"),  # as `mcap filter --compression`
+        detect=mcap.detect,
+        open_reader=mcap.open_reader,
+        open_writer=mcap.open_writer,
         streams=True,
     ),
     Family(
-        ROSBAG1,
-        "ROS1",
-        "ROS1 bag",
-        "a ROS1 bag",
-        ".bag",
-        ("none", "bz2", "lz4"),  # as `rosbag record --bz2/--lz4`
-        rosbag1.detect,
-        rosbag1.open_reader,
-        rosbag1.open_writer,
+        name=ROSBAG1,
+        label="ROS1",
+        kind="ROS1 bag",
+        title="a ROS1 bag",
+        output_suffix=".bag",
+        compressions=("none", "bz2", "lz4"),  # as `rosbag record --bz2/--lz4`
+        detect=rosbag1.detect,
+        open_reader=rosbag1.open_reader,
+        open_writer=rosbag1.open_writer,
     ),
     Family(
-        ROSBAG2,
-        "ROS 2",
-        "ROS 2 bag",
-        "a ROS 2 bag",
-        "",
-        ("none", "zstd"),  # as `rosbags-convert --compress`
-        rosbag2.detect,
-        rosbag2.open_reader,
-        rosbag2.open_writer,
-        storages=rosbag2.STORAGES,
-        part_of=rosbag2.part_of,
+        name=ROSBAG2,
+        label="ROS 2",
+        kind="ROS 2 bag",
+        title="a ROS 2 bag",
+        output_suffix="",  # a folder
+        compressions=("none", "zstd"),  # as `rosbags-convert --compress`
+        detect=rosbag2.detect,
+        open_reader=rosbag2.open_reader,
+        open_writer=rosbag2.open_writer,
+        storages=rosbag2.STORAGES,  # mcap, sqlite3
+        part_of=rosbag2.part_of,  # a .db3 or .mcap beside a metadata.yaml: the whole bag
         also_named={".db3": "a ROS 2 bag's sqlite3 file"},
     ),
 )

@@ -84,7 +84,7 @@ def _message_record(size: int) -> np.dtype:
 class Rosbag1Writer(Writer):
     """Writes a ROS1 bag: copied input chunks, chunks of new messages (compressed like the input), index."""
 
-    kept_metadata = frozenset({"callerid", "latching", "md5sum"})  # connection metadata a connection header keeps
+    kept_metadata: frozenset[str] | None = frozenset({"callerid", "latching", "md5sum"})  # a connection header's
 
     def __init__(self, path: Path, source: SourceInfo, compression: str | None = None) -> None:
         self._file = path.open("wb")

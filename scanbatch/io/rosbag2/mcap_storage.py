@@ -231,7 +231,7 @@ class Rosbag2McapWriter(Writer):
     per message or per file is written compressed the same way.
     """
 
-    kept_metadata = None  # channel metadata holds every key
+    kept_metadata: frozenset[str] | None = None  # channel metadata holds every key
 
     def __init__(self, directory: Path, source: SourceInfo, compression: str | None = None) -> None:
         """``compression``: --compression (zstd: the chunks, as rosbag2's mcap plugin compresses; none: nothing);
