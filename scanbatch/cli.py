@@ -15,7 +15,7 @@ from typing import Any
 import click
 
 from scanbatch import __version__
-from scanbatch.chain.config import FLAVOURS, ChainConfig, load_chain
+from scanbatch.chain.config import ChainConfig, load_chain
 from scanbatch.errors import (
     EXIT_DAMAGED,
     EXIT_TOO_CHANGED,
@@ -24,6 +24,7 @@ from scanbatch.errors import (
     RefusedDamageError,
     ScanbatchError,
 )
+from scanbatch.flavour import FLAVOURS
 from scanbatch.io import FAMILIES, MCAP, STDIO, Reader, Writer, detect_input, open_reader, open_writer
 from scanbatch.io.atomic import atomic_output
 from scanbatch.io.destination import Destination, check_output, check_stdout, input_guards, stdout_guard
@@ -586,7 +587,7 @@ def info_command(input_paths: tuple[str, ...], full: bool, as_json: bool, max_ch
 @handles_errors
 def filters_command(name: str | None, as_json: bool) -> None:
     """List the filter types, or show NAME's (a type, or its start): parameters, defaults, differences from the C++."""
-    from scanbatch.catalog import catalog, catalog_text, find_entries, short_text
+    from scanbatch.filters.catalog import catalog, catalog_text, find_entries, short_text
 
     _stdout_open("the list of filters")
     entries = catalog() if name is None else find_entries(catalog(), name)
@@ -604,8 +605,8 @@ def filters_command(name: str | None, as_json: bool) -> None:
 @handles_errors
 def check_command(chain_path: str, compat: str | None, node: str | None, strict: bool) -> None:
     """Validate a chain file without a recording; print every filter's parameters as it runs with them."""
-    from scanbatch.catalog import parameters_text
     from scanbatch.chain.chain import FilterChain
+    from scanbatch.chain.effective import parameters_text
 
     _stdout_open("the verdict")
     chain = FilterChain(load_chain(chain_path, compat, node))

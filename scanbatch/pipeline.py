@@ -220,7 +220,7 @@ class _TopicRun:
 
     def _clouds(self, out: ScanBatch, encoding: str, context: FilterContext) -> list[bytes | None]:
         """tf: the filtered scans as PointCloud2 in the cloud frame (None where the transform is missing)."""
-        from scanbatch.filters.frame_aware import as_of, buffer_of, note_failures
+        from scanbatch.filters.kernels.frame_aware import as_of, buffer_of, note_failures
         from scanbatch.tf.cloud import encode_clouds
         from scanbatch.tf.project import project
 

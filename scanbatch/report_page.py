@@ -142,8 +142,8 @@ def _section(
 
 def effective_parameters(config: ChainConfig, flavour: str) -> list[tuple[str, str, str]]:
     """Every filter's parameters as the run used them: given ones and the flavour's defaults."""
-    from scanbatch.chain.params import parameters
-    from scanbatch.chain.registry import build_filter
+    from scanbatch.filters.params import parameters
+    from scanbatch.filters.registry import build_filter
 
     rows = []
     for spec in config.filters:

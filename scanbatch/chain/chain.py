@@ -9,11 +9,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from scanbatch.chain.config import ChainConfig
-from scanbatch.chain.notes import collected
 from scanbatch.chain.record import ChainRecorder
-from scanbatch.chain.registry import build_filter
 from scanbatch.errors import ScanbatchError
 from scanbatch.filters.base import FilterContext, ScanFilter
+from scanbatch.filters.notes import collected
+from scanbatch.filters.registry import build_filter
 from scanbatch.scan import ScanBatch
 
 

@@ -16,8 +16,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from scanbatch.errors import ScanbatchError
+from scanbatch.filters.spec import FILTER_KEY, line_of
+from scanbatch.flavour import ROS1, ROS2, Flavour
 
-ROS1, ROS2 = "ros1", "ros2"
 ROS1_CHAIN_KEYS = ("scan_filter_chain", "cloud_filter_chain")
 PARAMETERS = "ros__parameters"
 # Parameters of the laser_filters nodes themselves that chain files carry beside the chain.
@@ -31,7 +32,6 @@ NODE_PARAMETERS = frozenset(
         "use_sim_time",
     }
 )
-FILTER_KEY = re.compile(r"^filter(\d+)$")
 
 
 class MarkedDict(dict):
@@ -47,7 +47,7 @@ class MarkedDict(dict):
 class Located:
     """The chain found in a file: its flavour, the list (ROS1) or ``{filterN: ...}`` mapping, and its node."""
 
-    flavour: str
+    flavour: Flavour
     filters: Any
     node: str | None = None  # the node's full name ('/robot1/laser_filter'), None when under no node name
 
@@ -79,11 +79,6 @@ def locate(document: Any, source: str, node: str | None = None) -> Located:
     if entries:
         return _ros2(entries, source, node)
     return _ros1(document, source, node)
-
-
-def line_of(mapping: Any, key: Any) -> int:
-    """The line of ``key`` in a marked mapping (or of the mapping itself)."""
-    return getattr(mapping, "key_lines", {}).get(key, getattr(mapping, "line", 0))
 
 
 def _tokens(name: Any) -> tuple[str, ...]:

@@ -8,12 +8,11 @@ from typing import Any
 
 import numpy as np
 
-from scanbatch.chain.config import ROS1, ROS2
-from scanbatch.chain.params import REQUIRED, param
-from scanbatch.chain.registry import register
-from scanbatch.filters.angular import TWO_PI, beam_angles, clear_beams, per_scan, removal_value
 from scanbatch.filters.base import FilterContext, ScanFilter
-from scanbatch.filters.stamps import shift_stamps
+from scanbatch.filters.kernels.angular import TWO_PI, beam_angles, clear_beams, per_scan, removal_value
+from scanbatch.filters.kernels.stamps import shift_stamps
+from scanbatch.filters.params import REQUIRED, param
+from scanbatch.flavour import ROS1, ROS2
 from scanbatch.scan import ScanBatch
 
 
@@ -23,7 +22,6 @@ class AngularBoundsParams:
     upper_angle: float = param(REQUIRED, "stop after the last beam whose next angle would pass this (radians)")
 
 
-@register
 class LaserScanAngularBoundsFilter(ScanFilter):
     """Cut each scan to the beams between lower_angle and upper_angle (fewer beams, new angle_min/angle_max).
 
@@ -169,7 +167,6 @@ class AngularBoundsInPlaceParams:
             raise ValueError("takes either replace_with_nan or replacement_value, not both")
 
 
-@register
 class LaserScanAngularBoundsFilterInPlace(ScanFilter):
     """Blank the beams with lower_angle < angle < upper_angle: range -> range_max + 1, intensity -> 0.
 

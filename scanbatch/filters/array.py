@@ -11,11 +11,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from scanbatch.chain.config import ROS1
-from scanbatch.chain.params import REQUIRED, param
-from scanbatch.chain.registry import register
 from scanbatch.filters.base import FilterContext, ScanFilter
-from scanbatch.filters.channel import WindowChain, WindowSpec, chain_param
+from scanbatch.filters.kernels.channel import WindowChain, WindowSpec, chain_param
+from scanbatch.filters.params import REQUIRED, param
+from scanbatch.flavour import ROS1
 from scanbatch.scan import ScanBatch
 
 _CHAIN_DOC = (
@@ -69,7 +68,6 @@ class ArrayParams:
     intensity_filter_chain: tuple | None = param(None, "the chain for the intensities, likewise", convert=chain_param)
 
 
-@register
 class LaserArrayFilter(_TemporalChains):
     """Filter every beam's range and intensity over the last scans with ros/filters channel chains."""
 
@@ -100,7 +98,6 @@ class MedianParams:
     )
 
 
-@register
 class LaserMedianFilter(_TemporalChains):
     """Deprecated form of LaserArrayFilter: one chain (internal_filter) run over both ranges and intensities."""
 

@@ -13,9 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scanbatch.chain.params import REQUIRED, param
-from scanbatch.chain.registry import register
 from scanbatch.filters.base import MAX_BEAMS, FilterContext, ScanFilter
+from scanbatch.filters.params import REQUIRED, param
 from scanbatch.scan import ScanBatch
 
 
@@ -24,7 +23,6 @@ class BinningParams:
     num_bins: int = param(REQUIRED, "beams in every output scan (at most 2^20)", minimum=1, maximum=MAX_BEAMS)
 
 
-@register
 class LaserScanBinningFilter(ScanFilter):
     """Resample each scan onto num_bins evenly spaced beams over its arc (last reading per bin; empty bins NaN)."""
 

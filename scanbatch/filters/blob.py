@@ -6,9 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scanbatch.chain.params import param
-from scanbatch.chain.registry import register
 from scanbatch.filters.base import FilterContext, ScanFilter
+from scanbatch.filters.params import param
 from scanbatch.scan import ScanBatch
 
 # A sum of float32 values whose total stays below 2**28 times the smallest nonzero one needs no
@@ -29,7 +28,6 @@ class BlobParams:
     )
 
 
-@register
 class ScanBlobFilter(ScanFilter):
     """Negate every range except the centre reading of each blob that is small enough.
 

@@ -4,10 +4,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from scanbatch.chain.params import REQUIRED, param
-from scanbatch.chain.registry import register
 from scanbatch.filters.base import FilterContext, ScanFilter, at_least, at_most
-from scanbatch.filters.frame_aware import ONE_BEAM_NOTE, STAMP_ZERO_NOTE, apply_hits, as_of, buffer_of, note_failures
+from scanbatch.filters.kernels.frame_aware import (
+    ONE_BEAM_NOTE,
+    STAMP_ZERO_NOTE,
+    apply_hits,
+    as_of,
+    buffer_of,
+    note_failures,
+)
+from scanbatch.filters.params import REQUIRED, param
 from scanbatch.scan import ScanBatch
 
 
@@ -23,7 +29,6 @@ class BoxParams:
     invert: bool = param(False, "remove the beams outside the box instead")
 
 
-@register
 class LaserScanBoxFilter(ScanFilter):
     """Set the range to NaN where the beam's point in box_frame lies strictly inside the box.
 

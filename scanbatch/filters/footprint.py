@@ -4,11 +4,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from scanbatch.chain.config import ROS1
-from scanbatch.chain.params import param
-from scanbatch.chain.registry import register
 from scanbatch.filters.base import FilterContext, ScanFilter, at_least, at_most
-from scanbatch.filters.frame_aware import STAMP_ZERO_NOTE, apply_hits, as_of, buffer_of, note_failures
+from scanbatch.filters.kernels.frame_aware import STAMP_ZERO_NOTE, apply_hits, as_of, buffer_of, note_failures
+from scanbatch.filters.params import param
+from scanbatch.flavour import ROS1
 from scanbatch.scan import ScanBatch
 
 BASE_FRAME = "base_link"  # hard-coded in the C++
@@ -19,7 +18,6 @@ class FootprintParams:
     inscribed_radius: float = param(doc="half-width of the square around base_link whose beams are removed")
 
 
-@register
 class LaserScanFootprintFilter(ScanFilter):
     """Set the range to NaN where the beam's point in base_link has |x| <= r and |y| <= r (a square).
 

@@ -6,10 +6,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scanbatch.chain.config import ROS1
-from scanbatch.chain.params import param
-from scanbatch.chain.registry import register
 from scanbatch.filters.base import FilterContext, ScanFilter, at_least, at_most
+from scanbatch.filters.params import param
+from scanbatch.flavour import ROS1
 from scanbatch.scan import ScanBatch
 
 
@@ -23,7 +22,6 @@ class IntensityParams:
     disp_histogram: int = param(1, "ROS 2's per-scan intensity histogram printout: accepted and ignored")
 
 
-@register
 class LaserScanIntensityFilter(ScanFilter):
     """Set the range to NaN where intensity <= lower_threshold or >= upper_threshold."""
 

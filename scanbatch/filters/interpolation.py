@@ -6,7 +6,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scanbatch.chain.registry import register
 from scanbatch.filters.base import FilterContext, ScanFilter
 from scanbatch.scan import ScanBatch
 
@@ -16,7 +15,6 @@ class InterpolationParams:
     pass
 
 
-@register
 class InterpolationFilter(ScanFilter):
     """Replace each run of invalid ranges with the mean of the valid readings before and after it.
 

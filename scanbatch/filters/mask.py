@@ -9,10 +9,9 @@ from typing import Any
 
 import numpy as np
 
-from scanbatch.chain.config import ROS1, ROS2
-from scanbatch.chain.params import param
-from scanbatch.chain.registry import register
 from scanbatch.filters.base import FilterContext, ScanFilter
+from scanbatch.filters.params import param
+from scanbatch.flavour import ROS1, ROS2
 from scanbatch.scan import ScanBatch
 
 #: A mask: inclusive (first, last) index spans (a single index i is (i, i)).
@@ -87,7 +86,6 @@ class MaskParams:
     replacement_value: float = param(math.nan, "value written at the masked beams (scanbatch extension)")
 
 
-@register
 class LaserScanMaskFilter(ScanFilter):
     """Set the ranges at fixed beam indices to NaN, with one list of indices per frame id.
 

@@ -9,10 +9,16 @@ from typing import Any
 
 import numpy as np
 
-from scanbatch.chain.params import param
-from scanbatch.chain.registry import register
 from scanbatch.filters.base import FilterContext, ScanFilter
-from scanbatch.filters.frame_aware import ONE_BEAM_NOTE, STAMP_ZERO_NOTE, apply_hits, as_of, buffer_of, note_failures
+from scanbatch.filters.kernels.frame_aware import (
+    ONE_BEAM_NOTE,
+    STAMP_ZERO_NOTE,
+    apply_hits,
+    as_of,
+    buffer_of,
+    note_failures,
+)
+from scanbatch.filters.params import param
 from scanbatch.scan import ScanBatch
 
 _NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
@@ -119,7 +125,6 @@ _POLYGON_DIFFERENCES = (
 )
 
 
-@register
 class LaserScanPolygonFilter(ScanFilter):
     """Set the range to NaN where the beam's point in polygon_frame lies inside the polygon (x, y only).
 
@@ -158,7 +163,6 @@ class LaserScanPolygonFilter(ScanFilter):
         return apply_hits(batch, hit, points.ok)
 
 
-@register
 class StaticLaserScanPolygonFilter(ScanFilter):
     """Set the range to NaN where the beam lies inside the polygon, moved once into the laser frame.
 

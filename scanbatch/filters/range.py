@@ -7,9 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scanbatch.chain.params import param
-from scanbatch.chain.registry import register
 from scanbatch.filters.base import FilterContext, ScanFilter, at_least, at_most
+from scanbatch.filters.params import param
 from scanbatch.scan import ScanBatch
 
 
@@ -26,7 +25,6 @@ class RangeParams:
     )
 
 
-@register
 class LaserScanRangeFilter(ScanFilter):
     """Replace ranges <= lower_threshold or >= upper_threshold; NaN ranges pass unchanged."""
 

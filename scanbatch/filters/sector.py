@@ -6,10 +6,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scanbatch.chain.params import param
-from scanbatch.chain.registry import register
-from scanbatch.filters.angular import TWO_PI, beam_angles, clear_beams, clear_spans, per_scan, removal_value, spans_of
 from scanbatch.filters.base import FilterContext, ScanFilter, at_least, at_most
+from scanbatch.filters.kernels.angular import (
+    TWO_PI,
+    beam_angles,
+    clear_beams,
+    clear_spans,
+    per_scan,
+    removal_value,
+    spans_of,
+)
+from scanbatch.filters.params import param
 from scanbatch.scan import ScanBatch
 
 
@@ -23,7 +30,6 @@ class SectorParams:
     invert: bool = param(False, "blank outside the sector whatever clear_inside says")
 
 
-@register
 class LaserScanSectorFilter(ScanFilter):
     """Blank the beams inside (clear_inside) or outside a circle sector: range -> range_max + 1, intensity -> 0.
 

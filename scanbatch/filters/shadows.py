@@ -7,11 +7,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scanbatch.chain.config import ROS1
-from scanbatch.chain.params import REQUIRED, param
-from scanbatch.chain.registry import register
-from scanbatch.filters import libm, pairs
 from scanbatch.filters.base import MAX_BEAMS, FilterContext, ScanFilter
+from scanbatch.filters.kernels import libm, pairs
+from scanbatch.filters.params import REQUIRED, param
+from scanbatch.flavour import ROS1
 from scanbatch.scan import ScanBatch
 
 _PAIRWISE_NEIGHBORS = 6  # up to this many neighbours, pair by pair; beyond, one sliding minimum
@@ -50,7 +49,6 @@ class ShadowsParams:
     remove_shadow_start_point: bool = param(False, "remove the shadow start point itself as well")
 
 
-@register
 class ScanShadowsFilter(ScanFilter):
     """Set to NaN the beams behind a shadow start point: a point that sees a neighbour at a grazing angle.
 

@@ -12,10 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scanbatch.chain.params import REQUIRED, param
-from scanbatch.chain.registry import register
 from scanbatch.filters.base import FilterContext, ScanFilter
-from scanbatch.filters.wirth import order_statistic
+from scanbatch.filters.kernels.wirth import order_statistic
+from scanbatch.filters.params import REQUIRED, param
 from scanbatch.scan import ScanBatch
 
 
@@ -28,7 +27,6 @@ class MedianSpatialParams:
     )
 
 
-@register
 class LaserScanMedianSpatialFilter(ScanFilter):
     """Replace each range by the median of the ranges around it (NaN/inf win where they are the majority)."""
 

@@ -7,10 +7,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scanbatch.chain.params import REQUIRED, param
-from scanbatch.chain.registry import register
-from scanbatch.filters import libm, pairs
 from scanbatch.filters.base import FilterContext, ScanFilter, at_most
+from scanbatch.filters.kernels import libm, pairs
+from scanbatch.filters.params import REQUIRED, param
 from scanbatch.scan import ScanBatch
 
 DISTANCE, RADIUS_OUTLIER = 0, 1
@@ -40,7 +39,6 @@ class SpeckleParams:
     )
 
 
-@register
 class LaserScanSpeckleFilter(ScanFilter):
     """Set to NaN every range <= max_range that lies in no valid window (Distance or RadiusOutlier test).
 

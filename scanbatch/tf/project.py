@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from scanbatch.chain.config import ROS1
+from scanbatch.flavour import ROS1
 from scanbatch.scan import NS, ScanBatch
 from scanbatch.tf.buffer import TransformBuffer
 

@@ -10,8 +10,8 @@ import pytest
 
 from scanbatch.chain.chain import FilterChain
 from scanbatch.chain.config import load_chain, parse_chain
-from scanbatch.chain.registry import build_filter
 from scanbatch.errors import ScanbatchError
+from scanbatch.filters.registry import build_filter
 
 CHAINS = Path(__file__).parent / "chains"
 LASER_FILTERS = Path("/work/.mirror/ros-perception+laser_filters/repo")

@@ -7,7 +7,7 @@ from conftest import PARITY
 from parity import build_input, compare_scan, expected_outputs, load_cases, output_scans
 from recordings import output_name
 
-from scanbatch.chain.registry import registered
+from scanbatch.filters.registry import registered
 
 CASES = load_cases(PARITY)
 # Documented departures (see tests/data/parity/README.md): tested in test_speckle.py and below.

@@ -7,7 +7,7 @@ import math
 import numpy as np
 from angular_oracle import batch_of, bits, f32, scan
 
-from scanbatch.filters.angular import beam_angles, clear_beams, clear_spans, removal_value, spans_of
+from scanbatch.filters.kernels.angular import beam_angles, clear_beams, clear_spans, removal_value, spans_of
 
 
 def loop_angles(angle_min: float, increment: float, beams: int) -> list[float]:

@@ -10,10 +10,10 @@ import pytest
 from angular_oracle import assert_same, batch_of, bits, bounds, check_parity_bits, f32, in_place, scan
 from conftest import PARITY
 
-from scanbatch.chain.config import FilterSpec
-from scanbatch.chain.registry import build_filter
 from scanbatch.errors import ScanbatchError
 from scanbatch.filters.base import FilterContext
+from scanbatch.filters.registry import build_filter
+from scanbatch.filters.spec import FilterSpec
 
 BOUNDS = "laser_filters/LaserScanAngularBoundsFilter"
 IN_PLACE = "laser_filters/LaserScanAngularBoundsFilterInPlace"

@@ -8,8 +8,8 @@ import ctypes.util
 import numpy as np
 import pytest
 
-from scanbatch.filters import libm
-from scanbatch.filters.pairs import blocks, pair, per_beam, window_reduce, wrapped
+from scanbatch.filters.kernels import libm
+from scanbatch.filters.kernels.pairs import blocks, pair, per_beam, window_reduce, wrapped
 
 
 def test_wrapped_names_exactly_the_pairs_that_cross_scans():

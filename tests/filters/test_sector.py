@@ -10,10 +10,10 @@ import pytest
 from angular_oracle import assert_same, batch_of, check_parity_bits, scan, sector
 from conftest import PARITY
 
-from scanbatch.chain.config import FilterSpec
-from scanbatch.chain.registry import build_filter
 from scanbatch.errors import ScanbatchError
 from scanbatch.filters.base import FilterContext
+from scanbatch.filters.registry import build_filter
+from scanbatch.filters.spec import FilterSpec
 
 SECTOR = "laser_filters/LaserScanSectorFilter"
 DEFAULTS = {"angle_min": 0.0, "angle_max": 0.0, "range_min": 0.0, "range_max": 100000.0}

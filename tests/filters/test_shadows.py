@@ -15,10 +15,11 @@ from parity import output_scans
 from recordings import Scan, write_recording
 
 from scanbatch.chain.chain import FilterChain
-from scanbatch.chain.config import ROS1, ROS2, parse_chain
-from scanbatch.chain.notes import collected
-from scanbatch.chain.registry import build_filter
+from scanbatch.chain.config import parse_chain
 from scanbatch.errors import ScanbatchError
+from scanbatch.filters.notes import collected
+from scanbatch.filters.registry import build_filter
+from scanbatch.flavour import ROS1, ROS2
 from scanbatch.scan import ScanBatch
 
 _LIBM = ctypes.CDLL(ctypes.util.find_library("m"))
@@ -209,7 +210,7 @@ def test_tiny_scans_and_big_windows(flavour):
 
 def _counting_libm(monkeypatch) -> list[str]:
     """Count the C library calls the filters make (libm's table of functions, wrapped)."""
-    from scanbatch.filters import libm
+    from scanbatch.filters.kernels import libm
 
     calls: list[str] = []
     for name, function in list(libm._FUNCTIONS.items()):
@@ -235,7 +236,7 @@ _SHORT = {"min_angle": 10, "max_angle": 170, "window": 29}
 @pytest.mark.parametrize("flavour", [ROS1, ROS2])
 def test_a_huge_window_costs_what_the_scan_needs(flavour, monkeypatch):
     """window: 1000000 on 40-beam scans: 78 offsets and 158 C calls, not 2 million of each."""
-    from scanbatch.filters import pairs
+    from scanbatch.filters.kernels import pairs
 
     rng = np.random.default_rng(22)
     batch = batch_of(random_ranges(rng, 3, 40), math.radians(1))

@@ -15,10 +15,11 @@ from conftest import PARITY
 from parity import build_input, compare_scan, output_scans
 from recordings import Scan, write_recording
 
-from scanbatch.chain.config import ROS1, ROS2, parse_chain
-from scanbatch.chain.registry import build_filter
+from scanbatch.chain.config import parse_chain
 from scanbatch.errors import ScanbatchError
+from scanbatch.filters.registry import build_filter
 from scanbatch.filters.speckle import _squared_limit
+from scanbatch.flavour import ROS1, ROS2
 from scanbatch.scan import ScanBatch
 
 _LIBM = ctypes.CDLL(ctypes.util.find_library("m"))
@@ -228,7 +229,7 @@ def test_increments_an_ulp_apart():
 @pytest.mark.parametrize("flavour", [ROS1, ROS2])
 def test_radius_outlier_cosines_are_kept_per_increment(flavour, monkeypatch):
     """Increments varying scan to scan among a few values: C cosf is called only for the first batch."""
-    from scanbatch.filters import libm
+    from scanbatch.filters.kernels import libm
 
     calls = []
     real = libm._FUNCTIONS["cos"]
@@ -263,7 +264,7 @@ def test_huge_ranges_use_both_products():
 
 def test_cosf_is_the_c_librarys():
     """The RadiusOutlier (and shadows) tables use C cosf: numpy's float32 cos differs by an ulp at times."""
-    from scanbatch.filters import libm
+    from scanbatch.filters.kernels import libm
 
     x = (np.arange(-200, 201, dtype=np.float32)[:, None] * np.float32([0.0174533, 0.0058124, 0.0043633, 1e-3])).ravel()
     want = np.array([cosf(v) for v in x], np.float32)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from angular_oracle import NS, f32, rclcpp_duration_ns, ros_duration_ns
 
-from scanbatch.filters.stamps import shift_stamps
+from scanbatch.filters.kernels.stamps import shift_stamps
 
 
 def oracle(sec: int, nsec: int, steps: int, d: float, flavour: str) -> tuple[int, int] | None:

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from temporal_oracle import kth_smallest
 
-from scanbatch.filters import wirth
-from scanbatch.filters.wirth import (
+from scanbatch.filters.kernels import wirth
+from scanbatch.filters.kernels.wirth import (
     kth_smallest_index,
     kth_smallest_lanes,
     kth_smallest_rows,

@@ -11,8 +11,8 @@ from parity import output_scans
 from recordings import Scan, output_name, write_recording
 
 from scanbatch.chain.config import parse_chain
-from scanbatch.chain.registry import build_filter
 from scanbatch.filters.base import FilterContext, ScanFilter
+from scanbatch.filters.registry import build_filter
 from scanbatch.scan import ScanBatch
 
 

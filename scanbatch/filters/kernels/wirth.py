@@ -16,7 +16,7 @@ from functools import cache
 
 import numpy as np
 
-from scanbatch.filters.pairs import blocks
+from scanbatch.filters.kernels.pairs import blocks
 
 _DENSE_TABLE_MAX = 1 << 22  # windows with (L+1)^L patterns up to this (L <= 7) look the result up in a table
 _NETWORK_MAX = 32  # windows up to this length use a sorting network, longer ones np.partition

@@ -16,11 +16,12 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from scanbatch.chain.config import ROS1, FilterSpec, parse_filter_list
-from scanbatch.chain.params import REQUIRED, build_params, param
 from scanbatch.errors import ScanbatchError
-from scanbatch.filters.pairs import blocks
-from scanbatch.filters.wirth import median_rank, select
+from scanbatch.filters.kernels.pairs import blocks
+from scanbatch.filters.kernels.wirth import median_rank, select
+from scanbatch.filters.params import REQUIRED, build_params, param
+from scanbatch.filters.spec import FilterSpec, parse_filter_list
+from scanbatch.flavour import ROS1
 
 #: Type-name prefixes a chain may use: ros/filters' own, and laser_filters' (its examples write that).
 PREFIXES = ("filters/", "laser_filters/", "")

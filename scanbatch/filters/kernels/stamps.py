@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from scanbatch.chain.config import ROS1
+from scanbatch.flavour import ROS1
 from scanbatch.scan import NS
 
 _INT32 = (-(2**31), 2**31 - 1)

@@ -17,9 +17,10 @@ import typing
 from collections.abc import Callable
 from typing import Any
 
-from scanbatch.chain.config import FLAVOURS, ROS1, ROS2, FilterSpec
-from scanbatch.chain.notes import collected, warn
 from scanbatch.errors import ScanbatchError
+from scanbatch.filters.notes import collected, warn
+from scanbatch.filters.spec import FilterSpec
+from scanbatch.flavour import FLAVOURS, ROS1, ROS2
 
 REQUIRED: Any = object()
 _SAME: Any = object()
