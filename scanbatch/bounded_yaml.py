@@ -29,17 +29,17 @@ class YamlBoundError(yaml.YAMLError):
 class BoundedLoader(yaml.SafeLoader):
     """SafeLoader with bounds on alias expansion, nesting depth, key kinds and integer length."""
 
-    def __init__(self, stream) -> None:
+    def __init__(self, stream: str | bytes) -> None:
         super().__init__(stream)
         self._expanded = 0  # nodes the aliases of this document add
         self._depth = 0
         self._sizes: dict[int, int] = {}  # id(node) -> nodes in it, its aliases expanded
         self._open: set[str] = set()  # anchors of the collections being composed
 
-    def compose_node(self, parent: Node | None, index: object) -> Node:
+    def compose_node(self, parent: Node | None, index: int) -> Node | None:
         event = self.peek_event()
         if isinstance(event, AliasEvent):
-            line = event.start_mark.line + 1
+            line = event.start_mark.line + 1 if event.start_mark is not None else 0
             if event.anchor in self._open:
                 raise YamlBoundError(f"line {line}: an alias refers to a value that holds it (a recursive value)")
             anchored = self.anchors.get(event.anchor)

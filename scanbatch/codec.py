@@ -8,9 +8,9 @@ messages is decoded with one ``np.frombuffer`` and encoded with one ``tobytes``.
 from __future__ import annotations
 
 import struct
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from functools import lru_cache
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -160,7 +160,8 @@ def _encode_group(batch: ScanBatch, rows: np.ndarray, frame: bytes, variant: str
     dtype = message_dtype(layout)
     take = slice(None) if len(rows) == len(batch) else rows
     records = np.empty(len(rows), dtype)  # every field is written below, and the padding zeroed
-    pad_from, pad_to = 16 + len(frame), dtype.fields["geometry"][1]  # CDR: frame_id's NUL, then alignment
+    fields: Mapping[str, tuple[Any, ...]] = dtype.fields or {}  # message_dtype's: a structured dtype
+    pad_from, pad_to = 16 + len(frame), fields["geometry"][1]  # CDR: frame_id's NUL, then alignment
     if pad_to > pad_from:
         records.view(np.uint8).reshape(len(rows), dtype.itemsize)[:, pad_from:pad_to] = 0
     if variant == ROS1:

@@ -63,7 +63,7 @@ class ScanBatch:
         """A new batch with some fields swapped (the others are shared, not copied)."""
         return dataclasses.replace(self, **changes)
 
-    def select(self, keep: np.ndarray) -> ScanBatch:
+    def select(self, keep: np.ndarray | slice) -> ScanBatch:
         """The scans ``keep`` (a boolean mask, index array or slice) picks, as a new batch."""
         return ScanBatch(**{f.name: getattr(self, f.name)[keep] for f in dataclasses.fields(self)})
 

@@ -14,6 +14,7 @@ from scanbatch.errors import ScanbatchError
 from scanbatch.filters.base import FilterContext, ScanFilter
 from scanbatch.filters.notes import collected
 from scanbatch.filters.registry import build_filter
+from scanbatch.flavour import flavour_of
 from scanbatch.scan import ScanBatch
 
 
@@ -34,7 +35,7 @@ class FilterChain:
 
     def __init__(self, config: ChainConfig, disabled: Collection[str] = (), flavour: str | None = None) -> None:
         self.config = config
-        self.flavour = flavour or config.flavour
+        self.flavour = flavour_of(flavour) if flavour else config.flavour
         self.stats = [FilterStats(s.name, s.type, s.enabled and s.name not in disabled) for s in config.filters]
         self.stages: list[tuple[ScanFilter, FilterStats]] = []
         with collected() as notes:

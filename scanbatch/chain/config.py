@@ -24,6 +24,7 @@ from scanbatch.chain.layout import MarkedDict, locate
 from scanbatch.errors import ScanbatchError
 from scanbatch.filters.notes import collected, warn
 from scanbatch.filters.spec import FilterSpec, parse_filter_list
+from scanbatch.flavour import Flavour, flavour_of
 
 MAX_CHAIN_BYTES = 1 << 20  # a laser_filters chain is a few kilobytes; PyYAML takes ~15 s and 110 MB per MiB
 
@@ -76,7 +77,7 @@ _Loader.add_implicit_resolver(
 @dataclass(frozen=True)
 class ChainConfig:
     source: str
-    flavour: str
+    flavour: Flavour
     filters: tuple[FilterSpec, ...]
     warnings: tuple[str, ...] = ()  # where ROS reads the file otherwise than it seems to say (see notes)
     node: str | None = None  # the node whose chain this is ('/robot1/laser_filter'), None for a bare chain
@@ -115,7 +116,7 @@ def parse_chain(text: str, source: str, flavour: str | None = None, node: str | 
         _refuse_duplicate_names(specs)
         if not specs:
             warn(f"{source}: the chain holds no filter: every scan would be written unchanged")
-    return ChainConfig(source, flavour or located.flavour, specs, tuple(notes), located.node)
+    return ChainConfig(source, flavour_of(flavour) if flavour else located.flavour, specs, tuple(notes), located.node)
 
 
 def _refuse_duplicate_names(specs: tuple[FilterSpec, ...]) -> None:

@@ -13,7 +13,7 @@ from scanbatch.filters.base import ScanFilter
 from scanbatch.filters.catalog import RELEASES, plain
 from scanbatch.filters.params import default_of, parameters
 from scanbatch.filters.spec import FilterSpec
-from scanbatch.flavour import ROS1, ROS2
+from scanbatch.flavour import ROS1, ROS2, Flavour
 
 
 def chain_parameters(chain: FilterChain) -> list[dict[str, Any]]:
@@ -33,7 +33,7 @@ def chain_parameters(chain: FilterChain) -> list[dict[str, Any]]:
     return out
 
 
-def _effective(spec: FilterSpec, filt: ScanFilter, field: Any, flavour: str) -> dict[str, Any] | None:
+def _effective(spec: FilterSpec, filt: ScanFilter, field: Any, flavour: Flavour) -> dict[str, Any] | None:
     if flavour not in field.metadata["flavours"]:
         return None
     given = field.name in spec.params
@@ -41,7 +41,7 @@ def _effective(spec: FilterSpec, filt: ScanFilter, field: Any, flavour: str) -> 
     if not _scalar(value):  # a polygon, mask or nested chain: as the file gives it (or its default)
         value = spec.params[field.name] if given else default_of(field, flavour)
     entry = {"name": field.name, "value": plain(_undecorated(value)), "default": not given}
-    other = ROS1 if flavour == ROS2 else ROS2
+    other: Flavour = ROS1 if flavour == ROS2 else ROS2
     theirs = default_of(field, other)
     if not given and other in field.metadata["flavours"] and not _same(theirs, value):
         entry["other_default"] = {other: plain(theirs)}

@@ -22,7 +22,7 @@ class _Column:
     """A growable 1-D array (amortised doubling) written at arbitrary positions below its length."""
 
     def __init__(self, dtype: type, fill: int) -> None:
-        self.data = np.full(_BLOCK, fill, dtype)
+        self.data: np.ndarray = np.full(_BLOCK, fill, dtype)
         self.fill = fill
         self.size = 0
 
@@ -110,7 +110,7 @@ class ChainRecorder:
         if batch is None or not len(batch) or not self.filters:
             return
         rows = slice(self._base, self._base + len(batch))
-        totals = np.sum([c.data[rows] for c in self._changed], axis=0, dtype=np.int64)
+        totals = np.stack([c.data[rows] for c in self._changed]).sum(axis=0, dtype=np.int64)
         best = int(np.argmax(totals))
         if totals[best] > self._worst_count:
             self._worst_count = int(totals[best])

@@ -193,7 +193,7 @@ class LaserScanAngularBoundsFilterInPlace(ScanFilter):
         for lower, upper in spans:
             mask |= _span(here, lower, upper, p.wrap_angles)
         if p.replacement_value is not None:
-            value: np.ndarray | float = np.float32(p.replacement_value)
+            value: np.ndarray | np.floating = np.float32(p.replacement_value)
         elif p.replace_with_nan:
             value = np.float32(math.nan)
         else:

@@ -10,11 +10,12 @@ channel filter's update returns false, which is ignored); ranges and the rest pa
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 from scanbatch.filters.base import FilterContext, ScanFilter
 from scanbatch.filters.kernels.channel import WindowChain, WindowSpec, chain_param
 from scanbatch.filters.params import REQUIRED, param
-from scanbatch.flavour import ROS1
+from scanbatch.flavour import ROS1, Flavour
 from scanbatch.scan import ScanBatch
 
 _CHAIN_DOC = (
@@ -38,7 +39,7 @@ class _TemporalChains(ScanFilter):
 
     stateful = True
 
-    def __init__(self, params, flavour: str) -> None:
+    def __init__(self, params: Any, flavour: Flavour) -> None:
         super().__init__(params, flavour)
         ranges, intensities = self.chain_specs()
         self.range_chain = WindowChain(ranges) if ranges is not None else None
@@ -80,7 +81,7 @@ class LaserArrayFilter(_TemporalChains):
         "refused (Noetic's configure() fails) and a ROS 2 one passes scans through. " + _TEMPORAL_DIFFERENCES
     )
 
-    def __init__(self, params: ArrayParams, flavour: str) -> None:
+    def __init__(self, params: ArrayParams, flavour: Flavour) -> None:
         if flavour == ROS1 and params.range_filter_chain is None and params.intensity_filter_chain is None:
             raise ValueError("needs range_filter_chain or intensity_filter_chain (or both)")
         super().__init__(params, flavour)

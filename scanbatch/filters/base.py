@@ -7,6 +7,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from scanbatch.flavour import Flavour
 from scanbatch.scan import ScanBatch
 
 #: The most beams a filter's parameters may ask for (bins, windows): more than any laser gives, and a scan of
@@ -47,7 +48,7 @@ class ScanFilter:
     stateful: ClassVar[bool] = False
     differences: ClassVar[str] = ""
 
-    def __init__(self, params: Any, flavour: str) -> None:
+    def __init__(self, params: Any, flavour: Flavour) -> None:
         self.params = params
         self.flavour = flavour
 

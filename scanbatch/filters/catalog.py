@@ -45,7 +45,7 @@ def catalog() -> list[dict[str, Any]]:
         entries.append(
             {
                 "type": type_name,
-                "purpose": inspect.getdoc(cls).splitlines()[0],
+                "purpose": next(iter((inspect.getdoc(cls) or "").splitlines()), ""),
                 "parameters": params,
                 "differences": cls.differences,
                 "stateful": cls.stateful,

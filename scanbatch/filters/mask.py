@@ -11,7 +11,7 @@ import numpy as np
 
 from scanbatch.filters.base import FilterContext, ScanFilter
 from scanbatch.filters.params import param
-from scanbatch.flavour import ROS1, ROS2
+from scanbatch.flavour import ROS1, ROS2, Flavour
 from scanbatch.scan import ScanBatch
 
 #: A mask: inclusive (first, last) index spans (a single index i is (i, i)).
@@ -109,7 +109,7 @@ class LaserScanMaskFilter(ScanFilter):
         "silently (the C++ logs a warning for each)."
     )
 
-    def __init__(self, params: MaskParams, flavour: str) -> None:
+    def __init__(self, params: MaskParams, flavour: Flavour) -> None:
         super().__init__(params, flavour)
         self._columns: dict[tuple[str, int], np.ndarray] = {}
 

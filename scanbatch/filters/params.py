@@ -14,13 +14,13 @@ import dataclasses
 import difflib
 import math
 import typing
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from scanbatch.errors import ScanbatchError
 from scanbatch.filters.notes import collected, warn
 from scanbatch.filters.spec import FilterSpec
-from scanbatch.flavour import FLAVOURS, ROS1, ROS2
+from scanbatch.flavour import FLAVOURS, ROS1, ROS2, Flavour
 
 REQUIRED: Any = object()
 _SAME: Any = object()
@@ -33,8 +33,8 @@ def param(
     ros2: Any = _SAME,
     minimum: float | None = None,
     maximum: float | None = None,
-    flavours: tuple[str, ...] = FLAVOURS,
-    convert: Callable[[Any], Any] | dict[str, Callable[[Any], Any]] | None = None,
+    flavours: tuple[Flavour, ...] = FLAVOURS,
+    convert: Callable[[Any], Any] | dict[Flavour, Callable[[Any], Any]] | None = None,
     clamp: str = "",
 ) -> Any:
     """A filter parameter: its ROS1 default (``ros2=`` when ROS 2's differs), limits and documentation.
@@ -60,19 +60,19 @@ def param(
     return dataclasses.field(default=default, metadata=metadata)
 
 
-def parameters(params_class: type) -> list[dataclasses.Field]:
+def parameters(params_class: type) -> list[dataclasses.Field[Any]]:
     return list(dataclasses.fields(params_class))
 
 
-def field_type(field: dataclasses.Field, params_class: type) -> Any:
+def field_type(field: dataclasses.Field[Any], params_class: type) -> Any:
     return typing.get_type_hints(params_class)[field.name]
 
 
-def default_of(field: dataclasses.Field, flavour: str) -> Any:
+def default_of(field: dataclasses.Field[Any], flavour: Flavour) -> Any:
     return field.metadata["defaults"][flavour]
 
 
-def build_params(params_class: type, spec: FilterSpec, flavour: str) -> Any:
+def build_params(params_class: type, spec: FilterSpec, flavour: Flavour) -> Any:
     """Validate ``spec.params`` against ``params_class`` for ``flavour``; return the dataclass instance."""
     fields = {f.name: f for f in parameters(params_class)}
     hints = typing.get_type_hints(params_class)
@@ -115,7 +115,7 @@ def build_params(params_class: type, spec: FilterSpec, flavour: str) -> Any:
         raise ScanbatchError(f"{spec.where()}: filter {spec.name!r} ({spec.type}) {err}") from None
 
 
-def _check(value: Any, kind: Any, meta: dict, flavour: str) -> Any:
+def _check(value: Any, kind: Any, meta: Mapping[str, Any], flavour: Flavour) -> Any:
     if (convert := meta["convert"]) is not None:
         return convert[flavour](value) if isinstance(convert, dict) else convert(value)
     if kind == float | None:  # an optional number: YAML null (~) keeps the C++ behaviour

@@ -19,6 +19,7 @@ from scanbatch.filters.kernels.frame_aware import (
     note_failures,
 )
 from scanbatch.filters.params import param
+from scanbatch.flavour import Flavour
 from scanbatch.scan import ScanBatch
 
 _NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
@@ -40,7 +41,8 @@ def parse_polygon(value: Any) -> tuple[tuple[float, float], ...]:
             for v in point:
                 if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
                     raise ValueError(f"must hold finite numbers, not {v!r}")
-            points.append(tuple(float(np.float32(f"{float(np.float32(v)):f}")) for v in point))
+            x, y = (float(np.float32(f"{float(np.float32(v)):f}")) for v in point)
+            points.append((x, y))
     else:
         raise ValueError(f"must be a list [[x1, y1], [x2, y2], ...] or such a string, not {value!r}")
     if 0 < len(points) < 3:
@@ -56,12 +58,13 @@ def _parse_string(text: str) -> list[tuple[float, float]]:
     if not (rest.startswith("[") and rest.endswith("]")):
         raise ValueError(f"must look like [[x1, y1], [x2, y2], ...], not {text!r}")
     inner = rest[1:-1].strip()
-    points = []
+    points: list[tuple[float, float]] = []
     for group in re.findall(r"\[([^\[\]]*)\]", inner):
         numbers = [g.strip() for g in group.replace(",", " ").split()]
         if len(numbers) != 2 or not all(_NUMBER.fullmatch(n) for n in numbers):
             raise ValueError(f"must hold pairs of numbers, not [{group}]")
-        pair = tuple(float(np.float32(float(n))) for n in numbers)
+        x, y = (float(np.float32(float(n))) for n in numbers)
+        pair = (x, y)
         if not all(math.isfinite(v) for v in pair):
             raise ValueError(f"must hold finite numbers, not [{group}]")
         points.append(pair)
@@ -144,7 +147,7 @@ class LaserScanPolygonFilter(ScanFilter):
         "angle_increment too."
     )
 
-    def __init__(self, params: PolygonParams, flavour: str) -> None:
+    def __init__(self, params: PolygonParams, flavour: Flavour) -> None:
         super().__init__(params, flavour)
         self.vx, self.vy = padded(params.polygon, params.polygon_padding)
 
@@ -183,7 +186,7 @@ class StaticLaserScanPolygonFilter(ScanFilter):
         "angle_increment too."
     )
 
-    def __init__(self, params: StaticPolygonParams, flavour: str) -> None:
+    def __init__(self, params: StaticPolygonParams, flavour: Flavour) -> None:
         super().__init__(params, flavour)
         self.vx, self.vy = padded(params.polygon, params.polygon_padding)
         self.in_frame: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # scan frame -> polygon in it
@@ -195,7 +198,7 @@ class StaticLaserScanPolygonFilter(ScanFilter):
         from scanbatch.tf.project import laser_points
 
         ok = np.ones(len(batch), bool)
-        x, y, _ = laser_points(batch, with_valid=False)
+        x, y = laser_points(batch)
         groups = batch.frame_groups()
         hit = None if len(groups) == 1 else np.zeros(batch.ranges.shape, bool)
         for frame, rows in groups:

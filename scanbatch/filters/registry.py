@@ -12,7 +12,7 @@ from scanbatch.errors import ScanbatchError
 from scanbatch.filters.base import ScanFilter
 from scanbatch.filters.params import build_params
 from scanbatch.filters.spec import FilterSpec
-from scanbatch.flavour import Flavour
+from scanbatch.flavour import flavour_of
 
 _REGISTRY: dict[str, type[ScanFilter]] = {}
 _ADDED: dict[str, type[ScanFilter]] = {}  # by register(), over the built-in ones
@@ -85,14 +85,15 @@ def filter_class(spec: FilterSpec) -> type[ScanFilter]:
     raise ScanbatchError(f"{spec.where()}: filter {spec.name!r} has unknown type {spec.type!r}{hint}")
 
 
-def build_filter(spec: FilterSpec, flavour: Flavour) -> ScanFilter:
+def build_filter(spec: FilterSpec, flavour: str) -> ScanFilter:
     """A configured filter for ``spec``, read as ``flavour`` (ros1 or ros2).
 
     A filter's constructor raises ValueError for parameters that are valid one by one but not together.
     """
+    release = flavour_of(flavour)
     cls = filter_class(spec)
-    params = build_params(cls.Params, spec, flavour)
+    params = build_params(cls.Params, spec, release)
     try:
-        return cls(params, flavour)
+        return cls(params, release)
     except ValueError as err:
         raise ScanbatchError(f"{spec.where()}: filter {spec.name!r} ({spec.type}): {err}") from None

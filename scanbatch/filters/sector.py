@@ -61,11 +61,11 @@ class LaserScanSectorFilter(ScanFilter):
         clear_inside = p.clear_inside and not p.invert
         value = removal_value(batch)
         if len(in_angle) == 1:  # one geometry: work on the sector's columns only
-            inside, outside = spans_of(in_angle[0]), spans_of(~in_angle[0])
-            if inside is not None and outside is not None:
+            in_spans, out_spans = spans_of(in_angle[0]), spans_of(~in_angle[0])
+            if in_spans is not None and out_spans is not None:
                 if clear_inside:
-                    return clear_spans(batch, value, [(inside, lambda r: (r > lo) & (r < hi))])
-                return clear_spans(batch, value, [(outside, None), (inside, lambda r: ~((r > lo) & (r < hi)))])
+                    return clear_spans(batch, value, [(in_spans, lambda r: (r > lo) & (r < hi))])
+                return clear_spans(batch, value, [(out_spans, None), (in_spans, lambda r: ~((r > lo) & (r < hi)))])
         ranges = batch.ranges
         inside = per_scan(in_angle, rows) & (ranges > lo) & (ranges < hi)
         return clear_beams(batch, inside if clear_inside else ~inside, value)

@@ -10,7 +10,7 @@ import numpy as np
 from scanbatch.filters.base import MAX_BEAMS, FilterContext, ScanFilter
 from scanbatch.filters.kernels import libm, pairs
 from scanbatch.filters.params import REQUIRED, param
-from scanbatch.flavour import ROS1
+from scanbatch.flavour import ROS1, Flavour
 from scanbatch.scan import ScanBatch
 
 _PAIRWISE_NEIGHBORS = 6  # up to this many neighbours, pair by pair; beyond, one sliding minimum
@@ -74,7 +74,7 @@ class ScanShadowsFilter(ScanFilter):
         "sin 0 = 0, cos 0 = 1 there, as ROS 2 does."
     )
 
-    def __init__(self, params: ShadowsParams, flavour: str) -> None:
+    def __init__(self, params: ShadowsParams, flavour: Flavour) -> None:
         super().__init__(params, flavour)
         if params.window > MAX_BEAMS:  # Noetic's angle tables grow with the window, scan or no scan
             raise ValueError(f"window {params.window} is more than {MAX_BEAMS} beams either side, wider than any scan")
@@ -112,8 +112,8 @@ class ScanShadowsFilter(ScanFilter):
             here, there = pairs.pair(y, size)
             s = pairs.per_beam(sines, y + w, beams)  # a scalar, or one value per beam (scans differ)
             c = pairs.per_beam(cosines, y + w, beams)
-            s = s[here] if np.ndim(s) else s
-            c = c[here] if np.ndim(c) else c
+            s = s[here] if isinstance(s, np.ndarray) else s
+            c = c[here] if isinstance(c, np.ndarray) else c
             length = size - abs(y)
             x, t, h, a = perpendicular[:length], tangent[:length], hit[:length], above[:length]
             np.multiply(r[there], c, out=x)

@@ -15,6 +15,7 @@ import numpy as np
 from scanbatch.filters.base import FilterContext, ScanFilter
 from scanbatch.filters.kernels.wirth import order_statistic
 from scanbatch.filters.params import REQUIRED, param
+from scanbatch.flavour import Flavour
 from scanbatch.scan import ScanBatch
 
 
@@ -40,7 +41,7 @@ class LaserScanMedianSpatialFilter(ScanFilter):
         "sort (libstdc++'s std::sort is stable only up to 16 elements)."
     )
 
-    def __init__(self, params: MedianSpatialParams, flavour: str) -> None:
+    def __init__(self, params: MedianSpatialParams, flavour: Flavour) -> None:
         super().__init__(params, flavour)
         size = params.window_size
         self.half = (size + 1 if size % 2 == 0 else size) // 2

@@ -60,12 +60,12 @@ def _numbered(filters: dict, source: str, what: str) -> list[Any]:
         if not FILTER_KEY.match(str(key)):
             where = _where(source, line_of(filters, key))
             raise ScanbatchError(f"{where}: {what}: unexpected key {key!r} (want filter1, filter2, ...)")
-    read = []
+    read: list[str] = []
     while f"filter{len(read) + 1}" in filters:
         read.append(f"filter{len(read) + 1}")
     missing = f"filter{len(read) + 1}"
-    for key in sorted(set(filters) - set(read), key=lambda k: (int(FILTER_KEY.match(str(k)).group(1)), str(k))):
-        number = int(FILTER_KEY.match(str(key)).group(1))
+    for key in sorted(set(filters) - set(read), key=lambda k: (_number(k), str(k))):
+        number = _number(key)
         if number == 0:
             why = "ROS 2 numbers the filters from filter1"
         elif str(key) != f"filter{number}":
@@ -76,6 +76,13 @@ def _numbered(filters: dict, source: str, what: str) -> list[Any]:
         name = f" ({entry['name']})" if isinstance(entry, dict) and isinstance(entry.get("name"), str) else ""
         warn(f"{_where(source, line_of(filters, key))}: {key}{name} is ignored: {why}")
     return read
+
+
+def _number(key: Any) -> int:
+    """N of a key ``filterN`` (checked to be one)."""
+    match = FILTER_KEY.match(str(key))
+    assert match is not None
+    return int(match.group(1))
 
 
 def _where(source: str, line: int) -> str:

@@ -10,6 +10,7 @@ import numpy as np
 from scanbatch.filters.base import FilterContext, ScanFilter, at_most
 from scanbatch.filters.kernels import libm, pairs
 from scanbatch.filters.params import REQUIRED, param
+from scanbatch.flavour import Flavour
 from scanbatch.scan import ScanBatch
 
 DISTANCE, RADIUS_OUTLIER = 0, 1
@@ -66,7 +67,7 @@ class LaserScanSpeckleFilter(ScanFilter):
         "guard and underflowed size_t for scans shorter than filter_window - 1)."
     )
 
-    def __init__(self, params: SpeckleParams, flavour: str) -> None:
+    def __init__(self, params: SpeckleParams, flavour: Flavour) -> None:
         super().__init__(params, flavour)
         self.limit = at_most(params.max_range_difference)  # float32 x <= limit  <=>  x <= the double
         self.squared_limit = _squared_limit(self.limit)
@@ -138,7 +139,8 @@ class LaserScanSpeckleFilter(ScanFilter):
             # beam k and its neighbour k + y (cosf(y inc)), then beam k + y and its neighbour k (cosf(-y inc))
             for first, second, cos, into in ((here, there, forward, here), (there, here, backward, there)):
                 np.multiply(twice[first], r[second], out=t)
-                np.multiply(t, cos[here] if np.ndim(cos) else cos, out=t)  # ((2 * r1) * r2) * cosf: float32
+                factor = cos[here] if isinstance(cos, np.ndarray) else cos
+                np.multiply(t, factor, out=t)  # ((2 * r1) * r2) * cosf: float32
                 np.subtract(s, t, out=x)
                 np.less_equal(x, self.squared_limit, out=h)
                 np.greater_equal(x, 0.0, out=a)

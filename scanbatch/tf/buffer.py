@@ -319,7 +319,9 @@ def _identity(m: int, ok: np.ndarray, error: str | None) -> LookupResult:
     return LookupResult(np.zeros((m, 3)), Rotation.from_quat(np.tile([0.0, 0.0, 0.0, 1.0], (m, 1))), ok, error)
 
 
-def static_transform(parent: str, child: str, x: float, y: float, z: float, yaw: float, pitch: float, roll: float):
+def static_transform(
+    parent: str, child: str, x: float, y: float, z: float, yaw: float, pitch: float, roll: float
+) -> TransformRecord:
     """A TransformRecord from static_transform_publisher's ``x y z yaw pitch roll`` (radians, Z-Y-X)."""
-    rotation = Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_quat()
-    return TransformRecord(parent, child, 0, (x, y, z), tuple(float(v) for v in rotation))
+    qx, qy, qz, qw = (float(v) for v in Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_quat())
+    return TransformRecord(parent, child, 0, (x, y, z), (qx, qy, qz, qw))

@@ -9,7 +9,9 @@ Payloads are written by hand for ros1 and little-endian CDR.
 from __future__ import annotations
 
 import struct
+from collections.abc import Mapping
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 
@@ -76,7 +78,7 @@ def encode_clouds(batch: ScanBatch, points: Projection, frame: str, encoding: st
     k = batch.intensities.shape[1]
     dtype = point_dtype(k > 0)
     table = np.zeros((n, beams), dtype)
-    table["x"], table["y"], table["z"] = points.x, points.y, points.z
+    table["x"], table["y"], table["z"] = points.x, points.y, points.heights()
     table["index"] = np.arange(beams, dtype=np.int32)
     if k > 0:
         # laser_geometry reads intensities[i] for every projected beam (past the end when there are fewer)
@@ -105,7 +107,8 @@ class _Header:
         self.ros1 = encoding == "ros1"
         self.step = dtype.itemsize
         name = frame.encode()
-        fields = [(f, dtype.fields[f][1], _INT32 if f == "index" else _FLOAT32) for f in dtype.names]
+        layout: Mapping[str, tuple[Any, ...]] = dtype.fields or {}  # point_dtype's: a structured dtype
+        fields = [(f, layout[f][1], _INT32 if f == "index" else _FLOAT32) for f in dtype.names or ()]
         if self.ros1:
             self.frame = struct.pack("<I", len(name)) + name
             self.fields = struct.pack("<I", len(fields)) + b"".join(

@@ -33,10 +33,16 @@ class Projection:
 
     x: np.ndarray  # (n, beams) float32; meaningless where not ``valid``
     y: np.ndarray
-    z: np.ndarray
-    valid: np.ndarray  # (n, beams) bool: the beams laser_geometry projects (z is None when not asked for)
+    z: np.ndarray | None  # None when not asked for (``project(need_z=False)``)
+    valid: np.ndarray  # (n, beams) bool: the beams laser_geometry projects
     ok: np.ndarray  # (n,) bool: False where a transform lookup failed (the scan cannot be projected)
     errors: dict[str, int]  # why lookups failed: reason -> scans
+
+    def heights(self) -> np.ndarray:
+        """``z``, which the projection was asked for."""
+        if self.z is None:
+            raise ValueError("this projection has no z (made with need_z=False)")
+        return self.z
 
 
 def stamps_ns(batch: ScanBatch) -> np.ndarray:
@@ -84,17 +90,19 @@ def unit_vectors(batch: ScanBatch) -> tuple[np.ndarray, np.ndarray]:
     return np.cos(angles), np.sin(angles)
 
 
-def laser_points(batch: ScanBatch, with_valid: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """Each beam as float32 (x, y) in the laser frame, and laser_geometry's ``range_min <= r < range_max``."""
+def laser_points(batch: ScanBatch) -> tuple[np.ndarray, np.ndarray]:
+    """Each beam as float32 (x, y) in the laser frame."""
     cos, sin = unit_vectors(batch)
     product = np.empty(batch.ranges.shape)
     with np.errstate(invalid="ignore", over="ignore"):
         x = np.multiply(batch.ranges, cos, out=product, dtype=np.float64).astype(np.float32)  # double, then float
         y = np.multiply(batch.ranges, sin, out=product, dtype=np.float64).astype(np.float32)
-    if not with_valid:
-        return x, y, None
-    valid = (batch.ranges < batch.range_max[:, None]) & (batch.ranges >= batch.range_min[:, None])
-    return x, y, valid
+    return x, y
+
+
+def projectable(batch: ScanBatch) -> np.ndarray:
+    """(n, beams) bool: the beams laser_geometry projects, ``range_min <= r < range_max``."""
+    return (batch.ranges < batch.range_max[:, None]) & (batch.ranges >= batch.range_min[:, None])
 
 
 def project(
@@ -116,7 +124,8 @@ def project(
     which each scan's lookups at time 0 ("the latest") are made. Without ``need_z`` (2-D tests), z is None.
     """
     n, beams = batch.ranges.shape
-    x, y, valid = laser_points(batch)
+    x, y = laser_points(batch)
+    valid = projectable(batch)
     start, end = stamps_ns(batch), scan_end_ns(batch, flavour)
     times = [start, end] + ([wait_ns(batch, flavour)] if wait else [])
     t0, t1 = np.zeros((n, 3)), np.zeros((n, 3))

@@ -10,7 +10,7 @@ from tf_reference import NS, f32, project_scan
 from tf_scans import buffers, make_batch, random_scan, scan_row
 
 from scanbatch.tf.messages import TransformRecord
-from scanbatch.tf.project import laser_points, offset_ns, project, scan_end_ns, wait_ns
+from scanbatch.tf.project import offset_ns, project, projectable, scan_end_ns, wait_ns
 
 
 def check_against_reference(batch, target, buf, ref, legacy=False):
@@ -92,8 +92,7 @@ def test_validity_follows_laser_geometry():
         "nsec": 0,
         "frame_id": "laser",
     }
-    _, _, valid = laser_points(make_batch([row]))
-    assert valid.tolist() == [[True, False, False, True, False, False, False, True]]
+    assert projectable(make_batch([row])).tolist() == [[True, False, False, True, False, False, False, True]]
 
 
 def test_lookup_times():

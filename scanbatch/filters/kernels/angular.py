@@ -60,9 +60,10 @@ def spans_of(row: np.ndarray, limit: int = 16) -> list[tuple[int, int]] | None:
 
 
 Test = Callable[[np.ndarray], np.ndarray]
+Value = np.ndarray | np.floating | float  # a range to write: one per scan, or one for all
 
 
-def clear_beams(batch: ScanBatch, mask: np.ndarray, value: np.ndarray | float) -> ScanBatch:
+def clear_beams(batch: ScanBatch, mask: np.ndarray, value: Value) -> ScanBatch:
     """Set ranges to ``value`` (per scan, or one number) and intensities to 0 where ``mask`` holds.
 
     ``mask`` is ``(n, beams)`` or ``(1, beams)`` (one row for every scan). As in the C++, only
@@ -83,7 +84,7 @@ def clear_beams(batch: ScanBatch, mask: np.ndarray, value: np.ndarray | float) -
 
 
 def clear_spans(
-    batch: ScanBatch, value: np.ndarray | float, parts: list[tuple[list[tuple[int, int]], Test | None]]
+    batch: ScanBatch, value: Value, parts: list[tuple[list[tuple[int, int]], Test | None]]
 ) -> ScanBatch:
     """``clear_beams`` for column spans shared by every scan: a copy, then writes into the spans only.
 
@@ -107,6 +108,6 @@ def clear_spans(
     return batch.replace(ranges=ranges, intensities=intensities)
 
 
-def _fill(value: np.ndarray | float) -> np.ndarray:
+def _fill(value: Value) -> np.ndarray:
     value = np.asarray(value, np.float32)
     return value[:, None] if value.ndim else value

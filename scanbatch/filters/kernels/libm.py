@@ -65,7 +65,7 @@ def cosf(x: np.ndarray) -> np.ndarray:
     return _apply("cos", x)
 
 
-def tanf(x: float) -> np.float32:
+def tanf(x: float | np.floating) -> np.float32:
     """C ``tanf`` of one float32 value."""
     return np.float32(_FUNCTIONS["tan"](float(np.float32(x))))
 

@@ -219,10 +219,11 @@ def network_select(
         taken.append(base)
         return base[:size].reshape(shape)
 
-    w: list[np.ndarray | None] = list(wires)
+    w: list[np.ndarray | None] = list(wires)  # None: a wire the selection no longer needs
     owned = [False] * len(w)
     for i, j, want_min, want_max in selection_network(len(wires), k):
         a, b = w[i], w[j]
+        assert a is not None and b is not None  # the pruned network compares only wires it still needs
         if want_min and want_max:
             low = np.minimum(a, b, out=buffer())
             high_out = b if owned[j] else a if owned[i] else buffer()
@@ -233,13 +234,16 @@ def network_select(
             owned[i] = owned[j] = True
             continue
         keep, drop = (i, j) if want_min else (j, i)
-        target = w[keep] if owned[keep] else w[drop] if owned[drop] else buffer()
+        kept, dropped = (a, b) if want_min else (b, a)
+        target = kept if owned[keep] else dropped if owned[drop] else buffer()
         (np.minimum if want_min else np.maximum)(a, b, out=target)
-        if owned[drop] and target is not w[drop]:
-            spare.append(w[drop])
+        if owned[drop] and target is not dropped:
+            spare.append(dropped)
         w[keep], w[drop] = target, None
         owned[keep], owned[drop] = True, False
-    np.copyto(out, w[k])
+    result = w[k]
+    assert result is not None  # the network's output wire
+    np.copyto(out, result)
     pool.extend(taken)
     return out
 
