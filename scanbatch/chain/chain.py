@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import difflib
 from collections.abc import Collection
 from dataclasses import dataclass
@@ -31,20 +32,35 @@ class FilterStats:
 
 
 class FilterChain:
-    """A configured chain. Like laser_filters' FilterChain, a scan that one filter fails goes no further."""
+    """A configured chain. Like laser_filters' FilterChain, a scan that one filter fails goes no further.
+
+    Building one reads and checks every filter's parameters and gathers the chain's warnings; ``fresh()``
+    gives another chain of the same filters without doing that again (one per topic, or for a replay).
+    """
 
     def __init__(self, config: ChainConfig, disabled: Collection[str] = (), flavour: str | None = None) -> None:
         self.config = config
         self.flavour = flavour_of(flavour) if flavour else config.flavour
-        self.stats = [FilterStats(s.name, s.type, s.enabled and s.name not in disabled) for s in config.filters]
-        self.stages: list[tuple[ScanFilter, FilterStats]] = []
         with collected() as notes:
-            self.filters = [build_filter(spec, self.flavour) for spec in config.filters]  # disabled ones too
+            filters = [build_filter(spec, self.flavour) for spec in config.filters]  # disabled ones too
         self.warnings = list(dict.fromkeys([*config.warnings, *notes]))  # where ROS reads the file otherwise
-        for filt, stats in zip(self.filters, self.stats):
-            if stats.enabled:
-                self.stages.append((filt, stats))
+        self._assemble(filters, [s.enabled and s.name not in disabled for s in config.filters])
+
+    def _assemble(self, filters: list[ScanFilter], enabled: list[bool]) -> None:
+        self.filters = filters
+        self.stats = [FilterStats(s.name, s.type, on) for s, on in zip(self.config.filters, enabled)]
+        self.stages: list[tuple[ScanFilter, FilterStats]] = [
+            (filt, stats) for filt, stats in zip(filters, self.stats) if stats.enabled
+        ]
         self.recorder: ChainRecorder | None = None  # per-scan counts (plots, reports); off by default
+
+    def fresh(self) -> FilterChain:
+        """This chain with no history, no counts and no recorder: its filters built anew from the parameters
+        already checked (a stateful filter keeps its history on the instance, so each topic needs its own)."""
+        twin = copy.copy(self)
+        twin.warnings = list(self.warnings)
+        twin._assemble([type(f)(f.params, f.flavour) for f in self.filters], [s.enabled for s in self.stats])
+        return twin
 
     def record(self) -> ChainRecorder:
         """Start counting what each filter does to each scan (see ChainRecorder)."""
@@ -62,6 +78,10 @@ class FilterChain:
     @property
     def stateful(self) -> bool:
         return any(f.stateful for f, _ in self.stages)
+
+    def tf_frames(self) -> tuple[str, ...]:
+        """The frames the enabled filters look the scans' transforms up into, each once; () needs no tf."""
+        return tuple(dict.fromkeys(frame for filt, _ in self.stages for frame in filt.tf_frames()))
 
     def runs(self, batch: ScanBatch, context: FilterContext) -> list[ScanBatch]:
         """The scans that passed every filter, filtered, as consecutive runs in input order.
