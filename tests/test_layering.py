@@ -173,14 +173,24 @@ def test_no_module_imports_a_higher_layer() -> None:
     assert upward_imports(import_graph()) == []
 
 
-def test_filters_know_nothing_of_chains_and_tf_nothing_of_yaml() -> None:
+def outside_imports(path: Path) -> set[str]:
+    """The top-level names of the packages from outside scanbatch that ``path`` imports anywhere."""
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            names |= {alias.name.split(".")[0] for alias in node.names}
+        elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
+            names.add(node.module.split(".")[0])
+    return names - {"scanbatch"}
+
+
+def test_filters_and_tf_know_nothing_of_chain_files() -> None:
     graph = import_graph()
-    for module, targets in graph.items():
-        if module.startswith("scanbatch.filters"):
-            assert not [t for t in targets if t.startswith("scanbatch.chain")], module
-        if module.startswith("scanbatch.tf"):
-            assert not [t for t in targets if t.startswith(("scanbatch.chain", "scanbatch.bounded_yaml"))], module
-    assert "yaml" not in (PACKAGE / "tf" / "project.py").read_text()
+    for module, path in module_files().items():
+        if module.startswith(("scanbatch.filters", "scanbatch.tf")):
+            assert not [t for t in graph[module] if t.startswith(("scanbatch.chain", "scanbatch.bounded_yaml"))]
+            assert "yaml" not in outside_imports(path), module
+    assert "yaml" in outside_imports(PACKAGE / "chain" / "config.py")  # where chain files are read
 
 
 def test_no_import_cycle_between_modules() -> None:
