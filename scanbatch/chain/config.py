@@ -3,10 +3,10 @@
 ROS1: ``scan_filter_chain:`` (or any single top-level key, or a bare list) holding ``[{name, type,
 params}]``. ROS 2: ``<node>: {ros__parameters: {filter1: {name, type, params}, filter2: ...}}``, read
 as ROS 2 reads it: filter1, filter2, ... up to the first missing number. Where the chain sits (node
-names, namespaces, wildcards, ``--node``) is ``layout``'s job, reading the entries scanbatch.filters.spec's.
-The layout fixes the flavour (``ros1`` behaves as Noetic, ``ros2`` as the newest ROS 2 release) unless the
-caller overrides it. Where ROS reads the file otherwise than it seems to say, a warning is kept on the
-ChainConfig (see scanbatch.filters.notes).
+names, namespaces, wildcards, ``--node``) is ``layout``'s job; scanbatch.filters.spec makes its entries
+FilterSpecs. The layout fixes the flavour (``ros1`` behaves as Noetic, ``ros2`` as the newest ROS 2
+release) unless the caller overrides it. Where ROS reads the file otherwise than it seems to say, a
+warning is kept on the ChainConfig (see scanbatch.filters.notes).
 """
 
 from __future__ import annotations
