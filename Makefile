@@ -27,9 +27,9 @@ lint: $(STAMP)
 test: lint
 	$(BIN)/python -m pytest -n 2 -q
 
-# The whole corpus of other tools' recordings (tests/test_corpus.py; `make test` runs its fast part).
+# The whole corpus of other tools' recordings (tests/io/test_corpus.py; `make test` runs its fast part).
 corpus: $(STAMP)
-	$(BIN)/python -m pytest -n 2 -q -m corpus tests/test_corpus.py
+	$(BIN)/python -m pytest -n 2 -q -m corpus tests/io/test_corpus.py
 
 demo: $(DEMO_STAMP)
 	mkdir -p examples/out

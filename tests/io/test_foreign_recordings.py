@@ -1,6 +1,6 @@
 """Recordings written by other tools: each finding of issue 11, on a real file of that kind.
 
-The corpus test (tests/test_corpus.py) runs every such file through every output family; these tests say
+The corpus test (tests/io/test_corpus.py) runs every such file through every output family; these tests say
 what each finding was and check it precisely.
 """
 
