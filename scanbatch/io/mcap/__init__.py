@@ -11,9 +11,8 @@ import sys
 from pathlib import Path
 from typing import BinaryIO
 
+from scanbatch.io.mcap.stream import MAGIC
 from scanbatch.io.records import STDIO, Reader, SourceInfo, Writer
-
-MAGIC = b"\x89MCAP0\r\n"
 
 
 def detect(path: Path, head: bytes | None) -> Path | None:

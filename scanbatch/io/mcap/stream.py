@@ -34,7 +34,8 @@ from mcap.records import (
     SummaryOffset,
 )
 
-from scanbatch.io.mcap import MAGIC
+MAGIC = b"\x89MCAP0\r\n"  # what an MCAP file starts and ends with
+
 
 _PREFIX = struct.Struct("<BQ")
 _READERS: dict[int, Any] = {

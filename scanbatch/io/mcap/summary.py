@@ -18,6 +18,7 @@ from mcap.summary import Summary as McapSummary
 
 from scanbatch.errors import DamagedInputError
 from scanbatch.io.inflate import stored_limit
+from scanbatch.io.mcap.chunk import McapChunk
 from scanbatch.io.records import Connection, RawMessage, Summary, TopicCount
 
 _MESSAGE_INDEX = struct.Struct("<BQHI")  # opcode, record length, channel id, records length
@@ -100,7 +101,6 @@ def _index_times(stream: BinaryIO, offset: int) -> np.ndarray:
 
 def _first_of(path: Path, chunk: ChunkIndex, connection: Connection, max_chunk: int) -> RawMessage | None:
     """The connection's first message by log time in ``chunk``, read as the reader reads chunks."""
-    from scanbatch.io.mcap.reader import McapChunk
 
     try:
         with path.open("rb") as stream:

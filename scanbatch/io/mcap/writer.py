@@ -43,8 +43,8 @@ from mcap.records import Chunk as ChunkRecord
 
 from scanbatch import __version__
 from scanbatch.errors import DamagedInputError, ScanbatchError
-from scanbatch.io.mcap import MAGIC
-from scanbatch.io.mcap.reader import McapChunk, McapNative
+from scanbatch.io.mcap.chunk import McapChunk, McapNative
+from scanbatch.io.mcap.stream import MAGIC
 from scanbatch.io.records import Chunk, Connection, Extra, RawMessage, SourceInfo, Table, Writer
 from scanbatch.io.worker import WriteWorker
 

@@ -11,8 +11,7 @@ from typing import BinaryIO
 
 from scanbatch.errors import UnreadableInputError
 from scanbatch.io.records import Reader, SourceInfo, Writer
-
-MAGIC = b"#ROSBAG V2.0\n"
+from scanbatch.io.rosbag1.format import MAGIC
 
 
 def detect(path: Path, head: bytes | None) -> Path | None:

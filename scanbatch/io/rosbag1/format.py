@@ -19,6 +19,8 @@ _U32 = struct.Struct("<I")
 _TIME = struct.Struct("<II")
 MAX_RECORD = 1 << 31
 
+MAGIC = b"#ROSBAG V2.0\n"  # a bag's first line
+
 
 class ZeroRecord(DamagedInputError):
     """Zeros where a record should start (a tail the file system zero-filled)."""

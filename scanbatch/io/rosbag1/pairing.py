@@ -28,7 +28,7 @@ import numpy as np
 from scanbatch.io.records import RawMessage
 
 if TYPE_CHECKING:
-    from scanbatch.io.rosbag1.reader import Bag1Chunk
+    from scanbatch.io.rosbag1.chunk import Bag1Chunk
 from scanbatch.io.rosbag1.format import INDEX_ENTRY
 
 _U32 = struct.Struct("<I")

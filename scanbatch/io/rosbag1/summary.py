@@ -4,19 +4,24 @@ out of the chunk that holds it."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
-from scanbatch.io.records import RawMessage, Summary, TopicCount
-from scanbatch.io.rosbag1.reader import Bag1Chunk, ChunkInfo, Rosbag1Reader
+from scanbatch.io.records import Connection, RawMessage, Summary, TopicCount
+from scanbatch.io.rosbag1.chunk import Bag1Chunk, ChunkInfo
 
 
-def summary_of(reader: Rosbag1Reader) -> Summary:
-    """The Summary of an indexed bag (the chunks it needs are read through ``reader``, before its records)."""
+def summary_of(
+    connections: dict[int, Connection], chunk_infos: list[ChunkInfo], chunk_at: Callable[[int], Bag1Chunk | None]
+) -> Summary:
+    """The Summary of an indexed bag from its connections and index (the chunks it needs are read with
+    ``chunk_at``, by position, before the bag's records)."""
     chunks: dict[int, Bag1Chunk | None] = {}
 
     def chunk(position: int) -> Bag1Chunk | None:
         if position not in chunks:
-            chunks[position] = reader.chunk_at(position)
+            chunks[position] = chunk_at(position)
         return chunks[position]
 
     def times(info: ChunkInfo, conn: int) -> np.ndarray:
@@ -49,8 +54,8 @@ def summary_of(reader: Rosbag1Reader) -> Summary:
 
     counts: dict[str, TopicCount] = {}
     firsts: dict[int, ChunkInfo] = {}
-    for conn, connection in reader.connections.items():
-        holding = [i for i in reader.chunk_infos if i.counts.get(conn)]
+    for conn, connection in connections.items():
+        holding = [i for i in chunk_infos if i.counts.get(conn)]
         first, where = earliest(conn, holding) if holding else (None, None)
         if where is not None:
             firsts[conn] = where
@@ -59,9 +64,9 @@ def summary_of(reader: Rosbag1Reader) -> Summary:
 
     def first_message(topic: str) -> RawMessage | None:
         found: list[RawMessage] = []
-        for conn, connection in reader.connections.items():
+        for conn, connection in connections.items():
             if connection.topic == topic and conn in firsts and (held := chunk(firsts[conn].position)) is not None:
                 found += held.messages_of([conn])
         return min(found, key=lambda m: m.log_time, default=None)
 
-    return Summary(list(reader.connections.values()), counts, first_message)
+    return Summary(list(connections.values()), counts, first_message)

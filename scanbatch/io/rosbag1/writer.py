@@ -12,11 +12,12 @@ import numpy as np
 
 from scanbatch.errors import DamagedInputError, ScanbatchError
 from scanbatch.io.records import ROSBAG1, Chunk, Connection, Extra, RawMessage, SourceInfo, Table, Writer
-from scanbatch.io.rosbag1 import MAGIC
+from scanbatch.io.rosbag1.chunk import Bag1Chunk, ConnectionRecord
 from scanbatch.io.rosbag1.format import (
     BAG_HEADER_SIZE,
     COMPRESSORS,
     INDEX_ENTRY,
+    MAGIC,
     OP_BAG_HEADER,
     OP_CHUNK,
     OP_CHUNK_INFO,
@@ -32,7 +33,6 @@ from scanbatch.io.rosbag1.format import (
     u64,
 )
 from scanbatch.io.rosbag1.pairing import HeldChunk, Pairing, merged
-from scanbatch.io.rosbag1.reader import Bag1Chunk, ConnectionRecord
 from scanbatch.io.worker import WriteWorker
 
 if TYPE_CHECKING:

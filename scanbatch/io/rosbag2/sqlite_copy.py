@@ -21,7 +21,7 @@ from scanbatch.errors import OutputError
 from scanbatch.io.rosbag2.sqlite_reader import Spans, read_only, read_only_uri
 
 if TYPE_CHECKING:
-    from scanbatch.io.rosbag2.sqlite_writer import BagDatabase
+    from scanbatch.io.rosbag2.sqlite_database import BagDatabase
 
 _TABLES = ("schema", "metadata", "topics", "message_definitions", "messages")
 _STEP = 1 << 26  # bytes per sendfile call: the copy checks for cancellation between them
