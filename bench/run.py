@@ -364,12 +364,16 @@ def main() -> None:
             print(json.dumps(api), file=sys.stderr)
     if not args.skip_startup:
         generate = [sys.executable, str(HERE / "generate.py"), "--scans", "20", "--formats", "mcap"]
-        tiny = subprocess.run(
-            [*generate, "--out", str(args.out / "data")],
-            check=True,
-            capture_output=True,
-            text=True,
-        ).stdout.split("\t")[1].strip()
+        tiny = (
+            subprocess.run(
+                [*generate, "--out", str(args.out / "data")],
+                check=True,
+                capture_output=True,
+                text=True,
+            )
+            .stdout.split("\t")[1]
+            .strip()
+        )
         startup = bench_startup(Path(tiny), args.scratch or args.out, args.chain, max(7, args.repeat))
         print(json.dumps(startup), file=sys.stderr)
     costs = filter_costs()

@@ -1,6 +1,6 @@
 """scanbatch from Python: read a recording's scans as numpy batches, run a chain on them, filter a whole file.
 
-    python examples/api.py [OUT_DIR]        (make test runs it: tests/api/test_example.py)
+python examples/api.py [OUT_DIR]        (make test runs it: tests/api/test_example.py)
 """
 
 from __future__ import annotations

@@ -17,7 +17,7 @@ from __future__ import annotations
 from importlib import import_module
 from typing import TYPE_CHECKING, Any
 
-__version__ = "0.1.0"
+from scanbatch.version import __version__
 
 __all__ = [
     "Chain",
@@ -47,7 +47,7 @@ __all__ = [
 _LAZY = {
     "Chain": ("scanbatch.api.chain", "Chain"),
     "ChainResult": ("scanbatch.api.chain", "ChainResult"),
-    "ChainWarning": ("scanbatch.chain.notes", "ChainWarning"),
+    "ChainWarning": ("scanbatch.filters.notes", "ChainWarning"),
     "DamagedInputError": ("scanbatch.errors", "DamagedInputError"),
     "FilterStats": ("scanbatch.chain.chain", "FilterStats"),
     "Interrupted": ("scanbatch.errors", "Interrupted"),
@@ -73,7 +73,6 @@ if TYPE_CHECKING:
     from scanbatch.api.recording import open_recording as open
     from scanbatch.api.run import filter_recording
     from scanbatch.chain.chain import FilterStats
-    from scanbatch.chain.notes import ChainWarning
     from scanbatch.errors import (
         DamagedInputError,
         Interrupted,
@@ -82,6 +81,7 @@ if TYPE_CHECKING:
         ScanbatchError,
         UnreadableInputError,
     )
+    from scanbatch.filters.notes import ChainWarning
     from scanbatch.job.summary import RunSummary, TopicSummary
     from scanbatch.scan import ScanBatch
     from scanbatch.tf.buffer import TransformBuffer

@@ -11,8 +11,19 @@ from typing import TYPE_CHECKING
 
 from scanbatch.codec import CodecError
 from scanbatch.errors import DamagedInputError, ScanbatchError
-from scanbatch.io import Chunk, Connection, Extra, RawMessage, Reader, detect_input, open_reader, reads_once
-from scanbatch.io.inflate import DEFAULT_MAX_CHUNK
+from scanbatch.io import (
+    DEFAULT_MAX_CHUNK,
+    Chunk,
+    Connection,
+    Extra,
+    RawMessage,
+    Reader,
+    Record,
+    Table,
+    detect_input,
+    open_reader,
+    reads_once,
+)
 from scanbatch.job.batching import Batcher, Layouts, decode_batch
 from scanbatch.job.options import DEFAULT_BATCH_SIZE
 from scanbatch.job.topics import check_scan_topic
@@ -23,7 +34,6 @@ if TYPE_CHECKING:
     from scanbatch.tf.buffer import TransformBuffer
 
 _Wanted = Callable[[Connection], bool]  # which connections' messages a pass takes
-_Record = Connection | RawMessage | Extra | Chunk
 
 
 @dataclass(frozen=True)
@@ -161,14 +171,15 @@ class Recording:
                 elif isinstance(record, RawMessage):
                     if record.connection.id in ids:
                         yield standard.convert(record) if standard else record
-                elif not isinstance(record, Extra) and (chosen := record.channel_ids & ids):  # a chunk
+                elif isinstance(record, Chunk | Table) and (chosen := record.channel_ids & ids):
                     try:
-                        messages = record.messages_of(chosen)
+                        messages = list(record.messages_of(chosen))
                     except DamagedInputError as err:
                         note = f"its {record.message_count} messages could not be read"
                         reader.damage.note(str(err), note, lost=True)
                         continue
-                    record.release()  # the messages are copies
+                    if isinstance(record, Chunk):
+                        record.release()  # the messages are copies
                     if standard is not None and standard.transcoders:
                         messages = [standard.convert(message) for message in messages]
                     yield from messages
@@ -188,13 +199,11 @@ class Recording:
         return topic
 
     def _read_topics(self) -> dict[str, TopicInfo]:
-        from scanbatch.info_summary import summary_counts
-
         reader = self._open()
         try:
-            found = summary_counts(reader)
+            found = reader.summary()
             if found is not None:
-                counts, connections, _ = found
+                counts, connections = found.counts, found.connections
                 spans = {t: (c.messages, c.first_ns, c.last_ns) for t, c in counts.items()}
             else:  # no summary: count every message
                 reader.close()
@@ -237,7 +246,7 @@ class _Standard:
             return message._replace(data=b"")  # not decodable: layout_of refuses it
 
 
-def _read_ahead(records: Iterator[_Record], ids: set[int]) -> Iterator[_Record]:
+def _read_ahead(records: Iterator[Record], ids: set[int]) -> Iterator[Record]:
     """``records`` in order, each chunk that holds messages of ``ids`` decompressed and checked on a thread
     (zstd and zlib let go of the GIL) while the one before it is used: one chunk ahead at most."""
     from concurrent.futures import Future, ThreadPoolExecutor
@@ -245,12 +254,15 @@ def _read_ahead(records: Iterator[_Record], ids: set[int]) -> Iterator[_Record]:
     held: tuple[Chunk, Future[None]] | None = None
     with ThreadPoolExecutor(1, thread_name_prefix="scanbatch-read") as pool:
         for record in records:
-            chunk = not isinstance(record, Connection | RawMessage | Extra) and bool(record.channel_ids & ids)
-            ahead = (record, pool.submit(record.validate)) if chunk else None  # type: ignore[union-attr]
+            ahead = (
+                (record, pool.submit(record.validate))
+                if isinstance(record, Chunk) and record.channel_ids & ids
+                else None
+            )
             if held is not None:
                 held[1].exception()  # done (a damaged chunk raises again where its messages are taken)
                 yield held[0]
-            held = ahead  # type: ignore[assignment]
+            held = ahead
             if ahead is None:
                 yield record
         if held is not None:

@@ -17,12 +17,24 @@ from pathlib import Path
 from scanbatch.api.chain import ChainsSource, chain_set
 from scanbatch.api.output_choice import OutputChoice, choose_output
 from scanbatch.chain.chain_set import ChainSet
-from scanbatch.chain.notes import ChainWarning
 from scanbatch.errors import Interrupted, ScanbatchError
-from scanbatch.io import MCAP, STDIO, Reader, detect_input, open_reader, open_writer
-from scanbatch.io.atomic import atomic_output
-from scanbatch.io.destination import Destination, check_output, check_stdout, input_guards, stdout_guard
-from scanbatch.io.inflate import DEFAULT_MAX_CHUNK
+from scanbatch.filters.notes import ChainWarning
+from scanbatch.io import (
+    DEFAULT_MAX_CHUNK,
+    STDIO,
+    STREAMING,
+    Destination,
+    Reader,
+    atomic_output,
+    check_output,
+    check_stdout,
+    detect_input,
+    family_of,
+    input_guards,
+    open_reader,
+    open_writer,
+    stdout_guard,
+)
 from scanbatch.job import DEFAULT_BATCH_SIZE, FilterOptions, JobResult, RunSummary, TfOptions, run_job
 from scanbatch.job.tf_stage import static_record
 
@@ -136,8 +148,9 @@ def plan_outputs(
         check_stdout(guards)
     stream = destination is not None and destination.stream
     choice = choose_output(output_path, format, storage, compression, stream=stream)
-    if stream and choice.family != MCAP:
-        raise ScanbatchError(f"{output_path}: a device or pipe takes only MCAP (--format mcap)")
+    if stream and not family_of(choice.family).streams:
+        only = STREAMING
+        raise ScanbatchError(f"{output_path}: a device or pipe takes only {only.label} (--format {only.name})")
     plan = OutputPlan(output_path, destination, choice)
     if report is not None:
         from scanbatch.report.page import check_report

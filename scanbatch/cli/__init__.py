@@ -12,8 +12,8 @@ from typing import Any
 
 import click
 
-from scanbatch import __version__
 from scanbatch.cli.shell import ScanbatchGroup
+from scanbatch.version import __version__
 
 # name -> (module, command, what `scanbatch --help` says of it)
 COMMANDS = {

@@ -19,7 +19,7 @@ from scanbatch.flavour import FLAVOURS
 @handles_errors
 def filters_command(name: str | None, as_json: bool) -> None:
     """List the filter types, or show NAME's (a type, or its start): parameters, defaults, differences from the C++."""
-    from scanbatch.catalog import catalog, catalog_text, find_entries, short_text
+    from scanbatch.filters.catalog import catalog, catalog_text, find_entries, short_text
 
     stdout_open("the list of filters")
     entries = catalog() if name is None else find_entries(catalog(), name)
@@ -27,8 +27,6 @@ def filters_command(name: str | None, as_json: bool) -> None:
         click.echo(json.dumps(entries, indent=2))
     else:
         click.echo(short_text(entries) if name is None else catalog_text(entries))
-
-
 
 
 @click.command("check", short_help=COMMANDS["check"][2])
@@ -39,8 +37,8 @@ def filters_command(name: str | None, as_json: bool) -> None:
 @handles_errors
 def check_command(chain_path: str, compat: str | None, node: str | None, strict: bool) -> None:
     """Validate a chain file without a recording; print every filter's parameters as it runs with them."""
-    from scanbatch.catalog import parameters_text
     from scanbatch.chain.chain import FilterChain
+    from scanbatch.chain.effective import parameters_text
 
     stdout_open("the verdict")
     chain = FilterChain(load_chain(chain_path, compat, node))
@@ -49,5 +47,3 @@ def check_command(chain_path: str, compat: str | None, node: str | None, strict:
     click.echo(f"{chain_path}: ok, {len(chain.stats)} filters, read as {chain.flavour}{where}")
     if chain.stats:
         click.echo(parameters_text(chain))
-
-

@@ -46,5 +46,3 @@ def info_command(input_paths: tuple[str, ...], full: bool, as_json: bool, max_ch
     if as_json:
         click.echo(json.dumps(documents[0] if len(input_paths) == 1 else documents, indent=2))
     sys.exit(code)
-
-

@@ -82,7 +82,7 @@ def stdout_open(what: str) -> None:
 
 def max_chunk_option(command: Callable) -> Callable:
     """``--max-chunk-size SIZE``: the most a chunk (or compressed message) may decompress to; larger is damage."""
-    from scanbatch.io.inflate import DEFAULT_MAX_CHUNK, format_size, parse_size
+    from scanbatch.io import DEFAULT_MAX_CHUNK, format_size, parse_size
 
     def parse(_ctx: click.Context, _param: click.Parameter, value: Any) -> int:
         try:

@@ -10,12 +10,12 @@ channel filter's update returns false, which is ignored); ranges and the rest pa
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
-from scanbatch.chain.config import ROS1
-from scanbatch.chain.params import REQUIRED, param
-from scanbatch.chain.registry import register
 from scanbatch.filters.base import FilterContext, ScanFilter
-from scanbatch.filters.channel import WindowChain, WindowSpec, chain_param
+from scanbatch.filters.kernels.channel import WindowChain, WindowSpec, chain_param
+from scanbatch.filters.params import REQUIRED, param
+from scanbatch.flavour import ROS1, Flavour
 from scanbatch.scan import ScanBatch
 
 _CHAIN_DOC = (
@@ -39,7 +39,7 @@ class _TemporalChains(ScanFilter):
 
     stateful = True
 
-    def __init__(self, params, flavour: str) -> None:
+    def __init__(self, params: Any, flavour: Flavour) -> None:
         super().__init__(params, flavour)
         ranges, intensities = self.chain_specs()
         self.range_chain = WindowChain(ranges) if ranges is not None else None
@@ -69,7 +69,6 @@ class ArrayParams:
     intensity_filter_chain: tuple | None = param(None, "the chain for the intensities, likewise", convert=chain_param)
 
 
-@register
 class LaserArrayFilter(_TemporalChains):
     """Filter every beam's range and intensity over the last scans with ros/filters channel chains."""
 
@@ -82,7 +81,7 @@ class LaserArrayFilter(_TemporalChains):
         "refused (Noetic's configure() fails) and a ROS 2 one passes scans through. " + _TEMPORAL_DIFFERENCES
     )
 
-    def __init__(self, params: ArrayParams, flavour: str) -> None:
+    def __init__(self, params: ArrayParams, flavour: Flavour) -> None:
         if flavour == ROS1 and params.range_filter_chain is None and params.intensity_filter_chain is None:
             raise ValueError("needs range_filter_chain or intensity_filter_chain (or both)")
         super().__init__(params, flavour)
@@ -100,7 +99,6 @@ class MedianParams:
     )
 
 
-@register
 class LaserMedianFilter(_TemporalChains):
     """Deprecated form of LaserArrayFilter: one chain (internal_filter) run over both ranges and intensities."""
 

@@ -4,10 +4,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from scanbatch.chain.params import REQUIRED, param
-from scanbatch.chain.registry import register
 from scanbatch.filters.base import FilterContext, ScanFilter, at_least, at_most
-from scanbatch.filters.frame_aware import ONE_BEAM_NOTE, STAMP_ZERO_NOTE, apply_hits, as_of, buffer_of, note_failures
+from scanbatch.filters.kernels.frame_aware import (
+    ONE_BEAM_NOTE,
+    STAMP_ZERO_NOTE,
+    apply_hits,
+    as_of,
+    buffer_of,
+    note_failures,
+)
+from scanbatch.filters.params import REQUIRED, param
 from scanbatch.scan import ScanBatch
 
 
@@ -23,7 +29,6 @@ class BoxParams:
     invert: bool = param(False, "remove the beams outside the box instead")
 
 
-@register
 class LaserScanBoxFilter(ScanFilter):
     """Set the range to NaN where the beam's point in box_frame lies strictly inside the box.
 
@@ -57,13 +62,14 @@ class LaserScanBoxFilter(ScanFilter):
         points = project(batch, p.box_frame, buffer, self.flavour, wait=True, as_of=as_of(context, batch))
         note_failures(buffer, "LaserScanBoxFilter", points)
         # float point vs double limit, strict: x < max <=> x < at_least(max), x > min <=> x > at_most(min)
+        z = points.heights()
         inside = (
             (points.x < at_least(p.max_x))
             & (points.x > at_most(p.min_x))
             & (points.y < at_least(p.max_y))
             & (points.y > at_most(p.min_y))
-            & (points.z < at_least(p.max_z))
-            & (points.z > at_most(p.min_z))
+            & (z < at_least(p.max_z))
+            & (z > at_most(p.min_z))
         )
         hit = points.valid & (~inside if p.invert else inside)
         return apply_hits(batch, hit, points.ok)

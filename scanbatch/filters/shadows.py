@@ -7,11 +7,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scanbatch.chain.config import ROS1
-from scanbatch.chain.params import REQUIRED, param
-from scanbatch.chain.registry import register
-from scanbatch.filters import libm, pairs
 from scanbatch.filters.base import MAX_BEAMS, FilterContext, ScanFilter
+from scanbatch.filters.kernels import libm, pairs
+from scanbatch.filters.params import REQUIRED, param
+from scanbatch.flavour import ROS1, Flavour
 from scanbatch.scan import ScanBatch
 
 _PAIRWISE_NEIGHBORS = 6  # up to this many neighbours, pair by pair; beyond, one sliding minimum
@@ -50,7 +49,6 @@ class ShadowsParams:
     remove_shadow_start_point: bool = param(False, "remove the shadow start point itself as well")
 
 
-@register
 class ScanShadowsFilter(ScanFilter):
     """Set to NaN the beams behind a shadow start point: a point that sees a neighbour at a grazing angle.
 
@@ -76,7 +74,7 @@ class ScanShadowsFilter(ScanFilter):
         "sin 0 = 0, cos 0 = 1 there, as ROS 2 does."
     )
 
-    def __init__(self, params: ShadowsParams, flavour: str) -> None:
+    def __init__(self, params: ShadowsParams, flavour: Flavour) -> None:
         super().__init__(params, flavour)
         if params.window > MAX_BEAMS:  # Noetic's angle tables grow with the window, scan or no scan
             raise ValueError(f"window {params.window} is more than {MAX_BEAMS} beams either side, wider than any scan")
@@ -114,8 +112,8 @@ class ScanShadowsFilter(ScanFilter):
             here, there = pairs.pair(y, size)
             s = pairs.per_beam(sines, y + w, beams)  # a scalar, or one value per beam (scans differ)
             c = pairs.per_beam(cosines, y + w, beams)
-            s = s[here] if np.ndim(s) else s
-            c = c[here] if np.ndim(c) else c
+            s = s[here] if isinstance(s, np.ndarray) else s
+            c = c[here] if isinstance(c, np.ndarray) else c
             length = size - abs(y)
             x, t, h, a = perpendicular[:length], tangent[:length], hit[:length], above[:length]
             np.multiply(r[there], c, out=x)

@@ -19,8 +19,7 @@ from scanbatch.chain.record import ChainRecorder
 from scanbatch.codec import CodecError, Layout, encode_groups, layout_of
 from scanbatch.errors import DamagedInputError, RefusedDamageError, ScanbatchError
 from scanbatch.filters.base import FilterContext
-from scanbatch.io import Chunk, Connection, DamageLog, Extra, RawMessage, Reader, Writer
-from scanbatch.io.definitions import modern_laserscan
+from scanbatch.io import Chunk, Connection, DamageLog, Extra, RawMessage, Reader, Table, Writer, modern_laserscan
 from scanbatch.job.batching import PENDING_BYTES, Batcher, Budget, Pending, decode_batch
 from scanbatch.job.options import FilterOptions
 from scanbatch.job.summary import RunSummary, TopicSummary
@@ -309,7 +308,7 @@ class _Job:
         why = self.writer.copy_extra(extra)
         if why is not None:
             self.damage.note(
-                f"{extra.kind} {getattr(extra.native, 'name', '')!r} was not copied: {why}",
+                f"{extra.kind} {extra.name!r} was not copied: {why}",
                 "write MCAP or a ROS 2 bag in mcap storage to keep it",
                 lost=False,
             )
@@ -345,21 +344,25 @@ class _Job:
                     other.flush()
         return True
 
-    def chunk(self, chunk: Chunk) -> None:
-        """Copy a chunk whole where the writer can, taking out only its scans; else message by message.
+    def chunk(self, chunk: Chunk | Table) -> None:
+        """Copy a chunk (or a table) whole where the writer can, taking out only its scans; else message by message.
 
         A chunk holding scans is read first (decompressed and checked), so a damaged one is left out rather
-        than copied into an output other tools would refuse; the writer checks the ones it copies unread.
+        than copied into an output other tools would refuse; the writer checks the ones it copies unread. A
+        table is never held: its scans are read out of it once it is copied.
         """
         wanted = chunk.channel_ids & self.scan_runs.keys()
         if self.tf is not None:
             wanted |= chunk.channel_ids & self.tf.connection_ids
         try:
-            taken = list(chunk.messages_of(wanted)) if wanted and chunk.bounded else None
-            copied = not (self.options.replace and wanted & self.scan_runs.keys()) and self.writer.copy_chunk(chunk)
+            taken = list(chunk.messages_of(wanted)) if wanted and isinstance(chunk, Chunk) else None
+            copied = not (self.options.replace and wanted & self.scan_runs.keys()) and (
+                self.writer.copy_chunk(chunk) if isinstance(chunk, Chunk) else self.writer.copy_table(chunk)
+            )
             if not copied:
                 messages = chunk.messages()
-                chunk.release()  # the messages are copies: the decompressed content can go
+                if isinstance(chunk, Chunk):
+                    chunk.release()  # the messages are copies: the decompressed content can go
                 for message in messages:
                     self.message(message)
                 return

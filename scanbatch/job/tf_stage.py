@@ -112,7 +112,7 @@ class Clouds:
 
     def encode(self, out: ScanBatch, encoding: str, context: FilterContext) -> list[bytes | None]:
         """One cloud per scan of ``out`` (None where the transform into the cloud frame is missing)."""
-        from scanbatch.filters.frame_aware import as_of, buffer_of, note_failures
+        from scanbatch.filters.kernels.frame_aware import as_of, buffer_of, note_failures
         from scanbatch.tf.cloud import encode_clouds
         from scanbatch.tf.project import project
 

@@ -15,8 +15,16 @@ from scanbatch.chain.config import ChainConfig
 from scanbatch.codec import CodecError, layout_of
 from scanbatch.errors import ScanbatchError
 from scanbatch.filters.base import FilterContext
-from scanbatch.io import STDIO, Connection, detect_input, open_reader, reads_once
-from scanbatch.io.destination import Destination, check_output, input_guards
+from scanbatch.io import (
+    STDIO,
+    Connection,
+    Destination,
+    check_output,
+    detect_input,
+    input_guards,
+    open_reader,
+    reads_once,
+)
 from scanbatch.job.batching import Batcher, decode_batch
 from scanbatch.job.tf_stage import tf_feed
 from scanbatch.plot.shapes import Shape, chain_shapes
@@ -196,8 +204,7 @@ def _with_chain(request: PlotRequest) -> PlotResult:
     feed: TfFeed | None = tf_feed() if chain.tf_frames() else None  # the recording's transforms, read as they pass
     context = FilterContext(tf=feed.buffer if feed is not None else None)
     history = _History(chain, context) if chain.stateful else None
-    reader = open_reader(request.input)
-    try:
+    with open_reader(request.input) as reader:
         messages = TopicMessages(
             reader, lambda c: c.topic == request.topic or (feed is not None and c.is_tf), _topic_chooser(request)
         )
@@ -225,8 +232,6 @@ def _with_chain(request: PlotRequest) -> PlotResult:
         if picker.picked is None:
             messages.check_scan_topic(_topic(request))
         picked = picker.finish(_topic(request))
-    finally:
-        reader.close()
     notes = []
     if history is not None:
         history.flush()
@@ -298,8 +303,7 @@ def _topic(request: PlotRequest) -> str:
 
 
 def _with_output(request: PlotRequest) -> PlotResult:
-    reader = open_reader(request.input)
-    try:
+    with open_reader(request.input) as reader:
         messages = TopicMessages(
             reader, lambda c: c.topic in (request.topic, _filtered_topic(request)), _topic_chooser(request, True)
         )
@@ -336,8 +340,6 @@ def _with_output(request: PlotRequest) -> PlotResult:
                 "or --filtered-topic for the filtered scans' topic"
             )
         picked = picker.finish(_topic(request))
-    finally:
-        reader.close()
     trace = trace_pair(picked.scan, twin, chain_label(filtered_topic), "output")
     notes = [] if twin is not None else [f"no scan on {filtered_topic} has its log time or stamp: the chain dropped it"]
     return PlotResult(picked, trace, [], notes=notes)
@@ -353,12 +355,9 @@ def _stamp_key(picked: Picked) -> tuple[str, int]:
 
 def _pair_timeline(request: PlotRequest) -> Timeline:
     filtered_topic = _filtered_topic(request)
-    reader = open_reader(request.input)
-    try:
+    with open_reader(request.input) as reader:
         messages = TopicMessages(reader, lambda c: c.topic in (request.topic, filtered_topic))
         counts = pair_counts(iter(messages), _topic(request), filtered_topic)
-    finally:
-        reader.close()
     stamps, beams, changed, dropped = as_arrays(counts)
     failed_by = dropped.astype("int16") - 1  # 0 (the chain) where dropped, NOT_FAILED elsewhere
     return Timeline(_topic(request), [chain_label(filtered_topic)], stamps, beams, changed, failed_by)
@@ -367,5 +366,3 @@ def _pair_timeline(request: PlotRequest) -> Timeline:
 def chain_label(filtered_topic: str) -> str:
     """The legend name of a recorded chain's work: what tells the raw topic from ``filtered_topic``."""
     return f"the chain ({filtered_topic})"
-
-

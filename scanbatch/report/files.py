@@ -1,10 +1,9 @@
 """Small outputs (a report page, a figure) written as OUTPUT is: into a temporary renamed into place, or into the
-device or FIFO the path names (see scanbatch.io.destination for the checks before)."""
+device or FIFO the path names (see scanbatch.io.paths.destination for the checks before)."""
 
 from __future__ import annotations
 
-from scanbatch.io.atomic import atomic_output
-from scanbatch.io.destination import Destination
+from scanbatch.io import Destination, atomic_output
 
 
 def write_file(destination: Destination, data: bytes) -> None:

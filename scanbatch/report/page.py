@@ -13,15 +13,15 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from scanbatch import __version__
 from scanbatch.chain.chain_set import ChainSet
 from scanbatch.chain.config import ChainConfig
 from scanbatch.chain.record import ChainRecorder
 from scanbatch.errors import ScanbatchError
-from scanbatch.io.destination import Destination
+from scanbatch.io import Destination
 from scanbatch.job import JobResult, RunSummary, TopicSummary
 from scanbatch.report.files import write_file
 from scanbatch.report.text import totals_line
+from scanbatch.version import __version__
 
 FORMATS = {".html": "html", ".htm": "html", ".md": "md"}
 
@@ -73,9 +73,7 @@ class RunFacts:
 
 def build_sections(result: JobResult, chains: ChainSet, figures: bool = True) -> list[TopicSection]:
     """The table rows, effective parameters and (with ``figures``) figures of every filtered topic."""
-    return [
-        _section(topic, chains, result.records.get(topic.topic), figures) for topic in result.summary.topics
-    ]
+    return [_section(topic, chains, result.records.get(topic.topic), figures) for topic in result.summary.topics]
 
 
 def write_report(destination: Destination, result: JobResult, chains: ChainSet, command: str) -> list[str]:
@@ -130,8 +128,8 @@ def _section(topic: TopicSummary, chains: ChainSet, recorder: ChainRecorder | No
 
 def effective_parameters(config: ChainConfig, flavour: str) -> list[tuple[str, str, str]]:
     """Every filter's parameters as the run used them: given ones and the flavour's defaults."""
-    from scanbatch.chain.params import parameters
-    from scanbatch.chain.registry import build_filter
+    from scanbatch.filters.params import parameters
+    from scanbatch.filters.registry import build_filter
 
     rows = []
     for spec in config.filters:

@@ -62,3 +62,33 @@ def test_ctrl_c_while_parsing_is_one_line_and_130(tmp_path, where):
     assert done.returncode == 128 + signal.SIGINT, done.stderr
     assert done.stderr == "scanbatch: error: interrupted (SIGINT); nothing is left half-written\n", done.stderr
     assert "Aborted" not in done.stderr
+
+
+_SIGNAL_IN_FINALISER = """
+import os, signal, sys, time
+import click
+real = click.Command.invoke
+def invoke(self, ctx):
+    class Finalised:
+        def __del__(self):  # where the signal lands: Python prints and drops an exception raised here
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.2)  # the handler runs here, inside the finaliser
+    Finalised()
+    time.sleep(5)  # the resent signal ends the run well before this
+    return real(self, ctx)
+click.Command.invoke = invoke
+sys.argv = ["scanbatch", "check", "chain.yaml"]
+from scanbatch.console import main
+main()
+"""
+
+
+def test_a_signal_inside_a_finaliser_still_ends_the_run(tmp_path):
+    """A signal raised while Python runs a finaliser (or a weak reference's callback, as the garbage collector
+    does anywhere) would be printed as "Exception ignored" with a traceback and lost: it is sent again."""
+    (tmp_path / "chain.yaml").write_text("scan_filter_chain: []\n")
+    done = subprocess.run(
+        [sys.executable, "-c", _SIGNAL_IN_FINALISER], capture_output=True, text=True, timeout=120, cwd=tmp_path
+    )
+    assert done.returncode == 128 + signal.SIGTERM, done.stderr
+    assert done.stderr == "scanbatch: error: interrupted (SIGTERM); nothing is left half-written\n", done.stderr
