@@ -26,3 +26,13 @@ def run_cli():
         return runner.invoke(cli, [str(a) for a in args], catch_exceptions=False)
 
     return invoke
+
+
+@pytest.fixture
+def range_chain(tmp_path):
+    """A chain file of one range filter (tests/support/range_cases.py)."""
+    from range_cases import RANGE_CHAIN
+
+    path = tmp_path / "chain.yaml"
+    path.write_text(RANGE_CHAIN)
+    return path

@@ -2,38 +2,18 @@
 
 from __future__ import annotations
 
-import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
-from recordings import ROS2_STORE, SCAN, _scan_message, read_back, scans_from_batch, write_recording
-
-from scanbatch.simulate import simulate_scans
-
-CHAIN = "scan_filter_chain:\n- {name: r, type: laser_filters/LaserScanRangeFilter, params: {upper_threshold: 4.0}}\n"
+from range_cases import originals, simulated
+from recordings import ROS2_STORE, SCAN, _scan_message, read_back, write_recording
 
 
-@pytest.fixture
-def chain(tmp_path):
-    path = tmp_path / "chain.yaml"
-    path.write_text(CHAIN)
-    return path
-
-
-def _scans(n=30, beams=60, seed=8):
-    return scans_from_batch(simulate_scans(n, beams=beams, seed=seed))
-
-
-def _originals(path):
-    kept = [m for m in read_back(path) if not m.topic.endswith("_filtered") and m.topic != "/cloud"]
-    return sorted((m.topic, m.log_time, m.data) for m in kept)
-
-
-def test_cloud_output_leaves_every_input_schema_in_place(tmp_path, chain, run_cli):
+def test_cloud_output_leaves_every_input_schema_in_place(tmp_path, range_chain, run_cli):
     """New schemas (PointCloud2) once took the id of an input schema not yet seen, so /tf decoded as a cloud."""
-    source = write_recording(tmp_path / "in.mcap", "mcap", "cdr", _scans())
+    source = write_recording(tmp_path / "in.mcap", "mcap", "cdr", simulated())
     output = tmp_path / "out.mcap"
     result = run_cli(
-        "filter", source, output, "--chain", chain, "--cloud-topic", "/cloud", "--cloud-frame", "laser", "-q"
+        "filter", source, output, "--chain", range_chain, "--cloud-topic", "/cloud", "--cloud-frame", "laser", "-q"
     )
     assert result.exit_code == 0, result.output
     decoders = DecoderFactory()
@@ -44,16 +24,16 @@ def test_cloud_output_leaves_every_input_schema_in_place(tmp_path, chain, run_cl
                 channel.topic, "LaserScan"
             )
             assert type(decoded).__name__.endswith(expected), (channel.topic, schema.name)
-    assert _originals(output) == _originals(source)
+    assert originals(output) == originals(source)
 
 
-def test_several_connections_of_one_topic(tmp_path, chain, run_cli):
+def test_several_connections_of_one_topic(tmp_path, range_chain, run_cli):
     """Two publishers of /scan (ROS1: two callerids) go to a ROS 2 bag, to MCAP and with --replace."""
     from recordings import ROS1_STORE, serialize
     from rosbags.rosbag1 import Writer
 
     source = tmp_path / "multi.bag"
-    scans = _scans(10)
+    scans = simulated(10)
     with Writer(source) as writer:
         a = writer.add_connection("/scan", SCAN, typestore=ROS1_STORE, callerid="/front_driver")
         b = writer.add_connection("/scan", SCAN, typestore=ROS1_STORE, callerid="/other_driver")
@@ -61,7 +41,7 @@ def test_several_connections_of_one_topic(tmp_path, chain, run_cli):
             writer.write(a if k % 2 else b, 10**9 + k, serialize(_scan_message(scan, ROS1_STORE), SCAN, "ros1"))
     for target, extra in (("out.mcap", []), ("out.bag", []), ("rep.bag", ["--replace"])):
         output = tmp_path / target
-        result = run_cli("filter", source, output, "--chain", chain, "-q", *extra)
+        result = run_cli("filter", source, output, "--chain", range_chain, "-q", *extra)
         assert result.exit_code == 0, result.output
         stored = read_back(output)
         topic = "/scan" if extra else "/scan_filtered"
@@ -71,20 +51,30 @@ def test_several_connections_of_one_topic(tmp_path, chain, run_cli):
             assert callers == {"/front_driver", "/other_driver"}  # each filtered scan keeps its publisher
 
 
-def test_several_output_topics_may_not_merge(tmp_path, chain, run_cli):
-    source = write_recording(tmp_path / "in.mcap", "mcap", "cdr", _scans(5), topic="/a", more_scans={"/b": _scans(5)})
+def test_several_output_topics_may_not_merge(tmp_path, range_chain, run_cli):
+    source = write_recording(
+        tmp_path / "in.mcap", "mcap", "cdr", simulated(5), topic="/a", more_scans={"/b": simulated(5)}
+    )
     result = run_cli(
-        "filter", source, tmp_path / "o.mcap", "--chain", chain, "--output-topic", "/a=/x", "--output-topic", "/b=/x"
+        "filter",
+        source,
+        tmp_path / "o.mcap",
+        "--chain",
+        range_chain,
+        "--output-topic",
+        "/a=/x",
+        "--output-topic",
+        "/b=/x",
     )
     assert result.exit_code == 2 and "cannot both be filtered into /x" in result.stderr
 
 
-def test_a_topic_mixing_encodings_keeps_each_on_its_own_channel(tmp_path, chain, run_cli):
+def test_a_topic_mixing_encodings_keeps_each_on_its_own_channel(tmp_path, range_chain, run_cli):
     from mcap.writer import Writer
     from recordings import ROS1_STORE, serialize
 
     source = tmp_path / "mixed.mcap"
-    scans = _scans(6)
+    scans = simulated(6)
     with source.open("wb") as stream:
         writer = Writer(stream)
         writer.start("", "tests")
@@ -105,7 +95,7 @@ def test_a_topic_mixing_encodings_keeps_each_on_its_own_channel(tmp_path, chain,
             )
         writer.finish()
     output = tmp_path / "out.mcap"
-    result = run_cli("filter", source, output, "--chain", chain, "-q")
+    result = run_cli("filter", source, output, "--chain", range_chain, "-q")
     assert result.exit_code == 0, result.output
     with output.open("rb") as stream:
         reader = make_reader(stream)

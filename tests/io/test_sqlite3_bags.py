@@ -6,28 +6,8 @@ import json
 import shutil
 from pathlib import Path
 
-import pytest
-from recordings import ROS2_STORE, SCAN, _scan_message, read_back, scans_from_batch, write_recording
-
-from scanbatch.simulate import simulate_scans
-
-CHAIN = "scan_filter_chain:\n- {name: r, type: laser_filters/LaserScanRangeFilter, params: {upper_threshold: 4.0}}\n"
-
-
-@pytest.fixture
-def chain(tmp_path):
-    path = tmp_path / "chain.yaml"
-    path.write_text(CHAIN)
-    return path
-
-
-def _scans(n=30, beams=60, seed=8):
-    return scans_from_batch(simulate_scans(n, beams=beams, seed=seed))
-
-
-def _originals(path):
-    kept = [m for m in read_back(path) if not m.topic.endswith("_filtered") and m.topic != "/cloud"]
-    return sorted((m.topic, m.log_time, m.data) for m in kept)
+from range_cases import originals, simulated
+from recordings import ROS2_STORE, SCAN, _scan_message, read_back, write_recording
 
 
 def _rows(db):
@@ -38,38 +18,38 @@ def _rows(db):
         return topics, conn.execute("SELECT id, topic_id, timestamp, data FROM messages ORDER BY id").fetchall()
 
 
-def test_sqlite_copy_counts_rows_not_metadata(tmp_path, chain, run_cli):
+def test_sqlite_copy_counts_rows_not_metadata(tmp_path, range_chain, run_cli):
     """A topic whose metadata.yaml count is 0 still has its rows copied (they were silently dropped)."""
-    bag = write_recording(tmp_path / "stale", "rosbag2", "sqlite3", _scans(10))
+    bag = write_recording(tmp_path / "stale", "rosbag2", "sqlite3", simulated(10))
     meta = bag / "metadata.yaml"
     text = meta.read_text()
     start = text.index("name: /tf")
     head, tail = text[:start], text[start:]
     meta.write_text(head[: head.rindex("message_count:")] + "message_count: 0\n    topic_metadata:\n      " + tail)
     output = tmp_path / "out"
-    assert run_cli("filter", bag, output, "--chain", chain, "--storage", "sqlite3", "-q").exit_code == 0
-    assert _originals(output) == _originals(bag)
+    assert run_cli("filter", bag, output, "--chain", range_chain, "--storage", "sqlite3", "-q").exit_code == 0
+    assert originals(output) == originals(bag)
 
 
-def test_a_lone_db3_is_read_alone(tmp_path, chain, run_cli):
-    bag = write_recording(tmp_path / "bag", "rosbag2", "sqlite3", _scans(7))
+def test_a_lone_db3_is_read_alone(tmp_path, range_chain, run_cli):
+    bag = write_recording(tmp_path / "bag", "rosbag2", "sqlite3", simulated(7))
     loose = tmp_path / "loose"
     loose.mkdir()
     shutil.copy(next(bag.glob("*.db3")), loose / "run1.db3")
-    write_recording(loose / "other.mcap", "mcap", "cdr", _scans(11))
-    result = run_cli("filter", loose / "run1.db3", tmp_path / "out.mcap", "--chain", chain, "--json")
+    write_recording(loose / "other.mcap", "mcap", "cdr", simulated(11))
+    result = run_cli("filter", loose / "run1.db3", tmp_path / "out.mcap", "--chain", range_chain, "--json")
     assert result.exit_code == 0, result.output
     assert json.loads(result.stdout)["topics"][0]["scans_in"] == 7
 
 
-def test_a_sqlite3_bag_is_adopted_whole_with_new_topics_after_its_own(tmp_path, chain, run_cli):
+def test_a_sqlite3_bag_is_adopted_whole_with_new_topics_after_its_own(tmp_path, range_chain, run_cli):
     """sqlite3 to sqlite3: the output database starts as a file copy of the input (same rows, ids and topic
     ids); the filtered topics are created after the input's, so they take new ids; rosbags reads it all."""
     bag = write_recording(
-        tmp_path / "in", "rosbag2", "sqlite3", _scans(40), more_scans={"/scan_rear": _scans(40, seed=9)}
+        tmp_path / "in", "rosbag2", "sqlite3", simulated(40), more_scans={"/scan_rear": simulated(40, seed=9)}
     )
     output = tmp_path / "out"
-    assert run_cli("filter", bag, output, "--chain", chain, "--storage", "sqlite3", "-q").exit_code == 0
+    assert run_cli("filter", bag, output, "--chain", range_chain, "--storage", "sqlite3", "-q").exit_code == 0
     topics_in, rows_in = _rows(next(bag.glob("*.db3")))
     topics_out, rows_out = _rows(next(output.glob("*.db3")))
     assert {i: topics_out[i] for i in topics_in} == topics_in
@@ -77,7 +57,7 @@ def test_a_sqlite3_bag_is_adopted_whole_with_new_topics_after_its_own(tmp_path, 
     assert {topics_out[i] for i in set(topics_out) - set(topics_in)} == {"/scan_filtered", "/scan_rear_filtered"}
     assert rows_out[: len(rows_in)] == rows_in
     assert len(rows_out) == len(rows_in) + 80
-    assert _originals(output) == _originals(bag)
+    assert originals(output) == originals(bag)
     filtered = [m for m in read_back(output) if m.topic.endswith("_filtered")]
     assert len(filtered) == 80 and all(m.log_time > 0 for m in filtered)
 
@@ -89,21 +69,21 @@ def test_an_adopted_bag_keeps_a_topic_nothing_was_written_on(tmp_path, run_cli):
         "scan_filter_chain:\n- {name: f, type: laser_filters/LaserScanBoxFilter, params: {box_frame: nowhere,"
         " min_x: 0, max_x: 1, min_y: 0, max_y: 1, min_z: 0, max_z: 1}}\n"
     )
-    bag = write_recording(tmp_path / "in", "rosbag2", "sqlite3", _scans(5))
+    bag = write_recording(tmp_path / "in", "rosbag2", "sqlite3", simulated(5))
     output = tmp_path / "out"
     result = run_cli("filter", bag, output, "--chain", never, "--storage", "sqlite3", "-q")
     assert result.exit_code == 0, result.output
     topics, _ = _rows(next(output.glob("*.db3")))
     assert "/scan_filtered" in topics.values()
     assert "/scan_filtered" in (output / "metadata.yaml").read_text()
-    assert _originals(output) == _originals(bag)
+    assert originals(output) == originals(bag)
 
 
-def test_rows_still_in_a_write_ahead_log_are_not_missed(tmp_path, chain, run_cli):
+def test_rows_still_in_a_write_ahead_log_are_not_missed(tmp_path, range_chain, run_cli):
     """A recorder that left its database in WAL mode, log not yet checkpointed: its rows are copied too."""
     import sqlite3
 
-    bag = write_recording(tmp_path / "in", "rosbag2", "sqlite3", _scans(10))
+    bag = write_recording(tmp_path / "in", "rosbag2", "sqlite3", simulated(10))
     db = next(bag.glob("*.db3"))
     recorder = sqlite3.connect(db)
     try:
@@ -116,7 +96,7 @@ def test_rows_still_in_a_write_ahead_log_are_not_missed(tmp_path, chain, run_cli
         recorder.commit()
         assert Path(f"{db}-wal").stat().st_size > 0
         output = tmp_path / "out"
-        result = run_cli("filter", bag, output, "--chain", chain, "--storage", "sqlite3", "-q")
+        result = run_cli("filter", bag, output, "--chain", range_chain, "--storage", "sqlite3", "-q")
         assert result.exit_code == 0, result.output
         with sqlite3.connect(db) as fresh:
             count = fresh.execute("SELECT COUNT(*) FROM messages").fetchone()[0]
@@ -126,12 +106,12 @@ def test_rows_still_in_a_write_ahead_log_are_not_missed(tmp_path, chain, run_cli
         recorder.close()
 
 
-def test_a_topic_metadata_yaml_forgets_is_read_from_the_database(tmp_path, chain, run_cli):
+def test_a_topic_metadata_yaml_forgets_is_read_from_the_database(tmp_path, range_chain, run_cli):
     """A topic with messages in the .db3 but not in metadata.yaml: read from the database (it was dropped,
     and with the file copy its rows were relabelled as the filtered topic)."""
     import yaml
 
-    bag = write_recording(tmp_path / "in", "rosbag2", "sqlite3", _scans(20))  # topics: /scan, /tf, /chatter
+    bag = write_recording(tmp_path / "in", "rosbag2", "sqlite3", simulated(20))  # topics: /scan, /tf, /chatter
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())
     info = meta["rosbag2_bagfile_information"]
     info["topics_with_message_count"] = [
@@ -139,7 +119,7 @@ def test_a_topic_metadata_yaml_forgets_is_read_from_the_database(tmp_path, chain
     ]
     (bag / "metadata.yaml").write_text(yaml.safe_dump(meta))
     output = tmp_path / "out"
-    result = run_cli("filter", bag, output, "--chain", chain, "--storage", "sqlite3")
+    result = run_cli("filter", bag, output, "--chain", range_chain, "--storage", "sqlite3")
     assert result.exit_code == 0, result.output
     assert "metadata.yaml does not list /chatter" in result.stderr
     messages = read_back(output)
@@ -158,7 +138,7 @@ def _bag_with_a_broken_overflow_page(path):
     with Bag2Writer(path, version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
         scan = writer.add_connection("/scan", SCAN, typestore=ROS2_STORE, offered_qos_profiles=[_qos(False)])
         chatter = writer.add_connection("/chatter", string, typestore=ROS2_STORE, offered_qos_profiles=[_qos(False)])
-        for i, s in enumerate(_scans(20)):
+        for i, s in enumerate(simulated(20)):
             stamp = s.sec * 10**9 + s.nsec
             writer.write(scan, stamp, serialize(_scan_message(s, ROS2_STORE), SCAN, "cdr"))
             if i == 10:
@@ -172,14 +152,14 @@ def _bag_with_a_broken_overflow_page(path):
     return path
 
 
-def test_a_damaged_database_is_not_copied_blind(tmp_path, chain, run_cli):
+def test_a_damaged_database_is_not_copied_blind(tmp_path, range_chain, run_cli):
     """The file copy is checked: a damaged input is copied row by row instead, what could not be read is
     reported (exit 1), and the output passes sqlite's own check; --strict refuses it."""
     import sqlite3
 
     bag = _bag_with_a_broken_overflow_page(tmp_path / "in")
     output = tmp_path / "out"
-    result = run_cli("filter", bag, output, "--chain", chain, "--storage", "sqlite3", "-q")
+    result = run_cli("filter", bag, output, "--chain", range_chain, "--storage", "sqlite3", "-q")
     assert result.exit_code == 1, result.output
     assert "the SQLite database is damaged" in result.stderr and "1 of its messages could not be read" in result.stderr
     with sqlite3.connect(f"file:{next(output.glob('*.db3'))}?mode=ro", uri=True) as conn:
@@ -187,21 +167,21 @@ def test_a_damaged_database_is_not_copied_blind(tmp_path, chain, run_cli):
     messages = read_back(output)
     assert sum(m.topic == "/scan" for m in messages) == 20 and sum(m.topic == "/scan_filtered" for m in messages) == 20
     assert not any(m.topic == "/chatter" for m in messages)
-    refused = run_cli("filter", bag, tmp_path / "strict", "--chain", chain, "--storage", "sqlite3", "--strict")
+    refused = run_cli("filter", bag, tmp_path / "strict", "--chain", range_chain, "--storage", "sqlite3", "--strict")
     assert refused.exit_code == 1 and "refused: --strict" in refused.stderr
     assert not (tmp_path / "strict").exists()
 
 
-def test_clouds_into_a_ros2_bag_keep_the_input_topic_ids(tmp_path, chain, run_cli):
+def test_clouds_into_a_ros2_bag_keep_the_input_topic_ids(tmp_path, range_chain, run_cli):
     """A cloud topic is a new topic too: created after the input's, so the database is still adopted."""
-    bag = write_recording(tmp_path / "in", "rosbag2", "sqlite3", _scans(10))
+    bag = write_recording(tmp_path / "in", "rosbag2", "sqlite3", simulated(10))
     output = tmp_path / "out"
     result = run_cli(
         "filter",
         bag,
         output,
         "--chain",
-        chain,
+        range_chain,
         "--storage",
         "sqlite3",
         "--cloud-topic",
@@ -218,7 +198,7 @@ def test_clouds_into_a_ros2_bag_keep_the_input_topic_ids(tmp_path, chain, run_cl
     assert sum(m.topic == "/cloud" for m in read_back(output)) == 10
 
 
-def test_rows_in_a_write_ahead_log_are_read_message_by_message_too(tmp_path, chain, run_cli):
+def test_rows_in_a_write_ahead_log_are_read_message_by_message_too(tmp_path, range_chain, run_cli):
     """Where messages are read row by row (here: a bag of two storage files), a log's rows are read too (rosbags'
     reader, which scanbatch used there, skipped them, and scanbatch reported them lost); nothing is written
     beside the database."""
@@ -226,7 +206,7 @@ def test_rows_in_a_write_ahead_log_are_read_message_by_message_too(tmp_path, cha
 
     import yaml
 
-    bag = write_recording(tmp_path / "in", "rosbag2", "sqlite3", _scans(5))
+    bag = write_recording(tmp_path / "in", "rosbag2", "sqlite3", simulated(5))
     db = next(bag.glob("*.db3"))
     second = db.with_name("in_1.db3")
     shutil.copyfile(db, second)
@@ -252,7 +232,7 @@ def test_rows_in_a_write_ahead_log_are_read_message_by_message_too(tmp_path, cha
         ]
         beside = sorted(p.name for p in bag.iterdir())
         output = tmp_path / "out"
-        result = run_cli("filter", bag, output, "--chain", chain, "--json")
+        result = run_cli("filter", bag, output, "--chain", range_chain, "--json")
         assert result.exit_code == 0, result.output
         assert json.loads(result.stdout)["messages_in"] == len(rows) == 33
         assert sorted(p.name for p in bag.iterdir()) == beside
