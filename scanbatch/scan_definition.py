@@ -22,20 +22,11 @@ import numpy as np
 
 from scanbatch.errors import ScanbatchError
 from scanbatch.io import Connection
+from scanbatch.scan import GEOMETRY_FIELDS
 
 SCAN = "sensor_msgs/msg/LaserScan"
 # What a filter may change (beyond these, every field of the original message is written back as it was).
-FILTERED_FIELDS = (
-    "angle_min",
-    "angle_max",
-    "angle_increment",
-    "time_increment",
-    "scan_time",
-    "range_min",
-    "range_max",
-    "ranges",
-    "intensities",
-)
+FILTERED_FIELDS = (*GEOMETRY_FIELDS, "ranges", "intensities")
 
 
 class DefinitionError(ScanbatchError):
