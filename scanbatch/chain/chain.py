@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import copy
 import difflib
-from collections.abc import Collection
-from dataclasses import dataclass
+from collections.abc import Collection, Mapping
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from scanbatch.chain.activity import Activity, AppliedChange, ParamQueue, Timeline
 from scanbatch.chain.config import ChainConfig
 from scanbatch.chain.record import ChainRecorder
+from scanbatch.chain.switches import Condition, Switch
 from scanbatch.errors import ScanbatchError
 from scanbatch.filters.base import FilterContext, ScanFilter
 from scanbatch.filters.notes import collected
@@ -26,9 +28,11 @@ class FilterStats:
     name: str
     type: str
     enabled: bool = True
-    scans: int = 0  # scans the filter was given
+    scans: int = 0  # scans the filter was given (while it was active)
     beams_changed: int = 0  # beams whose range or intensity it changed, or that it removed
     scans_failed: int = 0  # scans for which it failed (update() returned false): no output for them
+    scans_inactive: int = 0  # scans that passed it unchanged: outside its windows, or its condition false
+    parameter_changes: list[AppliedChange] = field(default_factory=list)  # --replay-params: recorded changes
 
 
 class FilterChain:
@@ -36,6 +40,11 @@ class FilterChain:
 
     Building one reads and checks every filter's parameters and gathers the chain's warnings; ``fresh()``
     gives another chain of the same filters without doing that again (one per topic, or for a replay).
+
+    A chain whose filters switch (``active`` windows, ``when`` conditions: see scanbatch.chain.switches), or
+    that replays recorded parameter changes, runs only after ``follow`` says where in a recording it is; its
+    ``runs`` then needs each scan's log time. An inactive filter passes its scans on unchanged and sees none
+    of them (a stateful filter's history holds the scans it saw, as if the recording held only those).
     """
 
     def __init__(self, config: ChainConfig, disabled: Collection[str] = (), flavour: str | None = None) -> None:
@@ -53,6 +62,7 @@ class FilterChain:
             (filt, stats) for filt, stats in zip(filters, self.stats) if stats.enabled
         ]
         self.recorder: ChainRecorder | None = None  # per-scan counts (plots, reports); off by default
+        self.activity: Activity | None = None  # set by follow()
 
     def fresh(self) -> FilterChain:
         """This chain with no history, no counts and no recorder: its filters built anew from the parameters
@@ -79,54 +89,118 @@ class FilterChain:
     def stateful(self) -> bool:
         return any(f.stateful for f, _ in self.stages)
 
+    def switch_of(self, name: str) -> Switch | None:
+        """The windows and condition of the filter named ``name`` (None: it runs on every scan)."""
+        return self.config.switches.get(name)
+
+    @property
+    def switches(self) -> list[Switch | None]:
+        """Per enabled filter (stage), its windows and condition."""
+        return [self.switch_of(stats.name) for _, stats in self.stages]
+
+    @property
+    def switched(self) -> bool:
+        """Whether an enabled filter has windows or a condition (then ``follow`` must come first)."""
+        return any(s is not None for s in self.switches)
+
+    def conditions(self) -> list[Condition]:
+        """The conditions of the enabled filters, each once."""
+        return list(dict.fromkeys(s.condition for s in self.switches if s is not None and s.condition))
+
+    def follow(
+        self,
+        origin_ns: int,
+        timelines: Mapping[Condition, Timeline] | None = None,
+        queues: Mapping[str, ParamQueue] | None = None,
+    ) -> Activity:
+        """Place the chain in a recording whose first message was logged at ``origin_ns``: ``timelines`` holds
+        what each condition said over it, ``queues`` (filter name -> ParamQueue) the recorded parameter changes
+        to replay. Returns the Activity that ``runs`` consults from now on."""
+        queues = queues or {}
+        by_stage = {k: queues[stats.name] for k, (_, stats) in enumerate(self.stages) if stats.name in queues}
+        self.activity = Activity(self.switches, [f for f, _ in self.stages], origin_ns, timelines, by_stage)
+        for k, (_, stats) in enumerate(self.stages):
+            stats.parameter_changes = self.activity.changes(k)
+        return self.activity
+
     def tf_frames(self) -> tuple[str, ...]:
         """The frames the enabled filters look the scans' transforms up into, each once; () needs no tf."""
         return tuple(dict.fromkeys(frame for filt, _ in self.stages for frame in filt.tf_frames()))
 
-    def runs(self, batch: ScanBatch, context: FilterContext) -> list[ScanBatch]:
+    def runs(self, batch: ScanBatch, context: FilterContext, log_times: np.ndarray | None = None) -> list[ScanBatch]:
         """The scans that passed every filter, filtered, as consecutive runs in input order.
 
         A filter may return a list of batches instead of one (see ``ScanFilter.update``): consecutive runs
         of its input whose output beam counts differ (LaserScanAngularBoundsFilter when angle_min changes
         from scan to scan). Each run goes through the rest of the chain on its own, in order, so a stateful
         filter further down still sees every scan in time order. Empty runs are dropped.
+
+        With an ``activity`` (see ``follow``), ``log_times`` (int64, by the batch's ``index``) are the scans'
+        log times, and each filter's input is cut where it turns on or off or a parameter change falls.
         """
+        activity = self.activity
+        if activity is None and self.switched:
+            raise ScanbatchError("the chain switches filters on and off: follow() a recording before runs()")
+        if activity is not None and log_times is None:
+            raise ScanbatchError("the chain switches filters on and off: give each scan's log time")
         pending = [batch]
         if self.recorder is not None:
             self.recorder.begin(batch, context)
         for stage, (filt, stats) in enumerate(self.stages):
-            passed = []
+            passed: list[ScanBatch] = []
             for part in pending:
                 if not len(part):
                     continue
-                out = filt.update(part, context)
-                stats.scans += len(part)
-                pieces = out if isinstance(out, list) else [out]
-                if sum(len(p) for p in pieces) != len(part):
-                    raise RuntimeError(f"{type(filt).__name__} returned runs that do not cover its input")
-                start = 0
-                for piece in pieces:
-                    before = part if len(pieces) == 1 else part.select(slice(start, start + len(piece)))
-                    start += len(piece)
-                    if self.recorder is None:
-                        stats.beams_changed += _beams_changed(before, piece)
-                    else:
-                        per_scan = changed_per_scan(before, piece)
-                        stats.beams_changed += int(per_scan.sum())
-                        self.recorder.stage(stage, piece, per_scan)
-                    if not piece.ok.all():
-                        stats.scans_failed += int(np.count_nonzero(~piece.ok))
-                        piece = piece.select(piece.ok)
-                    passed.append(piece)
+                times = None if activity is None else log_times[part.index]  # type: ignore[index]
+                segments = None if times is None or activity is None else activity.segments(stage, times)
+                if segments is None:
+                    self._stage(stage, filt, stats, part, context, passed)
+                    continue
+                reached = np.maximum.accumulate(times)  # type: ignore[arg-type]
+                for start, end, on in segments:
+                    piece = part if end - start == len(part) else part.select(slice(start, end))
+                    if not on:
+                        stats.scans_inactive += len(piece)
+                        if self.recorder is not None:
+                            self.recorder.inactive_for(stage, piece)
+                        passed.append(piece)
+                        continue
+                    assert activity is not None and times is not None
+                    activity.reconfigure(stage, int(reached[start]))
+                    self._stage(stage, filt, stats, piece, context, passed)
             pending = passed
         if self.recorder is not None:
             self.recorder.end()
         return [part for part in pending if len(part)]
 
-    def update(self, batch: ScanBatch, context: FilterContext) -> ScanBatch:
+    def _stage(
+        self, stage: int, filt: ScanFilter, stats: FilterStats, part: ScanBatch, context: FilterContext, passed: list
+    ) -> None:
+        """One filter over one run of scans: its output pieces (failed scans dropped) onto ``passed``."""
+        out = filt.update(part, context)
+        stats.scans += len(part)
+        pieces = out if isinstance(out, list) else [out]
+        if sum(len(p) for p in pieces) != len(part):
+            raise RuntimeError(f"{type(filt).__name__} returned runs that do not cover its input")
+        start = 0
+        for piece in pieces:
+            before = part if len(pieces) == 1 else part.select(slice(start, start + len(piece)))
+            start += len(piece)
+            if self.recorder is None:
+                stats.beams_changed += _beams_changed(before, piece)
+            else:
+                per_scan = changed_per_scan(before, piece)
+                stats.beams_changed += int(per_scan.sum())
+                self.recorder.stage(stage, piece, per_scan)
+            if not piece.ok.all():
+                stats.scans_failed += int(np.count_nonzero(~piece.ok))
+                piece = piece.select(piece.ok)
+            passed.append(piece)
+
+    def update(self, batch: ScanBatch, context: FilterContext, log_times: np.ndarray | None = None) -> ScanBatch:
         """The scans that passed every filter, filtered, as one batch (see ``runs`` for a chain whose runs may
         differ in beam count: joining those is impossible, and this raises ValueError)."""
-        parts = self.runs(batch, context)
+        parts = self.runs(batch, context, log_times)
         if not parts:
             return batch.select(np.zeros(len(batch), bool))
         if len(parts) == 1:

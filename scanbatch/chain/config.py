@@ -4,16 +4,18 @@ ROS1: ``scan_filter_chain:`` (or any single top-level key, or a bare list) holdi
 params}]``. ROS 2: ``<node>: {ros__parameters: {filter1: {name, type, params}, filter2: ...}}``, read
 as ROS 2 reads it: filter1, filter2, ... up to the first missing number. Where the chain sits (node
 names, namespaces, wildcards, ``--node``) is ``layout``'s job; scanbatch.filters.spec makes its entries
-FilterSpecs. The layout fixes the flavour (``ros1`` behaves as Noetic, ``ros2`` as the newest ROS 2
-release) unless the caller overrides it. Where ROS reads the file otherwise than it seems to say, a
-warning is kept on the ChainConfig (see scanbatch.filters.notes).
+FilterSpecs, and scanbatch.chain.switches reads their ``active`` and ``when`` keys. The layout fixes the
+flavour (``ros1`` behaves as Noetic, ``ros2`` as the newest ROS 2 release) unless the caller overrides it.
+Where ROS reads the file otherwise than it seems to say, a warning is kept on the ChainConfig (see
+scanbatch.filters.notes).
 """
 
 from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +23,7 @@ import yaml
 
 from scanbatch.bounded_yaml import BoundedLoader, read_text
 from scanbatch.chain.layout import MarkedDict, locate
+from scanbatch.chain.switches import SWITCH_KEYS, Switch, parse_switch
 from scanbatch.errors import ScanbatchError
 from scanbatch.filters.notes import collected, warn
 from scanbatch.filters.spec import FilterSpec, parse_filter_list
@@ -81,6 +84,7 @@ class ChainConfig:
     filters: tuple[FilterSpec, ...]
     warnings: tuple[str, ...] = ()  # where ROS reads the file otherwise than it seems to say (see notes)
     node: str | None = None  # the node whose chain this is ('/robot1/laser_filter'), None for a bare chain
+    switches: Mapping[str, Switch] = field(default_factory=dict)  # filter name -> its active windows and when
 
 
 def load_yaml(text: str, source: str) -> Any:
@@ -112,11 +116,13 @@ def load_chain(path: str | Path, flavour: str | None = None, node: str | None = 
 def parse_chain(text: str, source: str, flavour: str | None = None, node: str | None = None) -> ChainConfig:
     with collected() as notes:
         located = locate(load_yaml(text, source), source, node)
-        specs = parse_filter_list(located.filters, source, "chain")
+        specs = parse_filter_list(located.filters, source, "chain", SWITCH_KEYS)
         _refuse_duplicate_names(specs)
         if not specs:
             warn(f"{source}: the chain holds no filter: every scan would be written unchanged")
-    return ChainConfig(source, flavour_of(flavour) if flavour else located.flavour, specs, tuple(notes), located.node)
+        switches = {s.name: switch for s in specs if (switch := parse_switch(s, located.flavour)) is not None}
+    release = flavour_of(flavour) if flavour else located.flavour
+    return ChainConfig(source, release, specs, tuple(notes), located.node, switches)
 
 
 def _refuse_duplicate_names(specs: tuple[FilterSpec, ...]) -> None:

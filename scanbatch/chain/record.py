@@ -41,15 +41,17 @@ class ChainRecorder:
     """Per-scan counts for one chain over a run, in input order (one row per scan the chain was given).
 
     ``changed`` is (scans, filters): beams each enabled filter changed or removed in that scan (0 when
-    the scan never reached the filter); ``failed_by`` the index of the filter that failed the scan
-    (``NOT_FAILED`` for scans that passed); ``beams`` the scan's input beam count; ``stamp_ns`` its
-    header stamp. Filter indexes are those of ``FilterChain.stages``.
+    the scan never reached the filter); ``inactive`` (scans, filters) whether the scan passed the filter
+    unchanged because the filter was switched off (outside its windows, its condition false); ``failed_by``
+    the index of the filter that failed the scan (``NOT_FAILED`` for scans that passed); ``beams`` the scan's
+    input beam count; ``stamp_ns`` its header stamp. Filter indexes are those of ``FilterChain.stages``.
     """
 
     def __init__(self, names: list[str]) -> None:
         self.names = names  # the enabled filters' names, in chain order
         self.filters = filters = len(names)
         self._changed = [_Column(np.int32, 0) for _ in range(filters)]
+        self._inactive = [_Column(np.bool_, 0) for _ in range(filters)]
         self._failed = _Column(np.int16, NOT_FAILED)
         self._beams = _Column(np.int32, 0)
         self._stamps = _Column(np.int64, 0)
@@ -71,6 +73,12 @@ class ChainRecorder:
         return np.stack([c.view() for c in self._changed], axis=1) if self.filters else np.zeros((len(self), 0))
 
     @property
+    def inactive(self) -> np.ndarray:
+        if not self.filters:
+            return np.zeros((len(self), 0), bool)
+        return np.stack([c.view() for c in self._inactive], axis=1)
+
+    @property
     def failed_by(self) -> np.ndarray:
         return self._failed.view()
 
@@ -89,7 +97,7 @@ class ChainRecorder:
         self._batch_context = context
         self._base = len(self)
         end = self._base + len(batch)
-        for column in (*self._changed, self._failed, self._beams, self._stamps):
+        for column in (*self._changed, *self._inactive, self._failed, self._beams, self._stamps):
             column.grow(end)
         self._beams.data[self._base : end] = batch.beams
         self._stamps.data[self._base : end] = batch.stamp_sec * 1_000_000_000 + batch.stamp_nsec
@@ -103,6 +111,10 @@ class ChainRecorder:
         self._changed[filter_index].data[rows] = per_scan
         if not after.ok.all():
             self._failed.data[rows[~after.ok]] = filter_index
+
+    def inactive_for(self, filter_index: int, passed: ScanBatch) -> None:
+        """Scans of the batch that passed a filter unchanged while it was switched off."""
+        self._inactive[filter_index].data[self._rows(passed.index)] = True
 
     def end(self) -> None:
         """The batch went through the chain: keep its most changed scan if it beats the run's so far."""

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+import typing
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -41,12 +44,16 @@ class ScanFilter:
     A filter whose output beam count differs from scan to scan (LaserScanAngularBoundsFilter) returns
     a list of batches instead: consecutive runs of its input, in order, that together hold every scan
     (see ``FilterChain.runs``).
+
+    ``reconfigurable`` names the parameters the C++ filter takes while it runs (its Noetic ``cfg/*.cfg``,
+    dynamic_reconfigure); ``reconfigure`` takes new values of them as the C++ callback does.
     """
 
     type_names: ClassVar[tuple[str, ...]] = ()
     Params: ClassVar[type]
     stateful: ClassVar[bool] = False
     differences: ClassVar[str] = ""
+    reconfigurable: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, params: Any, flavour: Flavour) -> None:
         self.params = params
@@ -66,6 +73,56 @@ class ScanFilter:
         The pipeline holds a batch back until the recording's transforms can answer for these frames.
         """
         return ()
+
+    def runtime_parameters(self) -> tuple[str, ...]:
+        """The ``reconfigurable`` parameters this filter's release has (scanbatch's ROS 2 model lacks a few)."""
+        fields = {f.name: f for f in dataclasses.fields(self.params)}
+        return tuple(n for n in self.reconfigurable if n in fields and self.flavour in fields[n].metadata["flavours"])
+
+    def reconfigure(self, values: Mapping[str, Any]) -> dict[str, str]:
+        """Take the values of one reconfigure call from the next scan on, as the C++ callback takes them (Noetic:
+        the whole config, every parameter of the .cfg; ROS 2: the parameters set). Returns the parameters not
+        taken, and why (a name that is not a run-time parameter, a value of the wrong type, a value scanbatch
+        cannot run); the others are taken even so.
+
+        By default the values replace the old ones (the C++ ``config_ = config``); filters whose callback does
+        more (recomputes tables, rebuilds a validator) do it in ``reconfigured``.
+        """
+        runtime = self.runtime_parameters()
+        hints = typing.get_type_hints(type(self.params))
+        taken: dict[str, Any] = {}
+        refused: dict[str, str] = {}
+        for name, value in values.items():
+            if name not in runtime:
+                refused[name] = "not a parameter the C++ filter takes at run time"
+            elif (why := _wrong_type(value, hints[name]) or self.refuse(name, value)) is not None:
+                refused[name] = why
+            else:
+                taken[name] = float(value) if hints[name] is float else value
+        if taken:
+            self.params = dataclasses.replace(self.params, **taken)
+            self.reconfigured(frozenset(taken))
+        return refused
+
+    def refuse(self, name: str, value: Any) -> str | None:
+        """Why a run-time value cannot be taken (scanbatch cannot run it), or None."""
+        return None
+
+    def reconfigured(self, names: frozenset[str]) -> None:
+        """After ``reconfigure`` took new values of ``names``: what the C++ callback does beyond storing them."""
+
+
+def _wrong_type(value: Any, kind: Any) -> str | None:
+    """Why ``value`` is not of a parameter's type (a double takes an int, as the C++ types it), or None."""
+    if kind is bool:
+        ok = isinstance(value, bool)
+    elif kind is int:
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif kind is float:
+        ok = isinstance(value, int | float) and not isinstance(value, bool)
+    else:
+        ok = isinstance(value, kind) if isinstance(kind, type) else False
+    return None if ok else f"{value!r} is not of the parameter's type ({getattr(kind, '__name__', kind)})"
 
 
 def at_most(threshold: float) -> np.float32:

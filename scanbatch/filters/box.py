@@ -41,6 +41,7 @@ class LaserScanBoxFilter(ScanFilter):
 
     type_names = ("laser_filters/LaserScanBoxFilter",)
     Params = BoxParams
+    reconfigurable = ("box_frame", "min_x", "max_x", "min_y", "max_y", "min_z", "max_z", "invert")  # BoxFilter.cfg
     differences = (
         "Noetic takes missing parameters from BoxFilter.cfg (box_frame base_link, limits +-1); ROS 2 requires "
         "box_frame and all six limits. Transforms come from the recording's /tf and /tf_static (waiting, like the "

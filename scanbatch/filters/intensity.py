@@ -27,6 +27,13 @@ class LaserScanIntensityFilter(ScanFilter):
 
     type_names = ("laser_filters/LaserScanIntensityFilter",)
     Params = IntensityParams
+    reconfigurable = (  # IntensityFilter.cfg
+        "lower_threshold",
+        "upper_threshold",
+        "invert",
+        "filter_override_range",
+        "filter_override_intensity",
+    )
     differences = (
         "invert, filter_override_range and filter_override_intensity exist in Noetic only (a ROS 2 chain that sets "
         "them is refused). disp_histogram (ROS 2) is accepted in both and prints nothing. Only the first "

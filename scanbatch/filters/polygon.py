@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -19,7 +21,7 @@ from scanbatch.filters.kernels.frame_aware import (
     note_failures,
 )
 from scanbatch.filters.params import param
-from scanbatch.flavour import Flavour
+from scanbatch.flavour import ROS2, Flavour
 from scanbatch.scan import ScanBatch
 
 _NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
@@ -119,6 +121,55 @@ class StaticPolygonParams(PolygonParams):
     transform_timeout: float = param(5.0, "seconds the C++ waits for the transform; accepted, the pipeline waits")
 
 
+class _PolygonBase(ScanFilter):
+    """What both polygon filters share: the padded polygon, and taking new values at run time."""
+
+    # PolygonFilter.cfg; ROS 2's callback (2025 releases) takes polygon_frame too
+    reconfigurable = ("polygon", "polygon_padding", "invert", "polygon_frame")
+
+    def __init__(self, params: PolygonParams, flavour: Flavour) -> None:
+        super().__init__(params, flavour)
+        self.vx, self.vy = padded(params.polygon, params.polygon_padding)
+
+    def runtime_parameters(self) -> tuple[str, ...]:
+        names = super().runtime_parameters()
+        return names if self.flavour == ROS2 else tuple(n for n in names if n != "polygon_frame")
+
+    def reconfigure(self, values: Mapping[str, Any]) -> dict[str, str]:
+        """LaserScanPolygonFilterBase::reconfigureCB: the polygon string parsed (one that does not parse, or has
+        1 or 2 points, leaves the previous polygon, already padded), then padPolygon on the polygon. Noetic's
+        callback gets the whole config, so the string is parsed every time and the padding lands on the fresh
+        polygon (on the padded one again when the string does not parse); ROS 2's pads the current polygon
+        after every call, so a call that sets no new polygon pads it once more."""
+        values = dict(values)
+        text = values.pop("polygon", None)
+        refused = super().reconfigure(values)
+        fresh = None
+        if text is not None:
+            try:
+                if not isinstance(text, str):
+                    raise ValueError(f"{text!r} is not a string")
+                fresh = parse_polygon(text)
+            except ValueError as err:
+                refused["polygon"] = f"{err}; the C++ keeps the previous polygon and pads it again"
+        elif self.flavour != ROS2:  # a Noetic call without the string: the config's own, which parses
+            fresh = self.params.polygon
+        if fresh is not None:
+            self.params = dataclasses.replace(self.params, polygon=fresh)
+            self.vx, self.vy = padded(fresh, self.params.polygon_padding)
+        else:
+            self.vx, self.vy = padded(self.current(), self.params.polygon_padding)
+        self.repolygoned()
+        return refused
+
+    def current(self) -> tuple[tuple[float, float], ...]:
+        """The polygon the C++ holds now (padded), which a call that brings no new one pads again."""
+        return tuple(zip(self.vx.tolist(), self.vy.tolist()))
+
+    def repolygoned(self) -> None:
+        """After a reconfigure call."""
+
+
 _POLYGON_DIFFERENCES = (
     "The polygon is accepted as a YAML list (rounded to 6 decimals through std::to_string, as the C++ does) or "
     "as the string form '[[x, y], ...]' (read as float, no rounding; Noetic's configure() only takes the list). "
@@ -128,7 +179,7 @@ _POLYGON_DIFFERENCES = (
 )
 
 
-class LaserScanPolygonFilter(ScanFilter):
+class LaserScanPolygonFilter(_PolygonBase):
     """Set the range to NaN where the beam's point in polygon_frame lies inside the polygon (x, y only).
 
     Beams laser_geometry does not project (NaN, +-inf, r >= range_max, r < range_min) are never
@@ -147,10 +198,6 @@ class LaserScanPolygonFilter(ScanFilter):
         "angle_increment too."
     )
 
-    def __init__(self, params: PolygonParams, flavour: Flavour) -> None:
-        super().__init__(params, flavour)
-        self.vx, self.vy = padded(params.polygon, params.polygon_padding)
-
     def tf_frames(self) -> tuple[str, ...]:
         return (self.params.polygon_frame,)
 
@@ -166,7 +213,7 @@ class LaserScanPolygonFilter(ScanFilter):
         return apply_hits(batch, hit, points.ok)
 
 
-class StaticLaserScanPolygonFilter(ScanFilter):
+class StaticLaserScanPolygonFilter(_PolygonBase):
     """Set the range to NaN where the beam lies inside the polygon, moved once into the laser frame.
 
     The polygon is transformed (x, y; z taken as 0 and dropped) into the scan's frame once, with the
@@ -188,8 +235,18 @@ class StaticLaserScanPolygonFilter(ScanFilter):
 
     def __init__(self, params: StaticPolygonParams, flavour: Flavour) -> None:
         super().__init__(params, flavour)
-        self.vx, self.vy = padded(params.polygon, params.polygon_padding)
         self.in_frame: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # scan frame -> polygon in it
+
+    def current(self) -> tuple[tuple[float, float], ...]:
+        """The C++ transforms its polygon in place: once it has been moved into the laser frame, a call that
+        brings no new polygon pads that one, which the next scan transforms again (as the C++ does)."""
+        if not self.in_frame:
+            return super().current()
+        vx, vy = next(iter(self.in_frame.values()))
+        return tuple(zip(vx.tolist(), vy.tolist()))
+
+    def repolygoned(self) -> None:
+        self.in_frame.clear()  # is_polygon_transformed_ = false: transformed anew on the next scan
 
     def tf_frames(self) -> tuple[str, ...]:
         return (self.params.polygon_frame,)

@@ -30,6 +30,13 @@ class LaserScanRangeFilter(ScanFilter):
 
     type_names = ("laser_filters/LaserScanRangeFilter",)
     Params = RangeParams
+    reconfigurable = (  # RangeFilter.cfg
+        "lower_threshold",
+        "upper_threshold",
+        "use_message_range_limits",
+        "lower_replacement_value",
+        "upper_replacement_value",
+    )
     differences = (
         "Noetic defaults both replacement values to its RangeFilter.cfg values (0 and 100000), ROS 2 to NaN; "
         "the chain's flavour picks. A non-bool use_message_range_limits (e.g. 1), which the C++ silently ignores, "

@@ -42,6 +42,7 @@ class LaserScanSectorFilter(ScanFilter):
 
     type_names = ("laser_filters/LaserScanSectorFilter",)
     Params = SectorParams
+    reconfigurable = ("angle_min", "angle_max", "range_min", "range_max", "clear_inside", "invert")  # SectorFilter.cfg
     differences = (
         "Not on the ros2 branch: a ROS 2 chain gets the Noetic filter. Defaults are SectorFilter.cfg's; as in "
         "Noetic, YAML values outside the cfg limits are used as given (the C++ does not clamp them). A "

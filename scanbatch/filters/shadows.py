@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -61,6 +62,7 @@ class ScanShadowsFilter(ScanFilter):
 
     type_names = ("laser_filters/ScanShadowsFilter",)
     Params = ShadowsParams
+    reconfigurable = ("min_angle", "max_angle", "window", "neighbors", "remove_shadow_start_point")  # its .cfg
     differences = (
         "min_angle outside 0..90 and max_angle outside 90..180 are clamped into them with a warning, as the C++ "
         'clamps them (its configure() logs "Forcing min_angle = 0"); --strict refuses them, and a NaN angle is '
@@ -78,10 +80,24 @@ class ScanShadowsFilter(ScanFilter):
         super().__init__(params, flavour)
         if params.window > MAX_BEAMS:  # Noetic's angle tables grow with the window, scan or no scan
             raise ValueError(f"window {params.window} is more than {MAX_BEAMS} beams either side, wider than any scan")
+        self.reconfigured(frozenset())
+
+    def reconfigured(self, names: frozenset[str]) -> None:
+        """The detector's tangents from the angles, and sin/cos tables for the window (built on the next scan).
+
+        The reconfigure callback does this too, without configure()'s clamp of the angles into [0, 90] and
+        [90, 180]: a run-time min_angle of 120 (the .cfg allows 0..360) is taken as it is.
+        """
+        p = self.params
         # ScanShadowDetector::configure: tanf of the float angles, signs forced (min >= 0, max <= 0).
-        self.min_tan = abs(libm.tanf(np.float32(params.min_angle * math.pi / 180.0)))
-        self.max_tan = -abs(libm.tanf(np.float32(params.max_angle * math.pi / 180.0)))
+        self.min_tan = abs(libm.tanf(np.float32(p.min_angle * math.pi / 180.0)))
+        self.max_tan = -abs(libm.tanf(np.float32(p.max_angle * math.pi / 180.0)))
         self._tables = libm.IncrementTables()
+
+    def refuse(self, name: str, value: Any) -> str | None:
+        if name in ("window", "neighbors") and not 0 <= value <= MAX_BEAMS:
+            return f"{name} {value} is outside 0..{MAX_BEAMS}"
+        return None
 
     def update(self, batch: ScanBatch, context: FilterContext) -> ScanBatch:
         ranges = batch.ranges

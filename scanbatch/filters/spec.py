@@ -2,7 +2,8 @@
 
 A chain, and a nested chain in a filter's parameters (LaserArrayFilter's), is a ROS1 list of ``{name, type,
 params, enabled}`` entries or a ROS 2 ``{filter1: entry, filter2: ...}`` mapping, read as ROS 2 reads it:
-filter1, filter2, ... up to the first missing number. The entries come from a YAML loader that marks lines
+filter1, filter2, ... up to the first missing number (a chain may allow more keys in an entry: they are kept,
+raw, in ``FilterSpec.extra`` for it to read). The entries come from a YAML loader that marks lines
 (a mapping's ``line`` and ``key_lines``, a sequence's ``line``: see scanbatch.chain.config), so that every
 error names its line; where the chain sits in a file (nodes, ``ros__parameters``) is scanbatch.chain's job.
 """
@@ -31,14 +32,19 @@ class FilterSpec:
     source: str  # the chain file
     line: int
     param_lines: dict[str, int] = field(default_factory=dict)
+    extra: dict[str, Any] = field(default_factory=dict)  # the entry's keys its chain allows beyond these, raw
+    extra_lines: dict[str, int] = field(default_factory=dict)
 
     def where(self, param: str | None = None) -> str:
         line = self.param_lines.get(param, self.line) if param else self.line
         return f"{self.source}:{line}"
 
 
-def parse_filter_list(filters: Any, source: str, what: str) -> tuple[FilterSpec, ...]:
-    """A chain as a ROS1 list of entries or a ROS 2 ``{filterN: entry}`` mapping (read as ROS 2 reads it)."""
+def parse_filter_list(
+    filters: Any, source: str, what: str, extra_keys: tuple[str, ...] = ()
+) -> tuple[FilterSpec, ...]:
+    """A chain as a ROS1 list of entries or a ROS 2 ``{filterN: entry}`` mapping (read as ROS 2 reads it);
+    ``extra_keys`` are the entry keys beyond name, type, params and enabled that the caller reads itself."""
     if filters is None:
         return ()
     if isinstance(filters, dict):
@@ -48,7 +54,7 @@ def parse_filter_list(filters: Any, source: str, what: str) -> tuple[FilterSpec,
     else:
         line = getattr(filters, "line", 0)
         raise ScanbatchError(f"{source}:{line}: {what} must be a list of filters, not {type(filters).__name__}")
-    return tuple(_filter_spec(entry, source, what) for entry in entries)
+    return tuple(_filter_spec(entry, source, what, extra_keys) for entry in entries)
 
 
 def _numbered(filters: dict, source: str, what: str) -> list[Any]:
@@ -90,15 +96,16 @@ def _where(source: str, line: int) -> str:
     return f"{source}:{line}" if source else f"line {line}"
 
 
-def _filter_spec(entry: Any, source: str, what: str) -> FilterSpec:
+def _filter_spec(entry: Any, source: str, what: str, extra_keys: tuple[str, ...]) -> FilterSpec:
     if not isinstance(entry, dict):
         raise ScanbatchError(f"{source}: {what}: each filter is a mapping with name, type and params")
     line = getattr(entry, "line", 0)
+    known = (*_ENTRY_KEYS, *extra_keys)
     for key in entry:
-        if key not in _ENTRY_KEYS:
+        if key not in known:
             raise ScanbatchError(
                 f"{source}:{line_of(entry, key)}: unexpected key {key!r} in a filter "
-                f"(a filter has {', '.join(_ENTRY_KEYS)})"
+                f"(a filter has {', '.join(known)})"
             )
     for key in ("name", "type"):
         if not isinstance(entry.get(key), str) or not entry[key]:
@@ -119,6 +126,8 @@ def _filter_spec(entry: Any, source: str, what: str) -> FilterSpec:
         source=source,
         line=line,
         param_lines=dict(getattr(params, "key_lines", {})),
+        extra={key: entry[key] for key in extra_keys if key in entry},
+        extra_lines={key: line_of(entry, key) for key in extra_keys if key in entry},
     )
 
 

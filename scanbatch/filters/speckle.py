@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -52,6 +53,7 @@ class LaserScanSpeckleFilter(ScanFilter):
 
     type_names = ("laser_filters/LaserScanSpeckleFilter",)
     Params = SpeckleParams
+    reconfigurable = ("filter_type", "max_range", "max_range_difference", "filter_window")  # SpeckleFilter.cfg
     differences = (
         "filter_type is honoured as written. Noetic ignores it in YAML (it creates the validator only in its "
         "dynamic_reconfigure callback, with the .cfg default 0, before reading the parameters), so a Noetic chain "
@@ -69,9 +71,23 @@ class LaserScanSpeckleFilter(ScanFilter):
 
     def __init__(self, params: SpeckleParams, flavour: Flavour) -> None:
         super().__init__(params, flavour)
-        self.limit = at_most(params.max_range_difference)  # float32 x <= limit  <=>  x <= the double
+        self.reconfigured(frozenset())
+
+    def reconfigured(self, names: frozenset[str]) -> None:
+        """The limits and tables of the parameters; the reconfigure callback also recreates the validator of
+        filter_type (honoured from the start here: see ``differences``)."""
+        self.limit = at_most(self.params.max_range_difference)  # float32 x <= limit  <=>  x <= the double
         self.squared_limit = _squared_limit(self.limit)
         self._tables = libm.IncrementTables()
+
+    def refuse(self, name: str, value: Any) -> str | None:
+        if name == "filter_window" and value < 1:
+            return f"filter_window {value} makes the C++ read past its arrays"
+        if name == "filter_type" and value not in (DISTANCE, RADIUS_OUTLIER):
+            return f"filter_type {value} is neither 0 (Distance) nor 1 (RadiusOutlier)"
+        if name in ("max_range", "max_range_difference") and not value >= 0:
+            return f"{name} {value} is negative"
+        return None
 
     def update(self, batch: ScanBatch, context: FilterContext) -> ScanBatch:
         p = self.params
