@@ -12,6 +12,7 @@ condition or a parameter changes.
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import itertools
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -147,6 +148,7 @@ class AppliedChange:
 
 @dataclass
 class _Stage:
+    name: str
     edges: np.ndarray | None  # merged window bounds [lo0, hi0, lo1, hi1, ...] in log-time ns; None: any time
     timeline: Timeline | None
     queue: ParamQueue | None
@@ -166,6 +168,7 @@ class Activity:
 
     def __init__(
         self,
+        names: Sequence[str],
         switches: Sequence[Switch | None],
         filters: Sequence[ScanFilter],
         origin_ns: int,
@@ -176,7 +179,8 @@ class Activity:
         queues = queues or {}
         self.origin_ns = origin_ns
         self.stages: list[_Stage] = []
-        for k, (switch, filt) in enumerate(zip(switches, filters, strict=True)):
+        self._initial = [filt.params for filt in filters]  # as the chain file gives them
+        for k, (name, switch, filt) in enumerate(zip(names, switches, filters, strict=True)):
             edges = timeline = None
             if switch is not None and switch.windows is not None:
                 edges = _edges([w.span(origin_ns) for w in switch.windows])
@@ -184,7 +188,7 @@ class Activity:
                 if switch.condition not in timelines:
                     raise ScanbatchError(f"{switch.condition.where}: no timeline for {switch.condition.topic}")
                 timeline = timelines[switch.condition]
-            self.stages.append(_Stage(edges, timeline, queues.get(k), filt))
+            self.stages.append(_Stage(name, edges, timeline, queues.get(k), filt))
 
     def mask(self, stage: int, log_times: np.ndarray) -> np.ndarray | None:
         """(n,) bool: whether the filter is on at each of ``log_times``; None when it is on throughout."""
@@ -242,6 +246,33 @@ class Activity:
     def changes(self, stage: int) -> list[AppliedChange]:
         return self.stages[stage].changes
 
+    def startup_notes(self) -> list[str]:
+        """Where the start-up state recorded for a filter differs from the chain file (one line per filter)."""
+        notes = []
+        for s, initial in zip(self.stages, self._initial, strict=True):
+            if s.queue is None or not s.queue.startup:
+                continue
+            fields = {f.name: f for f in dataclasses.fields(initial)}
+            differ = []
+            for name, recorded in s.queue.startup.items():
+                if name not in fields:
+                    continue
+                ours = getattr(initial, name)
+                convert = fields[name].metadata.get("convert")
+                try:
+                    theirs = convert(recorded) if callable(convert) else recorded
+                except ValueError:
+                    theirs = recorded
+                if not same(ours, theirs):
+                    differ.append(f"{name} {_text(recorded)} (the chain file: {_text(ours)})")
+            if differ:
+                at = (s.queue.startup_ns or self.origin_ns) - self.origin_ns
+                notes.append(
+                    f"--replay-params: {s.name}: the start-up config recorded at {at / 1e9:.3f} s differs from the "
+                    f"chain file: {', '.join(differ)}; the chain file's values hold until a recorded change"
+                )
+        return notes
+
     def _apply(self, s: _Stage, call: ParamCall) -> None:
         refused = s.filt.reconfigure(call.values)
         for name, value in call.changed.items():
@@ -269,6 +300,23 @@ def _cut(segment: Segment, cuts: list[int]) -> list[Segment]:
     inside = [c for c in cuts if a < c < b]
     bounds = [a, *inside, b]
     return [(x, y, True) for x, y in itertools.pairwise(bounds)]
+
+
+def same(a: Any, b: Any) -> bool:
+    """Equal parameter values: NaN equals NaN, 1 equals 1.0, True never equals 1; sequences item by item."""
+    if isinstance(a, list | tuple) and isinstance(b, list | tuple):
+        return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
+    if isinstance(a, bool) or isinstance(b, bool):
+        return type(a) is type(b) and a == b
+    if isinstance(a, float) and isinstance(b, float) and a != a and b != b:
+        return True
+    return bool(a == b)
+
+
+def _text(value: Any) -> str:
+    if isinstance(value, tuple):
+        return "[" + ", ".join(_text(v) for v in value) + "]"
+    return f"{value:g}" if isinstance(value, float) else repr(value)
 
 
 def _plain(value: Any) -> Any:

@@ -118,7 +118,9 @@ class FilterChain:
         to replay. Returns the Activity that ``runs`` consults from now on."""
         queues = queues or {}
         by_stage = {k: queues[stats.name] for k, (_, stats) in enumerate(self.stages) if stats.name in queues}
-        self.activity = Activity(self.switches, [f for f, _ in self.stages], origin_ns, timelines, by_stage)
+        names = [stats.name for _, stats in self.stages]
+        filters = [f for f, _ in self.stages]
+        self.activity = Activity(names, self.switches, filters, origin_ns, timelines, by_stage)
         for k, (_, stats) in enumerate(self.stages):
             stats.parameter_changes = self.activity.changes(k)
         return self.activity

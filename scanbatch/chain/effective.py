@@ -1,5 +1,6 @@
 """The effective parameters of a configured chain, behind ``scanbatch check``: per filter every parameter
-its release has, the value it runs with, and whether that is the default."""
+its release has, the value it runs with, and whether that is the default; and when it runs (its windows and
+condition)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from typing import Any
 import yaml
 
 from scanbatch.chain.chain import FilterChain
+from scanbatch.chain.switches import Bound, Switch
 from scanbatch.filters.base import ScanFilter
 from scanbatch.filters.catalog import RELEASES, plain
 from scanbatch.filters.params import default_of, parameters
@@ -22,15 +24,46 @@ def chain_parameters(chain: FilterChain) -> list[dict[str, Any]]:
     out = []
     for spec, filt, stats in zip(chain.config.filters, chain.filters, chain.stats):
         params = [_effective(spec, filt, field, chain.flavour) for field in parameters(type(filt.params))]
-        out.append(
-            {
-                "name": spec.name,
-                "type": spec.type,
-                "enabled": stats.enabled,
-                "parameters": [p for p in params if p is not None],
-            }
-        )
+        entry: dict[str, Any] = {"name": spec.name, "type": spec.type, "enabled": stats.enabled}
+        switch = chain.switch_of(spec.name)
+        if switch is not None:
+            entry.update(switch_dict(switch))
+        entry["parameters"] = [p for p in params if p is not None]
+        out.append(entry)
     return out
+
+
+def switch_dict(switch: Switch) -> dict[str, Any]:
+    """A filter's windows (``active``: from/to in seconds after the first message, from_time/to_time since the
+    epoch, to None for the end) and condition (``when``) as plain data."""
+    out: dict[str, Any] = {}
+    if switch.windows is not None:
+        windows = []
+        for window in switch.windows:
+            bounds = {}
+            for key, bound in (("from", window.start), ("to", window.end)):
+                if bound is not None:
+                    bounds[f"{key}_time" if bound.absolute else key] = _seconds(bound)
+                else:
+                    bounds[key] = None
+            windows.append(bounds)
+        out["active"] = windows
+    if switch.condition is not None:
+        condition = switch.condition
+        test = condition.test
+        when: dict[str, Any] = {"topic": condition.topic, "field": ".".join(condition.path)}
+        if test.kind == "equals":
+            when["equals"] = test.values[0]
+        elif test.kind == "in":
+            when["in"] = list(test.values)
+        else:
+            when.update({k: v for k, v in (("above", test.above), ("below", test.below)) if v is not None})
+        out["when"] = when
+    return out
+
+
+def _seconds(bound: Bound) -> float:
+    return bound.ns / 1e9
 
 
 def _effective(spec: FilterSpec, filt: ScanFilter, field: Any, flavour: Flavour) -> dict[str, Any] | None:
@@ -53,6 +86,12 @@ def parameters_text(chain: FilterChain) -> str:
     lines = []
     for entry in chain_parameters(chain):
         lines.append(f"  {entry['name']}: {entry['type']}{'' if entry['enabled'] else ' (disabled)'}")
+        switch = chain.switch_of(entry["name"])
+        if switch is not None and switch.windows is not None:
+            by = "  (--active)" if switch.overridden else ""
+            lines.append(f"    active: {', '.join(w.text() for w in switch.windows)}{by}")
+        if switch is not None and switch.condition is not None:
+            lines.append(f"    when: {switch.condition.text()}")
         for p in entry["parameters"]:
             note = ""
             if p["default"]:

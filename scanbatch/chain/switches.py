@@ -115,7 +115,7 @@ class Condition:
     where: str = field(default="", compare=False)
 
     def text(self) -> str:
-        return f"{self.topic} {'.'.join(self.path)} {self.test.text()}"
+        return f"{self.topic}: {'.'.join(self.path)} {self.test.text()}"
 
 
 @dataclass(frozen=True)
