@@ -77,7 +77,10 @@ class FieldReader:
 def field_reader(connection: Connection, path: tuple[str, ...], what: str) -> FieldReader:
     """The reader of ``path`` (``('pose', 'position', 'x')``) in ``connection``'s messages; ``what`` begins the
     errors (a field that is not there, or not a single bool, number or string)."""
-    messages = MessageReader(connection)
+    try:
+        messages = MessageReader(connection)
+    except ScanbatchError as err:
+        raise ScanbatchError(f"{what}: {str(err).removeprefix(f'{connection.topic}: ')}") from None
     name = messages.name
     base = None
     for depth, part in enumerate(path):
