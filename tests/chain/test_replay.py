@@ -157,7 +157,7 @@ def test_a_start_up_config_unlike_the_chain_file_is_said_and_not_applied() -> No
         "lower_replacement_value": -1.0,
         "upper_replacement_value": 100000.0,
     }
-    chain, replay, _ = replayed([(topic, 3 * NS, config_message(robot))])  # a latched message: a later recording
+    chain, _replay, _ = replayed([(topic, 3 * NS, config_message(robot))])  # a latched message: a later recording
     assert chain.filters[1].params.lower_threshold == 0.5
     notes = chain.activity.startup_notes()
     assert notes == [
