@@ -94,7 +94,13 @@ class ScanFilter:
         refused: dict[str, str] = {}
         for name, value in values.items():
             if name not in runtime:
-                refused[name] = "not a parameter the C++ filter takes at run time"
+                kind = self.type_names[0].split("/")[-1] if self.type_names else type(self).__name__
+                field = next((f for f in dataclasses.fields(self.params) if f.name == name), None)
+                refused[name] = (
+                    f"the {self.flavour} {kind} has no parameter {name}"
+                    if field is None or self.flavour not in field.metadata["flavours"]
+                    else "not a parameter the C++ filter takes at run time"
+                )
             elif (why := _wrong_type(value, hints[name]) or self.refuse(name, value)) is not None:
                 refused[name] = why
             else:

@@ -246,7 +246,7 @@ def test_changes_refused_by_the_filter_are_listed_with_why() -> None:
     chain.follow(ORIGIN, queues={"cut": queue})
     chain.activity.finish()
     refused = {c.parameter: c.why for c in chain.stats[0].parameter_changes if not c.applied}
-    assert refused["invert"] == "not a parameter the C++ filter takes at run time"
+    assert refused["invert"] == "the ros1 LaserScanRangeFilter has no parameter invert"
     assert "is not of the parameter's type" in refused["lower_threshold"]
     assert chain.filters[0].params.lower_threshold == 0.5
 

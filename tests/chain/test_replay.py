@@ -217,7 +217,7 @@ def test_ros2_parameter_events_of_the_node() -> None:
     listed = {c.parameter: (c.applied, c.why) for c in chain.stats[1].parameter_changes}
     assert listed == {
         "lower_threshold": (True, ""),
-        "disp_histogram": (False, "not a parameter the C++ filter takes at run time"),
+        "disp_histogram": (False, "the ros2 LaserScanRangeFilter has no parameter disp_histogram"),
     }
     assert chain.activity.startup_notes() == []
     assert followed.notes({"/parameter_events": EVENTS}) == [
