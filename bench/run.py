@@ -5,8 +5,8 @@
 For each format it times, as separate processes in the same run (median of --repeat runs):
 scanbatch filter, the copy floor (bench/baselines.py copy) and the naive script (bench/baselines.py
 naive), and reports scans/s, MB/s of input, peak RSS, and the ratios. Then it times each filter's
-update() on batches of 256 scans beside the C++ timings of tests/data/parity/TIMINGS.md. The table is
-printed and written to OUT/results.json.
+update() on batches of 256 scans beside the C++ timings of tests/data/parity/TIMINGS.md, and what switching
+filters on and off costs (bench/switching.py). The tables are printed and written to OUT/results.json.
 """
 
 from __future__ import annotations
@@ -293,6 +293,9 @@ def main() -> None:
             results.append(bench_format(fmt, sources[fmt], scratch, args.chain, args.repeat, args.scans))
             print(json.dumps(results[-1]), file=sys.stderr)
     costs = filter_costs()
+    from switching import switching_costs, table  # bench/switching.py: filters switched on and off (issue 16)
+
+    switching = switching_costs()
     machine = {
         "python": platform.python_version(),
         "machine": platform.machine(),
@@ -308,11 +311,13 @@ def main() -> None:
         "chain": args.chain.read_text(),
         "formats": results,
         "filters": costs,
+        "switching": switching,
     }
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "results.json").write_text(json.dumps(report, indent=2))
     print(f"machine: {machine}")
     print(_table(results, costs))
+    print(table(switching))
 
 
 def _cpu_name() -> str:

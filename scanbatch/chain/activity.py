@@ -3,10 +3,10 @@ scans' log times, a vectorised mask per batch, and the recorded parameter change
 
 ``Timeline`` holds what a ``when`` condition said over the recording (its test's result for each message of its
 topic, by log time); ``ParamQueue`` the reconfigure calls recorded for one filter (scanbatch.chain.replay fills
-it). ``Activity`` is one chain's view of them: ``segments`` cuts a batch into consecutive runs where a filter is
-on or off (and, while it is on, where a recorded change falls), ``reconfigure`` hands the filter the changes due
-before a run. The result is the same however the scans are batched: a run ends exactly where a window, the
-condition or a parameter changes.
+it). ``Activity`` is one chain's view of them: ``masks`` says, once per batch, which scans each filter is on for;
+``segments`` cuts a run of scans where a filter turns on or off (and, while it is on, where a recorded change
+falls); ``reconfigure`` hands the filter the changes due before a run. The result is the same however the scans
+are batched: a run ends exactly where a window, the condition or a parameter changes.
 """
 
 from __future__ import annotations
@@ -201,32 +201,39 @@ class Activity:
             on = held if on is None else on & held
         return on
 
-    def segments(self, stage: int, log_times: np.ndarray) -> list[Segment] | None:
-        """Consecutive runs of a batch's rows where the filter is on or off, cut also where a recorded parameter
-        change falls while it is on (a change applies from the first scan logged at or after it); None when the
-        filter is on for the whole batch with no change due (the usual case, at no cost)."""
-        n = len(log_times)
+    def masks(self, log_times: np.ndarray) -> list[np.ndarray | None]:
+        """Per stage, ``mask`` for a batch's log times, once per batch; None where the filter is on for all."""
+        out: list[np.ndarray | None] = []
+        for k in range(len(self.stages)):
+            on = self.mask(k, log_times)
+            out.append(None if on is None or on.all() else on)
+        return out
+
+    def due(self, stage: int) -> bool:
+        """Whether a recorded parameter change for the filter is still to be handed to it."""
         s = self.stages[stage]
-        pending = s.queue is not None and s.next_call < len(s.queue.times)
-        on = self.mask(stage, log_times) if n else None
-        if (on is None and not pending) or not n:
-            return None
+        return s.queue is not None and s.next_call < len(s.queue.times)
+
+    def segments(self, stage: int, on: np.ndarray | None, log_times: np.ndarray | None = None) -> list[Segment]:
+        """Consecutive runs of rows where the filter is on (``on``: per row, None: on for all) or off, cut also,
+        while it is on, where a recorded parameter change falls (give ``log_times`` when one is ``due``): a change
+        applies from the first scan that reaches its log time."""
         if on is None:
-            bounds, states = [0, n], [True]
+            n = len(log_times) if log_times is not None else 0
+            segments = [(0, n, True)]
         else:
-            cuts = np.flatnonzero(on[1:] != on[:-1]) + 1
-            bounds = [0, *cuts.tolist(), n]
-            states = on[[0, *cuts.tolist()]].tolist()
-        segments = [(a, b, bool(state)) for a, b, state in zip(bounds, bounds[1:], states)]
-        if pending:
-            assert s.queue is not None
-            reached = np.maximum.accumulate(log_times)  # a change holds from the first scan that reaches it
+            n = len(on)
+            cuts = (np.flatnonzero(on[1:] != on[:-1]) + 1).tolist()
+            bounds = [0, *cuts, n]
+            states = on[[0, *cuts]].tolist()
+            segments = [(a, b, bool(state)) for a, b, state in zip(bounds, bounds[1:], states)]
+        s = self.stages[stage]
+        if log_times is not None and s.queue is not None and s.next_call < len(s.queue.times):
+            reached = np.maximum.accumulate(log_times)
             due = np.searchsorted(reached, np.array(s.queue.times[s.next_call :], np.int64), side="left")
             cuts_at = sorted(set(due.tolist()) - {0, n})
             if cuts_at:
-                segments = [piece for seg in segments for piece in _cut(seg, cuts_at)]
-        if len(segments) == 1 and segments[0][2] and not pending:
-            return None
+                segments = [piece for segment in segments for piece in _cut(segment, cuts_at)]
         return segments
 
     def reconfigure(self, stage: int, until_ns: int) -> None:

@@ -145,21 +145,24 @@ class FilterChain:
             raise ScanbatchError("the chain switches filters on and off: follow() a recording before runs()")
         if activity is not None and log_times is None:
             raise ScanbatchError("the chain switches filters on and off: give each scan's log time")
+        masks = None if activity is None else activity.masks(log_times)  # type: ignore[arg-type]
         pending = [batch]
         if self.recorder is not None:
             self.recorder.begin(batch, context)
         for stage, (filt, stats) in enumerate(self.stages):
             passed: list[ScanBatch] = []
+            mask = None if masks is None else masks[stage]
             for part in pending:
                 if not len(part):
                     continue
-                times = None if activity is None else log_times[part.index]  # type: ignore[index]
-                segments = None if times is None or activity is None else activity.segments(stage, times)
-                if segments is None:
+                due = activity is not None and activity.due(stage)
+                if mask is None and not due:  # on for every scan, nothing to hand it: the usual case
                     self._stage(stage, filt, stats, part, context, passed)
                     continue
-                reached = np.maximum.accumulate(times)  # type: ignore[arg-type]
-                for start, end, on in segments:
+                assert activity is not None and log_times is not None
+                times = log_times[part.index] if due else None
+                reached = None if times is None else np.maximum.accumulate(times)
+                for start, end, on in activity.segments(stage, None if mask is None else mask[part.index], times):
                     piece = part if end - start == len(part) else part.select(slice(start, end))
                     if not on:
                         stats.scans_inactive += len(piece)
@@ -167,8 +170,8 @@ class FilterChain:
                             self.recorder.inactive_for(stage, piece)
                         passed.append(piece)
                         continue
-                    assert activity is not None and times is not None
-                    activity.reconfigure(stage, int(reached[start]))
+                    if reached is not None:
+                        activity.reconfigure(stage, int(reached[start]))
                     self._stage(stage, filt, stats, piece, context, passed)
             pending = passed
         if self.recorder is not None:

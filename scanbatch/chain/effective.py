@@ -40,7 +40,7 @@ def switch_dict(switch: Switch) -> dict[str, Any]:
     if switch.windows is not None:
         windows = []
         for window in switch.windows:
-            bounds = {}
+            bounds: dict[str, float | None] = {}
             for key, bound in (("from", window.start), ("to", window.end)):
                 if bound is not None:
                     bounds[f"{key}_time" if bound.absolute else key] = _seconds(bound)

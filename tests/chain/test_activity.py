@@ -290,6 +290,7 @@ def test_activity_masks_in_one_vectorised_step() -> None:
     activity: Activity = chain.follow(0)
     assert activity.stages[0].edges.tolist() == [NS, 4 * NS, 6 * NS, 8 * NS]
     t = np.array([0, NS - 1, NS, 4 * NS - 1, 4 * NS, 7 * NS, 8 * NS], np.int64)
-    assert activity.mask(0, t).tolist() == [False, False, True, True, False, True, False]
-    assert activity.segments(0, t) == [(0, 2, False), (2, 4, True), (4, 5, False), (5, 6, True), (6, 7, False)]
-    assert activity.segments(0, np.array([2 * NS, 3 * NS], np.int64)) is None  # on throughout: the fast path
+    (on,) = activity.masks(t)
+    assert on.tolist() == [False, False, True, True, False, True, False]
+    assert activity.segments(0, on) == [(0, 2, False), (2, 4, True), (4, 5, False), (5, 6, True), (6, 7, False)]
+    assert activity.masks(np.array([2 * NS, 3 * NS], np.int64)) == [None]  # on throughout: the fast path
