@@ -22,6 +22,7 @@ from scanbatch.io.definitions import modern_laserscan
 from scanbatch.io.recording import Chunk, DamageLog
 from scanbatch.scan import ScanBatch
 from scanbatch.scan_definition import DefinitionError, Transcoder, transcoder_for
+from scanbatch.switch_stage import SwitchStage
 from scanbatch.tf.gate import DEFAULT_WAIT_NS, TfGate
 
 DEFAULT_BATCH_SIZE = 256
@@ -57,6 +58,8 @@ class FilterOptions:
     cloud_topics: dict[str | None, str] = field(default_factory=dict)  # scan topic (None: any) -> cloud topic
     cloud_frame: str | None = None
     recorders: dict[str, ChainRecorder] | None = None  # plot/report: given, filled with one per scan topic
+    # --replay-params: per chain key (as ``chains``), the node whose recorded parameter changes are replayed
+    replay_nodes: dict[str | None, str] | None = None
 
 
 @dataclass
@@ -95,6 +98,8 @@ class RunSummary:
     damage: list[str] = field(default_factory=list)  # what was damaged in the input, and what became of it
     data_lost: bool = False  # some of the input could not be read
     transforms: dict[str, Any] = field(default_factory=dict)  # tf: TF messages read, refused, failed lookups
+    notes: list[str] = field(default_factory=list)  # switching filters: what was read around or not applied
+    origin_ns: int | None = None  # switching filters: the log time of the recording's first message
 
 
 # Writes filtered scans: the input messages they replace and one payload row per message (tf: or, with a
@@ -121,6 +126,10 @@ class _TopicRun:
         self.context = FilterContext()
         self.cloud: tuple[str, Any] | None = None  # (cloud frame, cloud connection) with --cloud-topic
         self.originals: dict[int, tuple[bytes, Transcoder]] = {}  # id of a transcoded pending scan -> its original
+        # switching filters: the stage, this topic's chain config and replayed node, its held batches
+        self.switch: SwitchStage | None = None
+        self.switch_of: tuple[ChainConfig, str | None] | None = None
+        self.waiting: Any = None
 
     def add(self, message: RawMessage, layout: Layout, emit: Emit) -> None:
         """Queue a scan; a scan of another beam count (or byte order) first flushes the run before it."""
@@ -173,14 +182,27 @@ class _TopicRun:
                     rows = self._rows(take[start][1], len(take[start][0].data))
 
     def _filter(self, take: list[tuple[RawMessage, Layout]], emit: Emit, versions: np.ndarray | None = None) -> None:
+        if self.gate is None:
+            self.held.bytes -= sum(len(m.data) for m, _ in take)
+        if self.switch is None:
+            self._run_chain(take, emit, versions)
+            return
+        if self.waiting is None:
+            self.waiting = self.switch.waiting(self._run_chain)
+        self.switch.hold(self.waiting, max(m.log_time for m, _ in take), take, emit, versions)  # until gone past
+
+    def _run_chain(self, take: list[tuple[RawMessage, Layout]], emit: Emit, versions: np.ndarray | None) -> None:
         messages = [m for m, _ in take]
         layouts = [layout for _, layout in take]
         payloads = [m.data for m in messages]
-        if self.gate is None:
-            self.held.bytes -= sum(map(len, payloads))
         batch = decode_scans(payloads, layouts)
         context = self.context if versions is None else dataclasses.replace(self.context, tf_as_of=versions)
-        runs = self.chain.runs(batch, context)  # several when a filter changed beam counts unevenly
+        log_times = None
+        if self.switch is not None:  # switching filters: placed in the recording, told each scan's log time
+            assert self.switch_of is not None
+            self.switch.follow(self.chain, *self.switch_of)
+            log_times = np.fromiter((m.log_time for m in messages), np.int64, len(messages))
+        runs = self.chain.runs(batch, context, log_times)  # several when a filter changed beam counts unevenly
         passed = sum(len(out) for out in runs)
         summary = self.summary
         summary.scans_dropped += len(batch) - passed
@@ -253,6 +275,8 @@ def run_filter(
             continue
         if reader.info.connections_first and not selection_checked:  # a typo in --topic fails before any work
             _check_selection(options, job.seen_topics)
+            if job.switch is not None:
+                job.switch.check(job.seen_topics)  # so does a condition on a topic that is not there
             selection_checked = True
         if isinstance(record, RawMessage):
             job.message(record)
@@ -288,6 +312,7 @@ class _FilterJob:
         self.gated: list[_TopicRun] = []  # tf: the runs that hold scans back for their transforms
         self.transcoders: dict[int, Transcoder] = {}  # scan connections of another LaserScan definition
         self.held = _Held()  # payload bytes waiting in the batches of every topic
+        self.switch = _switch_stage(options)  # None unless a chain switches filters or parameters are replayed
 
     def connection(self, connection: Connection) -> None:
         if connection.topic in {r.summary.output_topic for r in self.runs.values() if r.output_handle is not None}:
@@ -299,6 +324,8 @@ class _FilterJob:
         self._note_unkept(connection)
         if self.feed is not None:
             self.feed.watch(connection)  # tf
+        if self.switch is not None:
+            self.switch.watch(connection)
         if _selected(connection, self.options):
             try:
                 transcoder = transcoder_for(connection)  # decided once per connection, never per scan
@@ -319,6 +346,10 @@ class _FilterJob:
                 _attach_tf(run, connection, self.options, self.feed, self.writer, self.seen_topics, self.runs)
                 if run.gate is not None:
                     self.gated.append(run)
+            if new and self.switch is not None:
+                key = connection.topic if connection.topic in self.options.chains else None
+                nodes = self.options.replay_nodes
+                run.switch, run.switch_of = self.switch, (self.options.chains[key], nodes[key] if nodes else None)
             if transcoder is not None:
                 self.transcoders[connection.id] = transcoder
             self.scan_runs[connection.id] = run
@@ -356,6 +387,8 @@ class _FilterJob:
 
     def message(self, message: RawMessage) -> None:
         self.summary.messages_in += 1
+        if self.switch is not None:
+            self.switch.see(message)
         if self.feed is not None:
             self.transforms(message)  # tf
         if self.scan(message) and self.options.replace:
@@ -396,6 +429,12 @@ class _FilterJob:
         wanted = chunk.channel_ids & self.scan_runs.keys()
         if self.feed is not None:
             wanted |= chunk.channel_ids & self.feed.connection_ids  # tf
+        if self.switch is not None:
+            wanted |= chunk.channel_ids & self.switch.connection_ids  # conditions, recorded parameter changes
+            if self.switch.origin_ns is None:  # the recording's first message: in its first chunk
+                first = next(iter(chunk.messages()), None)
+                if first is not None:
+                    self.switch.start(first.log_time)
         try:
             taken = list(chunk.messages_of(wanted)) if wanted and chunk.bounded else None
             copied = not (self.options.replace and wanted & self.scan_runs.keys()) and self.writer.copy_chunk(chunk)
@@ -408,6 +447,8 @@ class _FilterJob:
             self.summary.messages_in += chunk.message_count
             self.summary.messages_written += chunk.message_count
             for message in taken if taken is not None else chunk.messages_of(wanted):
+                if self.switch is not None:
+                    self.switch.see(message)
                 if self.feed is not None:
                     self.transforms(message)  # tf
                 self.scan(message)
@@ -444,6 +485,9 @@ class _FilterJob:
                 run.release(0, self.emit, final=True)  # tf: the end of input answers every held scan
             else:
                 run.flush(self.emit)
+        if self.switch is not None:
+            self.summary.notes = self.switch.finish(self.seen_topics)
+            self.summary.origin_ns = self.switch.origin_ns
         _check_selection(self.options, self.seen_topics)
         if self.feed is not None:
             self.feed.check()
@@ -474,6 +518,14 @@ def _new_run(connection: Connection, options: FilterOptions, held: _Held) -> _To
     if options.recorders is not None:  # plot/report: per-scan counts of each filter
         options.recorders[topic] = chain.record()
     return _TopicRun(topic, output_topic, chain, config.source, options.batch_size, held)
+
+
+def _switch_stage(options: FilterOptions) -> SwitchStage | None:
+    """The windows, conditions and recorded parameter changes of the chains; None (no cost) without any."""
+    if options.replay_nodes is None and not any(c.switches for c in options.chains.values()):
+        return None
+    chains = [FilterChain(c, options.disabled, options.compat) for c in options.chains.values()]
+    return SwitchStage.create(options.chains, chains, options.replay_nodes)
 
 
 def _tf_feed(options: FilterOptions) -> Any:

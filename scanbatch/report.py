@@ -56,12 +56,29 @@ def summary_text(summary: RunSummary) -> str:
         for f in topic.filters:
             state = "" if f.enabled else " (disabled)"
             failed = f", failed {f.scans_failed} scans" if f.scans_failed else ""
-            lines.append(f"    {f.name} [{f.type.split('/')[-1]}]{state}: changed {f.beams_changed} beams{failed}")
+            off = f", off for {f.scans_inactive} of {f.scans + f.scans_inactive} scans" if f.scans_inactive else ""
+            lines.append(
+                f"    {f.name} [{f.type.split('/')[-1]}]{state}: changed {f.beams_changed} beams{failed}{off}"
+            )
+            lines += _change_lines(f, summary)
         if topic.cloud_topic:
             missing = f", {topic.clouds_failed} scans without (no transform)" if topic.clouds_failed else ""
             lines.append(f"    clouds -> {topic.cloud_topic}: {topic.clouds_out}{missing}")
     lines += _transform_lines(summary.transforms)
     return "\n".join(lines)
+
+
+def _change_lines(stats: Any, summary: RunSummary) -> list[str]:
+    """--replay-params: the recorded parameter changes of a filter, applied or not (time after the first message)."""
+    lines = []
+    origin = summary.origin_ns or 0
+    for change in stats.parameter_changes:
+        when = f"{(change.time_ns - origin) / 1e9:.3f} s"
+        if change.applied:
+            lines.append(f"      {when}: {change.parameter} = {change.value!r}")
+        else:
+            lines.append(f"      {when}: {change.parameter} = {change.value!r} not applied: {change.why}")
+    return lines
 
 
 def _transform_lines(transforms: dict[str, Any]) -> list[str]:
