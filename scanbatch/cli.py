@@ -131,6 +131,28 @@ def _chain_warnings(chains: list[Any], strict: bool) -> None:
 _NODE_HELP = "The node whose chain to read, in a file with chains for several nodes."
 
 
+def _with_active(chains: dict[str | None, ChainConfig], values: tuple[str, ...]) -> dict[str | None, ChainConfig]:
+    """``--active NAME=FROM:TO``: the windows of the filters it names, in every chain that has them."""
+    from scanbatch.chain.switches import check_active, parse_active_options, with_active
+
+    if not values:
+        return chains
+    windows = parse_active_options(values)
+    check_active(chains.values(), windows)
+    return {topic: with_active(config, windows) for topic, config in chains.items()}
+
+
+def _replay_nodes(chains: dict[str | None, ChainConfig], nodes: tuple[str, ...]) -> dict[str | None, str]:
+    """--replay-params: per chain, the node whose recorded changes apply (its file's node, --node, or the default)."""
+    from scanbatch.chain.replay import replay_node
+
+    node_of = {}
+    for value in nodes:
+        topic, _, node = value.rpartition("=")
+        node_of[topic or None] = node
+    return {key: replay_node(config, node_of.get(key, node_of.get(None))) for key, config in chains.items()}
+
+
 def _parse_renames(values: tuple[str, ...]) -> dict[str, str]:
     renames = {}
     for value in values:
@@ -272,6 +294,18 @@ def _percent(ctx: click.Context, param: click.Parameter, value: str | None) -> f
     help="Behave as this laser_filters release (default: the chain file's layout decides).",
 )
 @click.option("--disable", "disabled", multiple=True, metavar="NAME", help="Skip the filter of this name. Repeatable.")
+@click.option(
+    "--active",
+    "active",
+    multiple=True,
+    metavar="NAME=FROM:TO",
+    help="Run filter NAME only FROM..TO seconds after the first message (instead of its windows). Repeatable.",
+)
+@click.option(
+    "--replay-params",
+    is_flag=True,
+    help="Apply the parameter changes recorded for the node (--node; dynamic_reconfigure, /parameter_events).",
+)
 @click.option("--batch-size", type=click.IntRange(1), default=256, show_default=True, help="Scans per batch.")
 @_max_chunk_option
 @click.option(
@@ -354,6 +388,8 @@ def filter_command(
     compression: str | None,
     compat: str | None,
     disabled: tuple[str, ...],
+    active: tuple[str, ...],
+    replay_params: bool,
     batch_size: int,
     max_chunk: int,
     tf_topics: tuple[str, ...],
@@ -382,8 +418,9 @@ def filter_command(
     if as_json:
         json_mode(err=output_path == STDIO)
     refuse_terminals(input_path, output_path)
+    configs = _with_active(_parse_chains(chains, compat, nodes), active)
     options = FilterOptions(
-        chains=_parse_chains(chains, compat, nodes),
+        chains=configs,
         topics=topics,
         output_topics=_parse_renames(renames),
         replace=replace,
@@ -391,6 +428,7 @@ def filter_command(
         compat=compat,
         batch_size=batch_size,
         **_parse_tf_options(tf_topics, tf_static_topics, static_transforms, tf_wait, cloud_topics, cloud_frame),
+        replay_nodes=_replay_nodes(configs, nodes) if replay_params else None,
     )
     if replace and renames:
         raise ScanbatchError("--replace and --output-topic exclude each other")
@@ -434,6 +472,8 @@ def filter_command(
         raise
     for note in summary.damage:
         warn(f"{summary.input}: {note}")
+    for note in summary.notes:  # switching filters: condition messages read around, changes not applied
+        warn(note)
     error, code = None, 0
     if summary.data_lost:
         error = (
@@ -602,14 +642,16 @@ def filters_command(name: str | None, as_json: bool) -> None:
 @click.option("--compat", type=click.Choice(FLAVOURS), help="Read the chain as this laser_filters release.")
 @click.option("--node", metavar="NODE", help=_NODE_HELP)
 @click.option("--strict", is_flag=True, help="A chain ROS reads otherwise than it seems to say is an error.")
+@click.option("--active", "active", multiple=True, metavar="NAME=FROM:TO", help="As for filter: a filter's windows.")
 @handles_errors
-def check_command(chain_path: str, compat: str | None, node: str | None, strict: bool) -> None:
-    """Validate a chain file without a recording; print every filter's parameters as it runs with them."""
+def check_command(chain_path: str, compat: str | None, node: str | None, strict: bool, active: tuple[str, ...]) -> None:
+    """Validate a chain file without a recording; print every filter's parameters as it runs with them, and when
+    it runs (its windows and condition)."""
     from scanbatch.chain.chain import FilterChain
     from scanbatch.chain.effective import parameters_text
 
     _stdout_open("the verdict")
-    chain = FilterChain(load_chain(chain_path, compat, node))
+    chain = FilterChain(_with_active({None: load_chain(chain_path, compat, node)}, active)[None])
     _chain_warnings([chain], strict)
     where = f", node {chain.config.node}" if chain.config.node else ""
     click.echo(f"{chain_path}: ok, {len(chain.stats)} filters, read as {chain.flavour}{where}")
