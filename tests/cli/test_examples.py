@@ -60,3 +60,39 @@ def test_the_example_chain_keeps_each_filter_to_its_job(tmp_path, run_cli):
     on_wall = (np.abs(wall_y - wall) < 0.05) & (wall_x > x0 - 0.1) & (wall_x < x1 + 0.1)
     # all but a gap beside a stray echo (the mean of the wall and the echo; 23 beams of 400 scans)
     assert on_wall.mean() > 0.99, on_wall.mean()
+
+
+def _load(path: Path, name: str):
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_docking_mcap_is_what_make_docking_writes(tmp_path):
+    _load(EXAMPLES / "docking" / "make_docking.py", "make_docking").main(tmp_path / "docking.mcap")
+    assert (tmp_path / "docking.mcap").read_bytes() == (EXAMPLES / "docking" / "docking.mcap").read_bytes()
+
+
+def test_the_docking_chain_clears_the_box_while_docking_only(tmp_path, run_cli):
+    """The plate ahead is removed while /docking/active is true, and seen before and after (backing off)."""
+    docking = _load(EXAMPLES / "docking" / "make_docking.py", "make_docking")
+    output = tmp_path / "out.mcap"
+    chain = EXAMPLES / "docking" / "chain.yaml"
+    result = run_cli("filter", EXAMPLES / "docking" / "docking.mcap", output, "--chain", chain, "--json")
+    assert result.exit_code == 0, result.output
+    (box,) = json.loads(result.stdout)["topics"][0]["filters"]
+    begin, end = docking.DOCKING
+    assert (box["scans"], box["scans_inactive"]) == ((end - begin) * 20, 400 - (end - begin) * 20)
+    raw, out = _scans(output, "/scan"), _scans(output, "/scan_filtered")
+    t = np.arange(400) / 20.0
+    ahead = 180 + np.arange(-10, 11)  # the beams straight ahead (angle 0 is beam 180)
+    base = docking.base_x(t)
+    plate = docking.PLATE[0] - base  # the plate's x in base_link; the box holds 0.1 < x < 1.0
+    plate_in_box = (plate > 0.1) & (plate < 1.0)
+    clear = np.abs(plate - 1.0) > 0.03  # not at the box's face, where the range noise decides
+    cleared = np.isnan(out[:, ahead]).any(axis=1) & ~np.isnan(raw[:, ahead]).any(axis=1)
+    on = (t > begin) & (t <= end)  # the message at a change is logged 2 µs after the scan of that instant
+    assert (cleared == (on & plate_in_box))[clear].all()
+    assert (plate_in_box & ~on).sum() > 20  # backing off: in the box, and seen
+    assert (out[~on].view(np.uint32) == raw[~on].view(np.uint32)).all()  # off: scans pass unchanged
