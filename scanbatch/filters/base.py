@@ -54,6 +54,7 @@ class ScanFilter:
     stateful: ClassVar[bool] = False
     differences: ClassVar[str] = ""
     reconfigurable: ClassVar[tuple[str, ...]] = ()
+    reconfigurable_ros2: ClassVar[tuple[str, ...]] = ()  # more that ROS 2's callback takes
 
     def __init__(self, params: Any, flavour: Flavour) -> None:
         self.params = params
@@ -77,7 +78,8 @@ class ScanFilter:
     def runtime_parameters(self) -> tuple[str, ...]:
         """The ``reconfigurable`` parameters this filter's release has (scanbatch's ROS 2 model lacks a few)."""
         fields = {f.name: f for f in dataclasses.fields(self.params)}
-        return tuple(n for n in self.reconfigurable if n in fields and self.flavour in fields[n].metadata["flavours"])
+        names = (*self.reconfigurable, *(self.reconfigurable_ros2 if self.flavour == "ros2" else ()))
+        return tuple(n for n in names if n in fields and self.flavour in fields[n].metadata["flavours"])
 
     def reconfigure(self, values: Mapping[str, Any]) -> dict[str, str]:
         """Take the values of one reconfigure call from the next scan on, as the C++ callback takes them (Noetic:

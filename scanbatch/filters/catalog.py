@@ -49,6 +49,8 @@ def catalog() -> list[dict[str, Any]]:
                 "parameters": params,
                 "differences": cls.differences,
                 "stateful": cls.stateful,
+                "reconfigurable": list(cls.reconfigurable),  # taken at run time (--replay-params)
+                "reconfigurable_ros2": list(cls.reconfigurable_ros2),
             }
         )
     return entries
@@ -66,6 +68,9 @@ def catalog_text(entries: list[dict[str, Any]]) -> str:
             if p["minimum"] is not None or p["maximum"] is not None:
                 span = f", in [{p['minimum']}, {p['maximum']}]"
             lines.append(f"  - {p['name']} ({p['type']}, {default}{span}{only}): {p['doc']}")
+        if entry["reconfigurable"]:
+            names = ", ".join(entry["reconfigurable"]) + "".join(f", {n} (ROS 2)" for n in entry["reconfigurable_ros2"])
+            lines.append(f"  Taken at run time (dynamic_reconfigure; --replay-params): {names}")
         if entry["differences"]:
             lines.append(f"  Differences from the C++ package: {entry['differences']}")
     return "\n".join(lines).lstrip("\n")

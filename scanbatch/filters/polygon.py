@@ -124,16 +124,12 @@ class StaticPolygonParams(PolygonParams):
 class _PolygonBase(ScanFilter):
     """What both polygon filters share: the padded polygon, and taking new values at run time."""
 
-    # PolygonFilter.cfg; ROS 2's callback (2025 releases) takes polygon_frame too
-    reconfigurable = ("polygon", "polygon_padding", "invert", "polygon_frame")
+    reconfigurable = ("polygon", "polygon_padding", "invert")  # PolygonFilter.cfg
+    reconfigurable_ros2 = ("polygon_frame",)  # ROS 2's callback (2025 releases) takes it too
 
     def __init__(self, params: PolygonParams, flavour: Flavour) -> None:
         super().__init__(params, flavour)
         self.vx, self.vy = padded(params.polygon, params.polygon_padding)
-
-    def runtime_parameters(self) -> tuple[str, ...]:
-        names = super().runtime_parameters()
-        return names if self.flavour == ROS2 else tuple(n for n in names if n != "polygon_frame")
 
     def reconfigure(self, values: Mapping[str, Any]) -> dict[str, str]:
         """LaserScanPolygonFilterBase::reconfigureCB: the polygon string parsed (one that does not parse, or has

@@ -218,3 +218,22 @@ def test_static_polygon_is_moved_again_after_a_call() -> None:
             assert (filt.vx.tolist(), filt.vy.tolist()) == padded_again(*moved, 0.1)
             filt.update(scan, context)
             assert filt.in_frame["laser"][0].tolist() == [f32(v - 0.25) for v in filt.vx.tolist()]
+
+
+def test_the_catalogue_lists_the_run_time_parameters() -> None:
+    from scanbatch.filters.catalog import catalog, catalog_text, find_entries
+
+    entries = {e["type"]: e for e in catalog()}
+    assert entries["laser_filters/ScanShadowsFilter"]["reconfigurable"] == [
+        "min_angle",
+        "max_angle",
+        "window",
+        "neighbors",
+        "remove_shadow_start_point",
+    ]
+    assert entries["laser_filters/LaserScanMaskFilter"]["reconfigurable"] == []
+    text = catalog_text(find_entries(catalog(), "LaserScanPolygonFilter"))
+    assert (
+        "  Taken at run time (dynamic_reconfigure; --replay-params): polygon, polygon_padding, invert, "
+        "polygon_frame (ROS 2)" in text.splitlines()
+    )
