@@ -1,7 +1,8 @@
 """The figures, drawn with matplotlib's object API (no pyplot, no display): a scan before/after, a timeline.
 
 Every data artist carries a ``gid`` (``raw``, ``filtered``, ``removed:NAME``, ``changed:NAME``,
-``shape:NAME``, ``share:NAME``, ``dropped:NAME``) so tests and callers can find what was drawn.
+``shape:NAME``, ``share:NAME``, ``dropped:NAME``, ``active:NAME``, ``shade:NAME``) so tests and callers can find
+what was drawn.
 Filter colours follow the chain's order and are the same in both figures.
 """
 
@@ -133,9 +134,16 @@ def scan_figure(trace: ScanTrace, title: str, shapes: Sequence[Shape] = (), note
 
 
 def timeline_figure(timeline: Timeline, title: str, mark_x: float | None = None) -> Figure:
-    """Per filter the share of beams it changed in each scan over time, and the scans each filter dropped."""
+    """Per filter the share of beams it changed in each scan over time, and the scans each filter dropped; when
+    filters were switched off for some scans, a strip of each one's active spans (also shaded above)."""
     fig = Figure(figsize=(11, 6), layout="constrained")
-    top, bottom = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [3, 1]})
+    switched = timeline.switched
+    if switched:
+        ratios = [3, 0.25 + 0.25 * len(switched), 1]
+        top, strip, bottom = fig.subplots(3, 1, sharex=True, gridspec_kw={"height_ratios": ratios})
+        _active_spans(timeline, switched, top, strip)
+    else:
+        top, bottom = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [3, 1]})
     x = timeline.x
     share = timeline.share
     binned = len(timeline) > MAX_TIMELINE_POINTS
@@ -187,6 +195,23 @@ def timeline_figure(timeline: Timeline, title: str, mark_x: float | None = None)
     span = f" over {x[-1]:.1f} s" if timeline.by_stamp else ""
     top.set_title(f"{title}: {len(timeline)} scans{span}, {int(dropped.sum())} dropped", fontsize="medium", loc="left")
     return fig
+
+
+def _active_spans(timeline: Timeline, switched: list[int], top, strip) -> None:
+    """Each switched filter's active spans: a bar per filter in ``strip``, a light band in ``top``."""
+    for row, stage in enumerate(switched):
+        name = timeline.names[stage]
+        spans = timeline.active_spans(stage)
+        strip.broken_barh(
+            [(a, max(b - a, 1e-9)) for a, b in spans], (row - 0.35, 0.7), color=colour(stage), gid=f"active:{name}"
+        )
+        for a, b in spans:
+            top.axvspan(a, b, color=colour(stage), alpha=0.07, lw=0, gid=f"shade:{name}")
+    strip.set_yticks(range(len(switched)), [timeline.names[s] for s in switched], fontsize="small")
+    strip.set_ylim(-0.6, len(switched) - 0.4)
+    strip.invert_yaxis()
+    strip.set_ylabel("on")
+    strip.grid(True, axis="x", color="#e6e6e6", lw=0.6)
 
 
 def _binned_max(

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -20,10 +20,34 @@ class Timeline:
     beams: np.ndarray  # (n,) input beam counts
     changed: np.ndarray  # (n, filters) beams each filter changed or removed in that scan
     failed_by: np.ndarray  # (n,) the filter that failed (dropped) the scan, NOT_FAILED where none did
+    # (n, filters): the scans each filter passed unchanged while switched off (its windows, its condition)
+    inactive: np.ndarray | None = field(default=None)
 
     @classmethod
     def from_recorder(cls, topic: str, recorder: ChainRecorder) -> Timeline:
-        return cls(topic, recorder.names, recorder.stamp_ns, recorder.beams, recorder.changed, recorder.failed_by)
+        return cls(
+            topic,
+            recorder.names,
+            recorder.stamp_ns,
+            recorder.beams,
+            recorder.changed,
+            recorder.failed_by,
+            recorder.inactive,
+        )
+
+    @property
+    def switched(self) -> list[int]:
+        """The filters that were switched off for some scans."""
+        if self.inactive is None:
+            return []
+        return [stage for stage in range(len(self.names)) if self.inactive[:, stage].any()]
+
+    def active_spans(self, stage: int) -> list[tuple[float, float]]:
+        """(from, to) on the ``x`` axis of each run of scans a filter was on for (to: the next scan's x)."""
+        on = np.ones(len(self), bool) if self.inactive is None else ~self.inactive[:, stage]
+        x = self.x
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(np.int8), [0]])))
+        return [(float(x[a]), float(x[min(b, len(x) - 1)])) for a, b in zip(edges[::2], edges[1::2], strict=True)]
 
     def __len__(self) -> int:
         return len(self.stamp_ns)

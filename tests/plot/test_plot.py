@@ -374,6 +374,23 @@ def test_timeline_figure_plots_each_filter_share_and_the_dropped_scans():
     assert fig.axes[0].get_title(loc="left") == "/scan through c.yaml: 5 scans over 2.0 s, 2 dropped"
 
 
+def test_timeline_figure_shades_each_switched_filters_active_spans():
+    stamps = np.arange(6, dtype=np.int64) * 10**9
+    inactive = np.array([[True, False], [False, False], [False, False], [True, False], [False, False], [True, False]])
+    timeline = Timeline("/scan", ["box", "range"], stamps, np.full(6, 100), np.zeros((6, 2)), np.full(6, -1), inactive)
+    assert timeline.switched == [0]
+    assert timeline.active_spans(0) == [(1.0, 3.0), (4.0, 5.0)]  # each run to the next scan
+    fig = timeline_figure(timeline, "t")
+    bars = by_gid(fig, "active:box")
+    assert [tuple(np.round(path.vertices[[0, 2], 0], 9)) for path in bars.get_paths()] == [(1.0, 3.0), (4.0, 5.0)]
+    shades = [a for a in fig.axes[0].patches if a.get_gid() == "shade:box"]
+    assert [(p.get_x(), p.get_x() + p.get_width()) for p in shades] == [(1.0, 3.0), (4.0, 5.0)]
+    assert fig.axes[1].get_yticklabels()[0].get_text() == "box" and len(fig.axes) == 3
+    assert all(a.get_gid() != "active:range" for a in fig.axes[1].collections)
+    plain = Timeline("/scan", ["range"], stamps, np.full(6, 100), np.zeros((6, 1)), np.full(6, -1))
+    assert len(timeline_figure(plain, "t").axes) == 2  # nothing switched: no strip
+
+
 def test_long_timelines_keep_their_spikes():
     n = 3 * MAX_TIMELINE_POINTS
     changed = np.zeros((n, 1), np.int64)
