@@ -133,7 +133,8 @@ _NODE_HELP = "The node whose chain to read, in a file with chains for several no
 
 def _with_active(chains: dict[str | None, ChainConfig], values: tuple[str, ...]) -> dict[str | None, ChainConfig]:
     """``--active NAME=FROM:TO``: the windows of the filters it names, in every chain that has them."""
-    from scanbatch.chain.switches import check_active, parse_active_options, with_active
+    from scanbatch.chain.config import check_active, with_active
+    from scanbatch.chain.switches import parse_active_options
 
     if not values:
         return chains

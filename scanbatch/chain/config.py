@@ -12,10 +12,11 @@ scanbatch.filters.notes).
 
 from __future__ import annotations
 
+import difflib
 import math
 import re
-from collections.abc import Mapping
-from dataclasses import dataclass, field
+from collections.abc import Collection, Mapping
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +24,7 @@ import yaml
 
 from scanbatch.bounded_yaml import BoundedLoader, read_text
 from scanbatch.chain.layout import MarkedDict, locate
-from scanbatch.chain.switches import SWITCH_KEYS, Switch, parse_switch
+from scanbatch.chain.switches import SWITCH_KEYS, Switch, Window, parse_switch
 from scanbatch.errors import ScanbatchError
 from scanbatch.filters.notes import collected, warn
 from scanbatch.filters.spec import FilterSpec, parse_filter_list
@@ -135,3 +136,25 @@ def _refuse_duplicate_names(specs: tuple[FilterSpec, ...]) -> None:
                 f"{seen[spec.name].line}); names must be unique"
             )
         seen[spec.name] = spec
+
+
+def with_active(config: ChainConfig, windows: Mapping[str, tuple[Window, ...]]) -> ChainConfig:
+    """``config`` with the windows of the named filters replaced (``--active``); their ``when`` stays."""
+    names = {spec.name for spec in config.filters}
+    switches = dict(config.switches)
+    for name, spans in windows.items():
+        if name in names:
+            old = switches.get(name, Switch())
+            switches[name] = replace(old, windows=spans, overridden=True)
+    return replace(config, switches=switches)
+
+
+def check_active(configs: Collection[ChainConfig], windows: Mapping[str, tuple[Window, ...]]) -> None:
+    """Refuse an ``--active NAME`` that names no filter of any chain."""
+    names = {spec.name for config in configs for spec in config.filters}
+    if unknown := sorted(set(windows) - names):
+        close = difflib.get_close_matches(unknown[0], sorted(names), n=1, cutoff=0.6)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise ScanbatchError(
+            f"--active {unknown[0]}: no filter of that name in the chain{hint} ({', '.join(map(repr, sorted(names)))})"
+        )

@@ -20,18 +20,15 @@ from __future__ import annotations
 import difflib
 import math
 from collections.abc import Collection, Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from decimal import Decimal, InvalidOperation
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from scanbatch.errors import ScanbatchError
 from scanbatch.filters.notes import warn
 from scanbatch.filters.spec import FilterSpec, line_of
 from scanbatch.flavour import ROS2, Flavour
 from scanbatch.scan import NS
-
-if TYPE_CHECKING:
-    from scanbatch.chain.config import ChainConfig
 
 SWITCH_KEYS = ("active", "when")  # the filter entry keys read here
 END_OF_TIME = (1 << 63) - 1  # an open window's end (ns)
@@ -305,28 +302,6 @@ def parse_active_options(values: Collection[str]) -> dict[str, tuple[Window, ...
             raise ScanbatchError(f"--active {value!r}: write NAME=FROM:TO, e.g. dock_box=12.5:40 (seconds)")
         windows.setdefault(name, []).append(window_from_text(span, f"--active {value}"))
     return {name: tuple(spans) for name, spans in windows.items()}
-
-
-def with_active(config: ChainConfig, windows: Mapping[str, tuple[Window, ...]]) -> ChainConfig:
-    """``config`` with the windows of the named filters replaced (``--active``); their ``when`` stays."""
-    names = {spec.name for spec in config.filters}
-    switches = dict(config.switches)
-    for name, spans in windows.items():
-        if name in names:
-            old = switches.get(name, Switch())
-            switches[name] = replace(old, windows=spans, overridden=True)
-    return replace(config, switches=switches)
-
-
-def check_active(configs: Collection[ChainConfig], windows: Mapping[str, tuple[Window, ...]]) -> None:
-    """Refuse an ``--active NAME`` that names no filter of any chain."""
-    names = {spec.name for config in configs for spec in config.filters}
-    if unknown := sorted(set(windows) - names):
-        close = difflib.get_close_matches(unknown[0], sorted(names), n=1, cutoff=0.6)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
-        raise ScanbatchError(
-            f"--active {unknown[0]}: no filter of that name in the chain{hint} ({', '.join(map(repr, sorted(names)))})"
-        )
 
 
 def _seconds_text(ns: int) -> str:

@@ -8,15 +8,13 @@ import pytest
 import yaml
 
 from scanbatch.chain.chain import FilterChain
-from scanbatch.chain.config import parse_chain
+from scanbatch.chain.config import check_active, parse_chain, with_active
 from scanbatch.chain.effective import chain_parameters, parameters_text
 from scanbatch.chain.switches import (
     END_OF_TIME,
     Bound,
     Window,
-    check_active,
     parse_active_options,
-    with_active,
 )
 from scanbatch.errors import ScanbatchError
 
