@@ -346,9 +346,9 @@ class _FilterJob:
                 _attach_tf(run, connection, self.options, self.feed, self.writer, self.seen_topics, self.runs)
                 if run.gate is not None:
                     self.gated.append(run)
-            if new and self.switch is not None:
+            nodes = self.options.replay_nodes
+            if new and self.switch is not None and (run.chain.switched or nodes is not None):
                 key = connection.topic if connection.topic in self.options.chains else None
-                nodes = self.options.replay_nodes
                 run.switch, run.switch_of = self.switch, (self.options.chains[key], nodes[key] if nodes else None)
             if transcoder is not None:
                 self.transcoders[connection.id] = transcoder
