@@ -444,3 +444,90 @@ def test_replay_params_from_ros2_parameter_events(tmp_path, run_cli, detail):
         "--replay-params: cut: the start-up config recorded at 0.000 s differs from the chain file: lower_threshold "
         "0.7 (the chain file: 0.5); the chain file's values hold until a recorded change"
     ]
+
+
+def _tf(stamp: int, x: float):
+    T = ROS2_STORE.types
+    header = T["std_msgs/msg/Header"](
+        stamp=T["builtin_interfaces/msg/Time"](sec=stamp // NS, nanosec=stamp % NS), frame_id="odom"
+    )
+    transform = T["geometry_msgs/msg/TransformStamped"](
+        header=header,
+        child_frame_id="laser",
+        transform=T["geometry_msgs/msg/Transform"](
+            translation=T["geometry_msgs/msg/Vector3"](x=x, y=0.0, z=0.0),
+            rotation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+        ),
+    )
+    return T["tf2_msgs/msg/TFMessage"](transforms=[transform])
+
+
+@pytest.mark.parametrize("size", ["1", "7", "1000"])
+def test_a_frame_aware_filter_in_a_window_looks_up_transforms_read_while_it_was_off(tmp_path, run_cli, size):
+    """The laser drives along x in odom; the box (in odom) runs from 2.95 s on, and its first scans interpolate
+    between /tf samples logged while it was off."""
+    scans = make_scans(9)
+    samples = [(FIRST + k * 50_000_000, 0.1 * k) for k in range(N * 2 + 4)]  # 20 Hz, logged at their stamps
+    tf = [("/tf", "tf2_msgs/msg/TFMessage", t, _tf(t, x)) for t, x in samples]
+    source = tmp_path / "in.mcap"
+    write_recording(source, "mcap", "cdr", scans, log_times=SCAN_AT, others=False, extra_messages=tf)
+    box = {
+        "name": "box",
+        "type": "laser_filters/LaserScanBoxFilter",
+        "active": ["2.95:4.45"],
+        "params": {**BOX, "box_frame": "odom", "min_x": 1.5, "max_x": 2.5},
+    }
+    output = tmp_path / "out.mcap"
+    result, summary = run_filter(run_cli, source, output, write_chain(tmp_path, [box]), "--batch-size", size)
+    assert result.exit_code == 0, result.output
+    buffer = TransformBuffer()
+    for t, x in samples:
+        buffer.set_transform(TransformRecord("odom", "laser", t, (x, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0)), static=False)
+    alone = build_filter(parse_chain(yaml.safe_dump({"scan_filter_chain": [box]}), "x").filters[0], "ros1")
+    got = output_scans(output, "mcap", "cdr")
+    seen = 0
+    for (_, message), scan, t in zip(got, scans, SCAN_AT, strict=True):
+        ranges = np.array(scan.ranges, np.float32)
+        if inside([(2.95, 4.45)], t):
+            one = ScanBatch.empty(1, len(ranges), 0)
+            one.ranges[0] = ranges
+            one.angle_min[:], one.angle_increment[:], one.angle_max[:] = -0.6, 0.05, 0.55
+            one.range_min[:], one.range_max[:], one.scan_time[:] = 0.05, 10.0, 0.1
+            one.stamp_sec[:], one.stamp_nsec[:], one.frame_id[:] = t // NS, t % NS, "laser"
+            out = alone.update(one, FilterContext(tf=buffer))
+            assert out.ok.all()
+            ranges = out.ranges[0]
+            seen += 1
+        assert bits(message.ranges) == bits(ranges)
+    assert summary["topics"][0]["filters"][0]["scans"] == seen == 15
+    assert any(np.isnan(m.ranges).sum() > np.isnan(s.ranges).sum() for (_, m), s in zip(got, scans))
+
+
+def test_one_topic_switches_and_another_does_not(tmp_path, run_cli):
+    scans = make_scans(3)
+    source = tmp_path / "in.mcap"
+    write_recording(
+        source,
+        "mcap",
+        "cdr",
+        scans,
+        log_times=SCAN_AT,
+        others=False,
+        more_scans={"/rear": make_scans(4)},
+        extra_messages=dock_messages("cdr"),
+    )
+    switched = write_chain(tmp_path, CHAIN[:1], "front.yaml")
+    plain = write_chain(tmp_path, [{k: v for k, v in CHAIN[0].items() if k != "when"}], "rear.yaml")
+    output = tmp_path / "out.mcap"
+    result = run_cli(
+        "filter", source, output, "--chain", f"/scan={switched}", "--chain", f"/rear={plain}", "--batch-size", "5"
+    )
+    assert result.exit_code == 0, result.output
+    want, _ = expected_ranges(scans, median_windows=(), box_windows=())
+    assert [bits(m.ranges) for _, m in output_scans(output, "mcap", "cdr")] == [bits(r) for r in want]
+    rear = [
+        np.where(np.array(s.ranges, np.float32) <= np.float32(0.5), np.float32(-1.0), np.array(s.ranges, np.float32))
+        for s in make_scans(4)
+    ]
+    got = output_scans(output, "mcap", "cdr", "/rear_filtered")
+    assert [bits(m.ranges) for _, m in got] == [bits(r) for r in rear]
