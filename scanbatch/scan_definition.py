@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from scanbatch.errors import ScanbatchError
-from scanbatch.io.recording import Connection
+from scanbatch.io import Connection
 
 SCAN = "sensor_msgs/msg/LaserScan"
 # What a filter may change (beyond these, every field of the original message is written back as it was).
@@ -163,7 +163,7 @@ def _like(template: Any, value: Any) -> Any:
 
 def _shape(store: Any, name: str) -> tuple:
     """The fields of ``name`` with every nested type resolved: what fixes its serialisation."""
-    out = []
+    out: list[tuple[Any, ...]] = []
     for field, (kind, spec) in store.fielddefs[name][1]:
         if kind == 2:  # a nested message
             out.append((field, _shape(store, spec)))
@@ -197,10 +197,9 @@ def _standard_store(ros1: bool) -> Any:
 def _own_store(definition: str, schema_encoding: str, ros1: bool) -> Any:
     """A typestore of the recording's own definition; the types it names but leaves out (ROS1's ``time``) come
     from the standard store."""
-    from rosbags.typesys import get_types_from_idl, get_types_from_msg
-    from rosbags.typesys.store import Typestore
+    from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 
-    store = Typestore()
+    store: Any = get_typestore(Stores.EMPTY)  # its fielddefs are read as plain tuples here
     store.register(
         get_types_from_idl(definition) if schema_encoding == "ros2idl" else get_types_from_msg(definition, SCAN)
     )

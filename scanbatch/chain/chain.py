@@ -137,14 +137,16 @@ class FilterChain:
         from scan to scan). Each run goes through the rest of the chain on its own, in order, so a stateful
         filter further down still sees every scan in time order. Empty runs are dropped.
 
-        With an ``activity`` (see ``follow``), ``log_times`` (int64, by the batch's ``index``) are the scans'
-        log times, and each filter's input is cut where it turns on or off or a parameter change falls.
+        With an ``activity`` (see ``follow``), each filter's input is cut where it turns on or off or a parameter
+        change falls, by the scans' log times: ``log_times`` (int64, by the batch's ``index``), or else the
+        batch's own ``log_times_ns``.
         """
         activity = self.activity
         if activity is None and self.switched:
             raise ScanbatchError("the chain switches filters on and off: follow() a recording before runs()")
         if activity is not None and log_times is None:
-            raise ScanbatchError("the chain switches filters on and off: give each scan's log time")
+            log_times = np.zeros(int(batch.index.max()) + 1 if len(batch) else 0, np.int64)
+            log_times[batch.index] = batch.log_times_ns
         masks = None if activity is None else activity.masks(log_times)  # type: ignore[arg-type]
         pending = [batch]
         if self.recorder is not None:
@@ -222,8 +224,7 @@ def check_disabled(configs: Collection[ChainConfig], disabled: Collection[str]) 
         close = difflib.get_close_matches(unknown[0], sorted(names), n=1, cutoff=0.6)
         hint = f"; did you mean {close[0]!r}?" if close else ""
         raise ScanbatchError(
-            f"--disable {unknown[0]}: no filter of that name in the chain{hint} "
-            f"({', '.join(map(repr, sorted(names)))})"
+            f"--disable {unknown[0]}: no filter of that name in the chain{hint} ({', '.join(map(repr, sorted(names)))})"
         )
 
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import difflib
 import math
-from collections.abc import Collection, Mapping
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 from decimal import Decimal, InvalidOperation
 from typing import Any
@@ -293,15 +293,30 @@ def _threshold(value: Any, where: str) -> float | None:
 # -- --active NAME=FROM:TO ----------------------------------------------------------------------------------
 
 
-def parse_active_options(values: Collection[str]) -> dict[str, tuple[Window, ...]]:
-    """``--active NAME=FROM:TO`` (repeatable: several windows for one NAME) -> the windows per filter name."""
-    windows: dict[str, list[Window]] = {}
+def split_active_options(values: Collection[str]) -> dict[str, list[str]]:
+    """``--active NAME=FROM:TO`` (repeatable: several windows for one NAME) -> the ``FROM:TO`` texts per name."""
+    spans: dict[str, list[str]] = {}
     for value in values:
         name, sep, span = value.rpartition("=")
         if not sep or not name:
             raise ScanbatchError(f"--active {value!r}: write NAME=FROM:TO, e.g. dock_box=12.5:40 (seconds)")
-        windows.setdefault(name, []).append(window_from_text(span, f"--active {value}"))
-    return {name: tuple(spans) for name, spans in windows.items()}
+        spans.setdefault(name, []).append(span)
+    return spans
+
+
+def active_windows(active: Mapping[str, str | Sequence[str]]) -> dict[str, tuple[Window, ...]]:
+    """Filter name -> its windows, each written ``FROM:TO`` (seconds after the first message; one text or several),
+    as ``--active`` and ``filter_recording(active=...)`` give them."""
+    windows = {}
+    for name, given in active.items():
+        spans = [given] if isinstance(given, str) else list(given)
+        windows[name] = tuple(window_from_text(span, f"--active {name}={span}") for span in spans)
+    return windows
+
+
+def parse_active_options(values: Collection[str]) -> dict[str, tuple[Window, ...]]:
+    """``--active NAME=FROM:TO`` (repeatable: several windows for one NAME) -> the windows per filter name."""
+    return active_windows(split_active_options(values))
 
 
 def _seconds_text(ns: int) -> str:

@@ -40,9 +40,7 @@ class FilterSpec:
         return f"{self.source}:{line}"
 
 
-def parse_filter_list(
-    filters: Any, source: str, what: str, extra_keys: tuple[str, ...] = ()
-) -> tuple[FilterSpec, ...]:
+def parse_filter_list(filters: Any, source: str, what: str, extra_keys: tuple[str, ...] = ()) -> tuple[FilterSpec, ...]:
     """A chain as a ROS1 list of entries or a ROS 2 ``{filterN: entry}`` mapping (read as ROS 2 reads it);
     ``extra_keys`` are the entry keys beyond name, type, params and enabled that the caller reads itself."""
     if filters is None:
@@ -104,8 +102,7 @@ def _filter_spec(entry: Any, source: str, what: str, extra_keys: tuple[str, ...]
     for key in entry:
         if key not in known:
             raise ScanbatchError(
-                f"{source}:{line_of(entry, key)}: unexpected key {key!r} in a filter "
-                f"(a filter has {', '.join(known)})"
+                f"{source}:{line_of(entry, key)}: unexpected key {key!r} in a filter (a filter has {', '.join(known)})"
             )
     for key in ("name", "type"):
         if not isinstance(entry.get(key), str) or not entry[key]:

@@ -87,6 +87,7 @@ def scan_figure(trace: ScanTrace, title: str, shapes: Sequence[Shape] = (), note
         for filler in dict.fromkeys(trace.filled_by[moved & (trace.changed_by == stage)].tolist()):
             changed = moved & (trace.changed_by == stage) & (trace.filled_by == filler)
             beams = trace.final_beam[changed]
+            assert trace.final is not None  # (moved points are points of the output)
             fx, fy = xy(trace.final)
             filled = "" if filler in (NONE, stage) else f", filled in by {trace.names[filler]}"
             ax.scatter(
@@ -232,6 +233,8 @@ def png_bytes(fig: Figure, dpi: int = 110) -> bytes:
     return buffer.getvalue()
 
 
-def save(fig: Figure, path: str) -> None:
-    """Write a figure as PNG or SVG, told by the extension."""
-    fig.savefig(path, dpi=130)
+def figure_bytes(fig: Figure, kind: str) -> bytes:
+    """A figure as a PNG or SVG file's bytes (``kind``: png or svg)."""
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format=kind, dpi=130)
+    return buffer.getvalue()

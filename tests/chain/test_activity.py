@@ -251,17 +251,22 @@ def test_changes_refused_by_the_filter_are_listed_with_why() -> None:
     assert chain.filters[0].params.lower_threshold == 0.5
 
 
-def test_a_switched_chain_needs_follow_and_log_times() -> None:
-    chain = chain_of([{**RANGE, "active": ["1:2"]}])
-    batch, _times = scans(3)
+def test_a_switched_chain_needs_follow_and_reads_the_batch_s_log_times() -> None:
+    cut = {"lower_threshold": 0.5, "lower_replacement_value": -1.0}
+    chain = chain_of([{**RANGE, "active": ["1:2"], "params": cut}])
+    batch, times = scans(30)
     with pytest.raises(ScanbatchError, match="follow"):
         chain.runs(batch, FilterContext())
     chain.follow(ORIGIN)
-    with pytest.raises(ScanbatchError, match="log time"):
-        chain.runs(batch, FilterContext())
+    batch.log_times_ns[:] = times  # without log_times, runs() goes by the batch's own
+    out = chain.update(batch, FilterContext())
+    for i, t in enumerate(times):
+        want = range_filter(batch.ranges[i], 0.5) if inside([(1.0, 2.0)], int(t)) else batch.ranges[i]
+        assert out.ranges[i].tobytes() == want.tobytes()
+    assert chain.stats[0].scans == 10 and chain.stats[0].scans_inactive == 20
     plain = chain_of([RANGE])  # a chain without windows costs nothing and needs nothing
     assert plain.activity is None and not plain.switched
-    assert len(plain.update(batch, FilterContext())) == 3
+    assert len(plain.update(batch, FilterContext())) == 30
 
 
 def test_the_recorder_marks_inactive_scans() -> None:

@@ -464,7 +464,7 @@ def _tf(stamp: int, x: float):
 
 @pytest.mark.parametrize("size", ["1", "7", "1000"])
 def test_a_frame_aware_filter_in_a_window_looks_up_transforms_read_while_it_was_off(tmp_path, run_cli, size):
-    """The laser drives along x in odom; the box (in odom) runs from 2.95 s on, and its first scans interpolate
+    """The laser drives along x in odom at 2 m/s; the box (in odom) runs from 2.95 s on, and its first scans interpolate
     between /tf samples logged while it was off."""
     scans = make_scans(9)
     samples = [(FIRST + k * 50_000_000, 0.1 * k) for k in range(N * 2 + 4)]  # 20 Hz, logged at their stamps
@@ -475,7 +475,7 @@ def test_a_frame_aware_filter_in_a_window_looks_up_transforms_read_while_it_was_
         "name": "box",
         "type": "laser_filters/LaserScanBoxFilter",
         "active": ["2.95:4.45"],
-        "params": {**BOX, "box_frame": "odom", "min_x": 1.5, "max_x": 2.5},
+        "params": {**BOX, "box_frame": "odom", "min_x": 6.5, "max_x": 9.5},  # ahead of the laser (5.9 m to 8.9 m)
     }
     output = tmp_path / "out.mcap"
     result, summary = run_filter(run_cli, source, output, write_chain(tmp_path, [box]), "--batch-size", size)

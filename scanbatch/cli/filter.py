@@ -1,0 +1,286 @@
+"""``scanbatch filter``: filter the scans of INPUT into OUTPUT."""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+import click
+
+from scanbatch.api.output_choice import ALL_COMPRESSIONS
+from scanbatch.cli import COMMANDS
+from scanbatch.cli.options import (
+    NODE_HELP,
+    max_chunk_option,
+    parse_chains,
+    parse_cloud_topics,
+    parse_renames,
+    percent,
+    stdout_open,
+)
+from scanbatch.cli.shell import command_line, emit_json, handles_errors, json_mode, refuse_terminals, warn
+from scanbatch.errors import EXIT_DAMAGED, EXIT_TOO_CHANGED, ScanbatchError
+from scanbatch.flavour import FLAVOURS
+from scanbatch.io import FAMILIES, STDIO
+
+
+@click.command("filter", short_help=COMMANDS["filter"][2])
+@click.argument("input_path", metavar="INPUT")
+@click.argument("output_path", metavar="OUTPUT", required=False)
+@click.option("-o", "--output", "output_option", metavar="OUTPUT", help="OUTPUT, as an option (as mcap filter -o).")
+@click.option(
+    "-c",
+    "--chain",
+    "chains",
+    multiple=True,
+    required=True,
+    metavar="[TOPIC=]FILE",
+    help="laser_filters chain YAML, for every scan topic or (TOPIC=FILE) for one. Repeatable.",
+)
+@click.option("--node", "nodes", multiple=True, metavar="[TOPIC=]NODE", help=f"{NODE_HELP} Repeatable: one per topic.")
+@click.option(
+    "-t",
+    "--topic",
+    "topics",
+    multiple=True,
+    metavar="TOPIC",
+    help="Filter only this LaserScan topic (default: all). Repeatable.",
+)
+@click.option(
+    "--output-topic",
+    "renames",
+    multiple=True,
+    metavar="SRC=DST",
+    help="Write the filtered SRC to DST instead of SRC_filtered. Repeatable.",
+)
+@click.option("--replace", is_flag=True, help="Put the filtered scans on the original topic instead of the originals.")
+@click.option("--format", "fmt", type=click.Choice(FAMILIES), help="Output format (default: by OUTPUT's extension).")
+@click.option("--storage", type=click.Choice(["mcap", "sqlite3"]), help="ROS 2 bag storage (default mcap).")
+@click.option(
+    "--compression",
+    type=click.Choice(ALL_COMPRESSIONS),
+    help="Output compression: MCAP none/lz4/zstd, ROS1 none/bz2/lz4, ROS 2 none/zstd (default: like INPUT).",
+)
+@click.option(
+    "--compat",
+    type=click.Choice(FLAVOURS),
+    help="Behave as this laser_filters release (default: the chain file's layout decides).",
+)
+@click.option("--disable", "disabled", multiple=True, metavar="NAME", help="Skip the filter of this name. Repeatable.")
+@click.option(
+    "--active",
+    "active",
+    multiple=True,
+    metavar="NAME=FROM:TO",
+    help="Run filter NAME only FROM..TO seconds after the first message (instead of its windows). Repeatable.",
+)
+@click.option(
+    "--replay-params",
+    is_flag=True,
+    help="Apply the parameter changes recorded for the node (--node; dynamic_reconfigure, /parameter_events).",
+)
+@click.option("--batch-size", type=click.IntRange(1), default=256, show_default=True, help="Scans per batch.")
+@max_chunk_option
+@click.option(
+    "--tf-topic",
+    "tf_topics",
+    multiple=True,
+    metavar="TOPIC",
+    help="Topic of the dynamic transforms (tf2_msgs/TFMessage; default /tf). Repeatable.",
+)
+@click.option(
+    "--tf-static-topic",
+    "tf_static_topics",
+    multiple=True,
+    metavar="TOPIC",
+    help="Topic of the static transforms (default /tf_static). Repeatable.",
+)
+@click.option(
+    "--static-transform",
+    "static_transforms",
+    multiple=True,
+    type=click.Tuple([str, str, float, float, float, float, float, float]),
+    metavar="PARENT CHILD X Y Z YAW PITCH ROLL",
+    help="A transform the recording lacks (metres, radians, as static_transform_publisher). Repeatable.",
+)
+@click.option(
+    "--tf-wait",
+    type=click.FloatRange(0),
+    metavar="SECONDS",
+    default=1.0,
+    show_default=True,
+    help="Seconds of log time a scan waits for its transforms (laser_filters' waitForTransform timeout).",
+)
+@click.option(
+    "--cloud-topic",
+    "cloud_topics",
+    multiple=True,
+    metavar="[SCAN_TOPIC=]TOPIC",
+    help="Also write the filtered scans as sensor_msgs/PointCloud2 on TOPIC (needs --cloud-frame).",
+)
+@click.option("--cloud-frame", metavar="FRAME", help="The frame of the --cloud-topic clouds.")
+@click.option(
+    "-f",
+    "--force",
+    is_flag=True,
+    help="Replace OUTPUT (and the --report page) if it exists: a file, or a folder of one bag.",
+)
+@click.option(
+    "--strict",
+    is_flag=True,
+    help="Any damage in INPUT, or a chain ROS reads otherwise than it seems to say, is an error.",
+)
+@click.option(
+    "--json",
+    "as_json",
+    is_flag=True,
+    help="Print the summary, warnings and errors as one JSON document (on stdout, or stderr when OUTPUT is -).",
+)
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary (warnings and errors still).")
+@click.option(
+    "--max-changed",
+    callback=percent,
+    metavar="PCT",
+    help="Exit 4 when the chain changed more than PCT % of a topic's beams (changed, cut or dropped).",
+)
+@click.option(
+    "--report", "report_path", metavar="FILE", help="Also write the run as a page: .html or .md, with figures."
+)
+@handles_errors
+def filter_command(
+    input_path: str,
+    output_path: str | None,
+    output_option: str | None,
+    chains: tuple[str, ...],
+    nodes: tuple[str, ...],
+    topics: tuple[str, ...],
+    renames: tuple[str, ...],
+    replace: bool,
+    fmt: str | None,
+    storage: str | None,
+    compression: str | None,
+    compat: str | None,
+    disabled: tuple[str, ...],
+    active: tuple[str, ...],
+    replay_params: bool,
+    batch_size: int,
+    max_chunk: int,
+    tf_topics: tuple[str, ...],
+    tf_static_topics: tuple[str, ...],
+    static_transforms: tuple[tuple, ...],
+    tf_wait: float,
+    cloud_topics: tuple[str, ...],
+    cloud_frame: str | None,
+    force: bool,
+    strict: bool,
+    as_json: bool,
+    quiet: bool,
+    max_changed: float | None,
+    report_path: str | None,
+) -> None:
+    """Filter the scans of INPUT and write OUTPUT: every original message plus the filtered scans.
+
+    INPUT is an MCAP file, a ROS1 bag or a ROS 2 bag (directory, or a file in it), told by content.
+    OUTPUT's extension picks its format: .mcap, .bag, or none for a ROS 2 bag directory. Either may
+    be - for an MCAP stream on stdin/stdout, or a FIFO or device (read once, written in place).
+    """
+    from scanbatch.api.run import filter_recording
+    from scanbatch.chain.switches import split_active_options
+    from scanbatch.report.text import over_limit, summary_dict, summary_text
+
+    output_path = _one_output(output_path, output_option)
+    if as_json:
+        json_mode(err=output_path == STDIO)
+    refuse_terminals(input_path, output_path)
+    chain_paths, node_of = parse_chains(chains, nodes)
+    output_topics = parse_renames(renames)
+    clouds = parse_cloud_topics(cloud_topics)
+    if output_path == STDIO or as_json:
+        stdout_open("the output recording" if output_path == STDIO else "the --json summary")
+    with _Progress(quiet or as_json) as progress:
+        summary = filter_recording(
+            input_path,
+            output_path,
+            chain_paths,
+            node=node_of,
+            flavour=compat,
+            disable=disabled,
+            active=split_active_options(active),
+            replay_params=replay_params,
+            topics=topics,
+            output_topics=output_topics,
+            replace=replace,
+            format=fmt,
+            storage=storage,
+            compression=compression,
+            batch_size=batch_size,
+            max_chunk_size=max_chunk,
+            tf_topics=tf_topics,
+            tf_static_topics=tf_static_topics,
+            static_transforms=static_transforms,
+            tf_wait=tf_wait,
+            cloud_topic=clouds,
+            cloud_frame=cloud_frame,
+            force=force,
+            strict=strict,
+            report=report_path,
+            progress=progress,
+            on_warning=warn,
+            command=command_line(),
+        )
+    if not as_json and not quiet:
+        click.echo(summary_text(summary), err=True)
+    for note in summary.damage:
+        warn(f"{summary.input}: {note}")
+    for note in summary.notes:  # switching filters: condition messages read around, changes not applied
+        warn(note)
+    error, code = None, 0
+    if summary.data_lost:
+        error = (
+            "part of the input could not be read; OUTPUT holds everything that could "
+            "(--strict refuses damaged input instead)"
+        )
+        code = EXIT_DAMAGED
+    elif max_changed is not None and (too_changed := over_limit(summary, max_changed)):
+        error, code = "; ".join(too_changed) + " (OUTPUT is written)", EXIT_TOO_CHANGED
+    if as_json:
+        emit_json(summary_dict(summary), error, code)
+    elif error:
+        click.echo(f"scanbatch: error: {error}", err=True)
+    sys.exit(code)
+
+
+def _one_output(positional: str | None, option: str | None) -> str:
+    """OUTPUT, given as the second argument or as -o OUTPUT (not both, not neither)."""
+    if positional is not None and option is not None:
+        raise ScanbatchError(f"OUTPUT given twice ({positional} and -o {option}): give one")
+    if positional is None and option is None:
+        raise ScanbatchError(
+            "missing OUTPUT: give it after INPUT or as -o OUTPUT, - for stdout (see 'scanbatch filter --help')"
+        )
+    return positional if positional is not None else str(option)
+
+
+class _Progress:
+    """A progress bar on stderr, when it is a terminal and the recording tells how many messages it holds."""
+
+    def __init__(self, quiet: bool) -> None:
+        self.shown = not quiet and sys.stderr.isatty()
+        self.bar: Any = None
+        self.done = 0
+
+    def __call__(self, done: int, total: int | None) -> None:
+        if not self.shown or not total:
+            return
+        if self.bar is None:
+            self.bar = click.progressbar(length=total, label="filtering", file=sys.stderr)
+            self.bar.__enter__()
+        self.bar.update(done - self.done)
+        self.done = done
+
+    def __enter__(self) -> _Progress | None:
+        return self if self.shown else None
+
+    def __exit__(self, *exc: object) -> None:
+        if self.bar is not None:
+            self.bar.__exit__(None, None, None)
