@@ -19,6 +19,7 @@ from scanbatch.filters.base import FilterContext
 from scanbatch.scan import ScanBatch
 
 if TYPE_CHECKING:
+    from scanbatch.api.recording import Recording
     from scanbatch.tf.buffer import TransformBuffer
 
 #: A chain file's path, or the YAML text of a chain (a string holding a line break).
@@ -84,7 +85,10 @@ class ChainResult:
 class Chain:
     """A loaded chain. ``apply`` filters one batch after another, as a laser_filters node filters the scans of
     one laser: stateful filters (medians, speckle's history) keep what they saw across calls, so use one Chain
-    per scan topic, in time order."""
+    per scan topic, in time order.
+
+    A chain whose filters switch on and off (``active`` windows, ``when`` conditions) must ``follow`` the
+    recording its batches come from before the first ``apply``; each scan then goes by its ``log_times_ns``."""
 
     def __init__(self, chain: FilterChain) -> None:
         self._chain = chain
@@ -118,6 +122,24 @@ class Chain:
         return bool(self._chain.tf_frames())
 
     @property
+    def switched(self) -> bool:
+        """Whether a filter has windows or a condition (then ``follow`` a recording before ``apply``)."""
+        return self._chain.switched
+
+    def follow(self, recording: Recording, *, replay_params: bool = False, node: str | None = None) -> list[str]:
+        """Place the chain in ``recording`` (``scanbatch.open``): the origin of its windows (the recording's first
+        message), what its conditions' topics say over it, and with ``replay_params`` the parameter changes
+        recorded for the node (the one the chain file names, else ``node``, else scan_to_scan_filter_chain),
+        each from its log time on, as ``--replay-params``. Reads the recording's first message and the topics
+        followed; a condition topic it lacks is a ScanbatchError. Returns what was read around (notes)."""
+        from scanbatch.api.recording import follow_chain
+        from scanbatch.chain.replay import replay_node
+
+        if self._chain.activity is not None:
+            raise ScanbatchError("the chain follows a recording already: load the chain again for another")
+        return follow_chain(recording, self._chain, replay_node(self.config, node) if replay_params else None)
+
+    @property
     def stats(self) -> list[FilterStats]:
         """Per filter, what it did in every call so far."""
         return list(self._chain.stats)
@@ -126,14 +148,24 @@ class Chain:
         """Filter ``batch``; ``transforms`` (``Recording.transforms()``, ``static_transforms(...)``) for the
         frame-aware filters, which fail every scan whose frames they cannot look up without them."""
         n = len(batch)
-        before = [(s.scans, s.beams_changed, s.scans_failed) for s in self._chain.stats]
+        if self._chain.switched and self._chain.activity is None:
+            raise ScanbatchError("the chain switches filters on and off: call chain.follow(recording) first")
+        before = [(s.scans, s.beams_changed, s.scans_failed, s.scans_inactive) for s in self._chain.stats]
         rows = batch.replace(index=np.arange(n, dtype=np.int64), ok=np.ones(n, bool))
         runs = self._chain.runs(rows, FilterContext(tf=transforms))
         passed = np.zeros(n, bool)
         for run in runs:
             passed[run.index] = True
         stats = [
-            FilterStats(s.name, s.type, s.enabled, s.scans - b[0], s.beams_changed - b[1], s.scans_failed - b[2])
+            FilterStats(
+                s.name,
+                s.type,
+                s.enabled,
+                s.scans - b[0],
+                s.beams_changed - b[1],
+                s.scans_failed - b[2],
+                s.scans_inactive - b[3],
+            )
             for s, b in zip(self._chain.stats, before, strict=True)
         ]
         return ChainResult(runs, passed, stats, rows.select(np.zeros(n, bool)))

@@ -4,7 +4,7 @@ come as batches."""
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Collection, Iterator
+from collections.abc import Callable, Collection, Generator, Iterator
 from dataclasses import dataclass
 from types import TracebackType
 from typing import TYPE_CHECKING
@@ -31,6 +31,7 @@ from scanbatch.scan import ScanBatch
 from scanbatch.scan_definition import DefinitionError, Transcoder, transcoder_for
 
 if TYPE_CHECKING:
+    from scanbatch.chain.chain import FilterChain
     from scanbatch.tf.buffer import TransformBuffer
 
 _Wanted = Callable[[Connection], bool]  # which connections' messages a pass takes
@@ -158,7 +159,7 @@ class Recording:
             raise ScanbatchError(f"{self.path}: the recording is closed")
         return open_reader(self.path, self.strict, self.max_chunk_size)
 
-    def _messages(self, wanted: _Wanted, standard: _Standard | None = None) -> Iterator[RawMessage]:
+    def _messages(self, wanted: _Wanted, standard: _Standard | None = None) -> Generator[RawMessage, None, None]:
         """The messages of the connections ``wanted`` accepts, in file order (chunks read through their index,
         each decompressed on a thread while the messages of the one before are taken)."""
         reader = self._open()
@@ -244,6 +245,37 @@ class _Standard:
             return message._replace(data=transcoder.to_standard(message.data))
         except ValueError:
             return message._replace(data=b"")  # not decodable: layout_of refuses it
+
+
+def follow_chain(recording: Recording, chain: FilterChain, replay_node: str | None = None) -> list[str]:
+    """Place a chain whose filters switch (``active`` windows, ``when`` conditions) in ``recording``: the log time
+    of its first message, what each condition topic says over it, and with ``replay_node`` the recorded changes of
+    that node's parameters (see scanbatch.chain.follow). Two passes, over the first message and the followed
+    topics only; a condition topic the recording lacks is a ScanbatchError. Returns what was read around."""
+    from scanbatch.chain.follow import Followed
+    from scanbatch.chain.replay import Replay
+
+    if not chain.switched and replay_node is None:
+        return []
+    replay = None if replay_node is None else Replay([(replay_node, chain.config)])
+    followed = Followed([chain], replay)
+    first = recording._messages(lambda connection: True)
+    try:
+        origin = next(first, None)
+    finally:
+        first.close()
+    seen: dict[str, Connection] = {}
+
+    def wanted(connection: Connection) -> bool:
+        seen.setdefault(connection.topic, connection)
+        return followed.watch(connection)
+
+    for message in recording._messages(wanted):
+        followed.add(message)
+    followed.check(seen)
+    queues = None if replay is None or replay_node is None else replay.queues_for(replay_node, chain.config)
+    activity = chain.follow(origin.log_time if origin is not None else 0, followed.timelines, queues)
+    return [*followed.notes(seen), *activity.startup_notes()]
 
 
 def _read_ahead(records: Iterator[Record], ids: set[int]) -> Iterator[Record]:

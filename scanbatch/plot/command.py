@@ -201,6 +201,7 @@ def _scan_title(request: PlotRequest, result: PlotResult) -> str:
 def _with_chain(request: PlotRequest) -> PlotResult:
     assert request.chains is not None
     chain = request.chains.take(request.topic or "")  # the one chain, for whichever topic is plotted
+    notes = _follow(request, chain)
     feed: TfFeed | None = tf_feed() if chain.tf_frames() else None  # the recording's transforms, read as they pass
     context = FilterContext(tf=feed.buffer if feed is not None else None)
     history = _History(chain, context) if chain.stateful else None
@@ -232,11 +233,11 @@ def _with_chain(request: PlotRequest) -> PlotResult:
         if picker.picked is None:
             messages.check_scan_topic(_topic(request))
         picked = picker.finish(_topic(request))
-    notes = []
     if history is not None:
         history.flush()
         notes.append(f"stateful chain: the {picked.number} scans before this one were filtered first")
     trace = trace_chain(chain, picked.scan, context)
+    notes += [f"{name} was off for this scan (its windows or its condition)" for name in trace.inactive]
     frame = str(picked.scan.frame_id[0])
     shapes = chain_shapes(chain, frame, int(picked.scan.stamps_ns[0]), context.tf)
     return PlotResult(picked, trace, shapes, notes=notes)
@@ -282,16 +283,27 @@ class _History:
 def _chain_timeline(request: PlotRequest) -> Timeline:
     """The chain over the whole topic, read as batches, with what each filter did to each scan recorded. Frame-aware
     filters look up the recording's transforms, all of them (where ``filter`` waits --tf-wait for each scan's)."""
-    from scanbatch.api.recording import Recording
+    from scanbatch.api.recording import Recording, follow_chain
 
     assert request.chains is not None
     chain = request.chains.replica(_topic(request))  # a chain of its own: the whole topic, from its first scan
     recorder = chain.record()
     with Recording(request.input) as recording:
+        follow_chain(recording, chain)  # switching filters: placed in the recording first
         context = FilterContext(tf=recording.transforms() if chain.tf_frames() else None)
         for batch in recording.scans(_topic(request)):
             chain.runs(batch, context)
     return Timeline.from_recorder(_topic(request), recorder)
+
+
+def _follow(request: PlotRequest, chain: FilterChain) -> list[str]:
+    """A chain whose filters switch, placed in the recording before it sees a scan (what was read around)."""
+    if not chain.switched:
+        return []
+    from scanbatch.api.recording import Recording, follow_chain
+
+    with Recording(request.input) as recording:
+        return follow_chain(recording, chain)
 
 
 def _topic(request: PlotRequest) -> str:

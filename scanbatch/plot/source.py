@@ -112,7 +112,9 @@ def decode_one(message: RawMessage) -> ScanBatch | None:
         layout = layout_of(message.data, message.connection.encoding)
     except CodecError:
         return None
-    return decode_scans([message.data], [layout])
+    scan = decode_scans([message.data], [layout])
+    scan.log_times_ns[0] = message.log_time
+    return scan
 
 
 def stamp_ns(scan: ScanBatch) -> int:

@@ -42,6 +42,7 @@ class ScanTrace:
     failed_by: int = NONE
     counts: list[int] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    inactive: list[str] = field(default_factory=list)  # the filters switched off for this scan (they passed it on)
 
     @property
     def raw_points(self) -> np.ndarray:
@@ -86,14 +87,20 @@ def xy(scan: ScanBatch) -> tuple[np.ndarray, np.ndarray]:
 def trace_chain(chain: FilterChain, scan: ScanBatch, context: FilterContext | None = None) -> ScanTrace:
     """Run ``scan`` (one scan) through the chain's enabled filters one at a time and attribute every beam.
 
-    The filters' own state moves on as in a run (a stateful chain should have seen the scans before).
+    The filters' own state moves on as in a run (a stateful chain should have seen the scans before). A filter
+    switched off for the scan (a chain that follows a recording) passes it on unchanged.
     """
     context = context or FilterContext()
+    masks = None if chain.activity is None else chain.activity.masks(scan.log_times_ns)
     names = [stats.name for _, stats in chain.stages]
     types = [stats.type.split("/")[-1] for _, stats in chain.stages]
     trace = _empty(scan, names, types)
     current, origin = scan, np.arange(scan.beams)
     for stage, (filt, _) in enumerate(chain.stages):
+        if masks is not None and (on := masks[stage]) is not None and not on[0]:
+            trace.inactive.append(names[stage])
+            trace.counts.append(0)
+            continue
         out = filt.update(current, context)
         if isinstance(out, list):
             out = next(p for p in out if len(p))
