@@ -17,6 +17,7 @@ from parity import output_scans
 from recordings import FORMATS, ROS1_STORE, ROS2_STORE, Scan, encoding_of, output_name, serialize, write_recording
 from temporal_oracle import ArrayFilter
 
+import scanbatch
 from scanbatch.chain.config import parse_chain
 from scanbatch.filters.base import FilterContext
 from scanbatch.filters.registry import build_filter
@@ -380,6 +381,35 @@ def test_replay_params_from_a_ros1_bag(tmp_path, run_cli, size):
         "scanbatch: warning: --replay-params: the recording holds no parameter changes of "
         "/scan_to_scan_filter_chain; it has /laser_filter/cut/parameter_updates (give --node)"
     ) in plain.stderr
+
+
+def test_the_python_api_replays_recorded_changes_as_the_command_line_does(tmp_path):
+    """filter_recording(replay_params=True, node=...) and Chain.follow(recording, replay_params=True) on the ROS1 bag
+    of the test above: each change from its log time on."""
+    scans = make_scans()
+    topic = "/laser_filter/cut/parameter_updates"
+    changes = [(topic, "dynamic_reconfigure/msg/Config", FIRST + k * 1000, config_message(RANGE_CFG)) for k in range(3)]
+    changes += [
+        (topic, "dynamic_reconfigure/msg/Config", FIRST + when, config_message({**RANGE_CFG, "lower_threshold": v}))
+        for when, v in CHANGES
+    ]
+    source = tmp_path / "in.bag"
+    write_recording(source, "rosbag1", "lz4", scans, log_times=SCAN_AT, others=False, extra_messages=changes)
+    chain = write_chain(tmp_path, [{k: v for k, v in CHAIN[0].items() if k != "when"}])
+    output = tmp_path / "out.bag"
+    summary = scanbatch.filter_recording(source, output, chain, replay_params=True, node="laser_filter", batch_size=5)
+    want = [bits(r) for r in _replay_expected(scans)]
+    assert [bits(m.ranges) for _, m in output_scans(output, "rosbag1", "lz4")] == want
+    (cut,) = summary.topics[0].filters
+    assert [(c.time_ns, c.value, c.applied) for c in cut.parameter_changes] == [
+        (FIRST + when, value, True) for when, value in CHANGES
+    ]
+    alone = scanbatch.load_chain(chain)
+    with scanbatch.open(source) as recording:
+        assert alone.follow(recording, replay_params=True, node="laser_filter") == []
+        got = [bits(r) for batch in recording.scans(batch_size=5) for r in alone.apply(batch).batch.ranges]
+    assert got == want
+    assert [c.value for c in alone.stats[0].parameter_changes] == [1.0, 0.3]
 
 
 def parameter_event(node: str, changed: dict, new: bool = False):

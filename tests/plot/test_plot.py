@@ -12,7 +12,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 from matplotlib.colors import to_rgba
-from recordings import Scan, scans_from_batch, write_recording
+from recordings import Scan, decode_scan, read_back, scans_from_batch, write_recording
 
 from scanbatch.chain.chain import FilterChain, FilterStats
 from scanbatch.chain.config import load_chain, parse_chain
@@ -649,3 +649,35 @@ def test_figures_are_outputs_checked_as_output_is(run_cli, tmp_path):
     result = run_cli("-o", chain, "-f")
     assert result.exit_code == 2 and "is the chain file" in result.stderr, result.stderr
     assert chain.read_text().startswith("scan_filter_chain:")
+
+
+# -- a chain whose filters switch: the docking example ---------------------------------------------------------
+
+DOCKING = Path(__file__).resolve().parents[2] / "examples" / "docking"
+
+
+@pytest.mark.parametrize(("index", "docked"), [(60, False), (240, True)])  # 3 s: driving; 12 s: docking
+def test_plot_follows_the_recording_for_a_switched_chain(run_cli, tmp_path, index, docked):
+    """plot --timeline shades the box's spans as the run switched it; a picked scan goes through the box only while
+    /docking/active is true (the same output as scanbatch filter's)."""
+    recording, chain = DOCKING / "docking.mcap", DOCKING / "chain.yaml"
+    out = tmp_path / "p.png"
+    result = run_plot(PlotRequest(str(recording), str(out), chain=load_chain(chain), index=index, timeline=True))
+    t = np.arange(400) / 20.0
+    on = (t > 6.0) & (t <= 14.0)  # /docking/active, logged 2 µs after the scan at each change
+    timeline = result.timeline
+    assert timeline is not None and timeline.inactive is not None
+    assert timeline.inactive[:, 0].tolist() == (~on).tolist()
+    assert timeline.switched == [0] and np.allclose(timeline.active_spans(0), [(6.05, 14.05)])
+    assert by_gid(result.figures[1], "active:dock_box") is not None
+    assert result.trace.inactive == ([] if docked else ["dock_box"])
+    filtered = tmp_path / "out.mcap"
+    assert run_cli("filter", recording, filtered, "--chain", chain).exit_code == 0
+    messages = sorted((m for m in read_back(filtered) if m.topic == "/scan_filtered"), key=lambda m: m.log_time)
+    want = np.array(decode_scan(messages[index].data, "cdr").ranges, np.float32)
+    assert result.trace.final is not None
+    assert result.trace.final.ranges[0].view(np.uint32).tolist() == want.view(np.uint32).tolist()
+    assert (result.trace.counts[0] > 0) == docked
+    cli = run_cli("plot", recording, "--chain", chain, "--index", str(index), "-o", tmp_path / "c.png")
+    assert cli.exit_code == 0, cli.output
+    assert ("note: dock_box was off for this scan (its windows or its condition)" in cli.output) == (not docked)
