@@ -442,8 +442,8 @@ def parameter_event(node: str, changed: dict, new: bool = False):
     )
 
 
-@pytest.mark.parametrize("detail", ["sqlite3", "mcap"])
-def test_replay_params_from_ros2_parameter_events(tmp_path, run_cli, detail):
+@pytest.mark.parametrize(("family", "detail"), [("rosbag2", "sqlite3"), ("rosbag2", "mcap"), ("mcap", "cdr")])
+def test_replay_params_from_ros2_parameter_events(tmp_path, run_cli, family, detail):
     scans = make_scans()
     events = [
         (
@@ -462,13 +462,13 @@ def test_replay_params_from_ros2_parameter_events(tmp_path, run_cli, detail):
         )
         for when, v in CHANGES
     ]
-    source = tmp_path / "in"
-    write_recording(source, "rosbag2", detail, scans, log_times=SCAN_AT, others=False, extra_messages=events)
+    source = tmp_path / output_name(family, "in")
+    write_recording(source, family, detail, scans, log_times=SCAN_AT, others=False, extra_messages=events)
     chain = write_chain(tmp_path, [{k: v for k, v in CHAIN[0].items() if k != "when"}])
-    output = tmp_path / "out"
+    output = tmp_path / output_name(family, "out")
     result, summary = run_filter(run_cli, source, output, chain, "--replay-params")
     assert result.exit_code == 0, result.output
-    got = output_scans(output, "rosbag2", detail)
+    got = output_scans(output, family, detail)
     assert [bits(m.ranges) for _, m in got] == [bits(r) for r in _replay_expected(scans)]
     assert summary["warnings"] == [
         "--replay-params: cut: the start-up config recorded at 0.000 s differs from the chain file: lower_threshold "
