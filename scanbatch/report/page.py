@@ -51,6 +51,7 @@ class Row:
     per_scan: float
     max_in_scan: int
     scans_failed: int
+    scans_off: int = 0  # scans it passed on unchanged while switched off (its windows, its condition)
 
 
 @dataclass
@@ -120,7 +121,8 @@ def _section(topic: TopicSummary, chains: ChainSet, recorder: ChainRecorder | No
         stage += f.enabled  # the recorder's column: the filter's place among the enabled ones
         peak = int(changed[:, stage].max()) if changed is not None and f.enabled else 0
         per_scan = f.beams_changed / f.scans if f.scans else 0.0
-        rows.append(Row(f.name, f.type, f.enabled, f.scans, f.beams_changed, per_scan, peak, f.scans_failed))
+        row = Row(f.name, f.type, f.enabled, f.scans, f.beams_changed, per_scan, peak, f.scans_failed, f.scans_inactive)
+        rows.append(row)
     drawn = _figures(topic, chains, recorder) if figures and recorder is not None and len(recorder) else []
     config = chains.config(topic.topic)
     return TopicSection(topic, rows, drawn, effective_parameters(config, chains.flavour or config.flavour))
@@ -220,7 +222,7 @@ def _cells(row: Row) -> list[str]:
     return [
         row.name,
         kind,
-        str(row.scans),
+        f"{row.scans} (off for {row.scans_off})" if row.scans_off else str(row.scans),
         str(row.beams_changed),
         f"{row.per_scan:.1f}",
         str(row.max_in_scan),

@@ -96,3 +96,15 @@ def test_the_docking_chain_clears_the_box_while_docking_only(tmp_path, run_cli):
     assert (cleared == (on & plate_in_box))[clear].all()
     assert (plate_in_box & ~on).sum() > 20  # backing off: in the box, and seen
     assert (out[~on].view(np.uint32) == raw[~on].view(np.uint32)).all()  # off: scans pass unchanged
+
+
+def test_the_docking_report_says_when_the_box_was_off(tmp_path, run_cli):
+    """--report: the filter table counts the scans the box passed on while off; the timeline is drawn from the
+    run's own per-scan record (its strip of active spans: tests/plot)."""
+    page = tmp_path / "run.md"
+    chain, recording = EXAMPLES / "docking" / "chain.yaml", EXAMPLES / "docking" / "docking.mcap"
+    result = run_cli("filter", recording, tmp_path / "o.mcap", "-c", chain, "--report", page)
+    assert result.exit_code == 0, result.output
+    text = page.read_text()
+    assert "| dock_box | LaserScanBoxFilter | 160 (off for 240) | 6561 |" in text
+    assert "    dock_box [LaserScanBoxFilter]: changed 6561 beams, off for 240 of 400 scans" in result.stderr
