@@ -80,9 +80,10 @@ def filter_recording(
     ``disable`` as ``--disable``, ``active`` as ``--active`` (filter name -> ``"FROM:TO"`` or a list of them),
     ``replay_params`` as ``--replay-params`` (the recorded changes of ``node``'s parameters),
     ``format``/``storage``/``compression`` for the output, ``report`` as ``--report``.
-    Chain warnings (and what a report had to leave out) go to ``on_warning``, else to Python's warnings as
-    ChainWarning; with ``strict`` a chain warning or any damage in ``input`` is an error instead. ``progress``
-    is called now and then with the messages read so far and the recording's count when it tells one.
+    Chain warnings (and what a report had to leave out, and what switching filters read around: ``summary.notes``)
+    go to ``on_warning``, else to Python's warnings as ChainWarning; with ``strict`` a chain warning or any damage
+    in ``input`` is an error instead. ``progress`` is called now and then with the messages read so far and the
+    recording's count when it tells one.
 
     Returns the run summary; ``summary.data_lost`` says whether part of the input could not be read (the
     command line's exit code 1). Raises ScanbatchError (see scanbatch.errors for its kinds) for anything the
@@ -110,6 +111,8 @@ def filter_recording(
             result = _run(reader, plan, options, progress)
         finally:
             reader.close()
+        for note in result.summary.notes:  # switching filters: what was read around, changes not applied
+            _warn(note, on_warning)
         if plan.report is not None:
             from scanbatch.report.page import write_report
 

@@ -12,10 +12,12 @@ from __future__ import annotations
 import functools
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from scanbatch.errors import ScanbatchError
-from scanbatch.io import Connection
+
+if TYPE_CHECKING:
+    from scanbatch.io import Connection
 
 _BASE, _NAME = 1, 2  # rosbags' Nodetype: a base type, a nested message (3 and 4 are arrays and sequences)
 _KINDS = {
@@ -137,10 +139,9 @@ def _standard_store(ros1: bool) -> Any:
 def _own_store(definition: str, schema_encoding: str, ros1: bool, name: str) -> Any:
     """A typestore of a recording's own definition of ``name``; the types it names but leaves out come from the
     standard store."""
-    from rosbags.typesys import get_types_from_idl, get_types_from_msg
-    from rosbags.typesys.store import Typestore
+    from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 
-    store = Typestore()
+    store = get_typestore(Stores.EMPTY)  # a new store (it holds only builtin_interfaces' Time and Duration)
     store.register(
         get_types_from_idl(definition) if schema_encoding == "ros2idl" else get_types_from_msg(definition, name)
     )

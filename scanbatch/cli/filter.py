@@ -232,8 +232,6 @@ def filter_command(
         click.echo(summary_text(summary), err=True)
     for note in summary.damage:
         warn(f"{summary.input}: {note}")
-    for note in summary.notes:  # switching filters: condition messages read around, changes not applied
-        warn(note)
     error, code = None, 0
     if summary.data_lost:
         error = (
