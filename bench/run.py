@@ -7,8 +7,8 @@ scanbatch filter, the copy floor (bench/baselines.py copy) and the naive script 
 naive), and reports scans/s, MB/s of input, peak RSS, and the ratios. On the MCAP it times reading every
 scan through the Python API against rosbags' AnyReader and against decompressing the chunks only
 (bench/readers.py); on a tiny file, the start-up of ``--help``, ``check`` and ``filter``. Then it times each
-filter's update() on batches of 256 scans beside the C++ timings of tests/data/parity/TIMINGS.md. The table
-is printed and written to OUT/results.json.
+filter's update() on batches of 256 scans beside the C++ timings of tests/data/parity/TIMINGS.md, and what
+switching filters on and off costs (bench/switching.py). The tables are printed and written to OUT/results.json.
 """
 
 from __future__ import annotations
@@ -377,6 +377,9 @@ def main() -> None:
         startup = bench_startup(Path(tiny), args.scratch or args.out, args.chain, max(7, args.repeat))
         print(json.dumps(startup), file=sys.stderr)
     costs = filter_costs()
+    from switching import switching_costs, table  # bench/switching.py: filters switched on and off (issue 16)
+
+    switching = switching_costs()
     machine = {
         "python": platform.python_version(),
         "machine": platform.machine(),
@@ -394,12 +397,14 @@ def main() -> None:
         "api_read": api,
         "startup": startup,
         "filters": costs,
+        "switching": switching,
     }
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "results.json").write_text(json.dumps(report, indent=2))
     print(f"machine: {machine}")
     print(_table(results, costs))
     print(_extra_table(startup, api))
+    print(table(switching))
 
 
 def _cpu_name() -> str:

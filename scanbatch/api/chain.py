@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Collection, Mapping
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -11,18 +11,22 @@ import numpy as np
 
 from scanbatch.chain.chain import FilterChain, FilterStats
 from scanbatch.chain.chain_set import ChainSet
-from scanbatch.chain.config import ChainConfig, parse_chain
+from scanbatch.chain.config import ChainConfig, check_active, parse_chain, with_active
 from scanbatch.chain.config import load_chain as load_chain_file
+from scanbatch.chain.switches import active_windows
 from scanbatch.errors import ScanbatchError
 from scanbatch.filters.base import FilterContext
 from scanbatch.scan import ScanBatch
 
 if TYPE_CHECKING:
+    from scanbatch.api.recording import Recording
     from scanbatch.tf.buffer import TransformBuffer
 
 #: A chain file's path, or the YAML text of a chain (a string holding a line break).
 ChainSource = str | os.PathLike[str]
 TEXT_SOURCE = "<chain text>"  # how errors and summaries name a chain given as YAML text
+#: ``--active``: filter name -> its windows, each ``"FROM:TO"`` in seconds after the recording's first message.
+ActiveWindows = Mapping[str, str | Sequence[str]]
 
 
 def load_config(source: ChainSource, flavour: str | None = None, node: str | None = None) -> ChainConfig:
@@ -32,14 +36,29 @@ def load_config(source: ChainSource, flavour: str | None = None, node: str | Non
     return load_chain_file(os.fspath(source), flavour, node)
 
 
-def load_chain(source: ChainSource, flavour: str | None = None, node: str | None = None) -> Chain:
+def load_chain(
+    source: ChainSource, flavour: str | None = None, node: str | None = None, active: ActiveWindows | None = None
+) -> Chain:
     """A laser_filters chain from a YAML file or its text.
 
     ``flavour`` (``"ros1"``: as Noetic, ``"ros2"``: as the newest ROS 2 release) overrides the one the file's
-    layout implies, as ``--compat`` does; ``node`` picks one node's chain in a file holding several.
+    layout implies, as ``--compat`` does; ``node`` picks one node's chain in a file holding several; ``active``
+    replaces the windows of the filters it names, as ``--active`` does (``{"dock_box": "12.5:40"}``).
     Raises ScanbatchError (with the file and line) for a chain ROS would refuse.
     """
-    return Chain(FilterChain(load_config(source, flavour, node), flavour=flavour))
+    config = load_config(source, flavour, node)
+    if active:
+        config = with_active_windows({None: config}, active)[None]
+    return Chain(FilterChain(config, flavour=flavour))
+
+
+def with_active_windows(
+    configs: Mapping[str | None, ChainConfig], active: ActiveWindows
+) -> dict[str | None, ChainConfig]:
+    """The chains with the windows of the filters ``active`` names replaced; a name no chain has is refused."""
+    windows = active_windows(active)
+    check_active(list(configs.values()), windows)
+    return {key: with_active(config, windows) for key, config in configs.items()}
 
 
 @dataclass
@@ -66,7 +85,10 @@ class ChainResult:
 class Chain:
     """A loaded chain. ``apply`` filters one batch after another, as a laser_filters node filters the scans of
     one laser: stateful filters (medians, speckle's history) keep what they saw across calls, so use one Chain
-    per scan topic, in time order."""
+    per scan topic, in time order.
+
+    A chain whose filters switch on and off (``active`` windows, ``when`` conditions) must ``follow`` the
+    recording its batches come from before the first ``apply``; each scan then goes by its ``log_times_ns``."""
 
     def __init__(self, chain: FilterChain) -> None:
         self._chain = chain
@@ -100,6 +122,24 @@ class Chain:
         return bool(self._chain.tf_frames())
 
     @property
+    def switched(self) -> bool:
+        """Whether a filter has windows or a condition (then ``follow`` a recording before ``apply``)."""
+        return self._chain.switched
+
+    def follow(self, recording: Recording, *, replay_params: bool = False, node: str | None = None) -> list[str]:
+        """Place the chain in ``recording`` (``scanbatch.open``): the origin of its windows (the recording's first
+        message), what its conditions' topics say over it, and with ``replay_params`` the parameter changes
+        recorded for the node (the one the chain file names, else ``node``, else scan_to_scan_filter_chain),
+        each from its log time on, as ``--replay-params``. Reads the recording's first message and the topics
+        followed; a condition topic it lacks is a ScanbatchError. Returns what was read around (notes)."""
+        from scanbatch.api.recording import follow_chain
+        from scanbatch.chain.replay import replay_node
+
+        if self._chain.activity is not None:
+            raise ScanbatchError("the chain follows a recording already: load the chain again for another")
+        return follow_chain(recording, self._chain, replay_node(self.config, node) if replay_params else None)
+
+    @property
     def stats(self) -> list[FilterStats]:
         """Per filter, what it did in every call so far."""
         return list(self._chain.stats)
@@ -108,14 +148,24 @@ class Chain:
         """Filter ``batch``; ``transforms`` (``Recording.transforms()``, ``static_transforms(...)``) for the
         frame-aware filters, which fail every scan whose frames they cannot look up without them."""
         n = len(batch)
-        before = [(s.scans, s.beams_changed, s.scans_failed) for s in self._chain.stats]
+        if self._chain.switched and self._chain.activity is None:
+            raise ScanbatchError("the chain switches filters on and off: call chain.follow(recording) first")
+        before = [(s.scans, s.beams_changed, s.scans_failed, s.scans_inactive) for s in self._chain.stats]
         rows = batch.replace(index=np.arange(n, dtype=np.int64), ok=np.ones(n, bool))
         runs = self._chain.runs(rows, FilterContext(tf=transforms))
         passed = np.zeros(n, bool)
         for run in runs:
             passed[run.index] = True
         stats = [
-            FilterStats(s.name, s.type, s.enabled, s.scans - b[0], s.beams_changed - b[1], s.scans_failed - b[2])
+            FilterStats(
+                s.name,
+                s.type,
+                s.enabled,
+                s.scans - b[0],
+                s.beams_changed - b[1],
+                s.scans_failed - b[2],
+                s.scans_inactive - b[3],
+            )
             for s, b in zip(self._chain.stats, before, strict=True)
         ]
         return ChainResult(runs, passed, stats, rows.select(np.zeros(n, bool)))
@@ -130,12 +180,14 @@ def chain_set(
     node: str | Mapping[str | None, str] | None = None,
     flavour: str | None = None,
     disable: Collection[str] = (),
+    active: ActiveWindows | None = None,
 ) -> ChainSet:
     """The chains of a run: one for every scan topic, or a mapping of topic (None: the others) to chain.
 
     ``node`` picks the node's chain in a file with several; a mapping gives each topic its node, and a topic
     with a node but no chain of its own reads the default chain's file for that node (one file may hold a
-    front and a rear laser's chains). ``disable`` names filters to skip; an unknown name is an error.
+    front and a rear laser's chains). ``disable`` names filters to skip, ``active`` gives filters windows (as
+    ``load_chain``); an unknown name is an error.
     """
     given: dict[str | None, ChainSource | Chain] = dict(chains) if isinstance(chains, Mapping) else {None: chains}
     nodes: dict[str | None, str] = dict(node) if isinstance(node, Mapping) else {} if node is None else {None: node}
@@ -157,6 +209,8 @@ def chain_set(
             if topic is not None or not borrowed or None in nodes:
                 raise
             # the file holds several nodes' chains and the nodes given took them: it serves those topics only
+    if active:
+        configs = with_active_windows(configs, active)
     return ChainSet(configs, disable, flavour)
 
 

@@ -14,7 +14,7 @@ from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from scanbatch.api.chain import ChainsSource, chain_set
+from scanbatch.api.chain import ActiveWindows, ChainsSource, chain_set
 from scanbatch.api.output_choice import OutputChoice, choose_output
 from scanbatch.chain.chain_set import ChainSet
 from scanbatch.errors import Interrupted, ScanbatchError
@@ -50,6 +50,8 @@ def filter_recording(
     node: str | Mapping[str | None, str] | None = None,
     flavour: str | None = None,
     disable: Collection[str] = (),
+    active: ActiveWindows | None = None,
+    replay_params: bool = False,
     topics: Collection[str] = (),
     output_topics: Mapping[str, str] | None = None,
     replace: bool = False,
@@ -75,17 +77,20 @@ def filter_recording(
 
     The keyword options are ``scanbatch filter``'s (README, "Commands"): ``chain`` as ``--chain`` (a file, YAML
     text, a Chain, or a mapping of topic, None for the others, to one of those), ``flavour`` as ``--compat``,
-    ``disable`` as ``--disable``, ``format``/``storage``/``compression`` for the output, ``report`` as ``--report``.
-    Chain warnings (and what a report had to leave out) go to ``on_warning``, else to Python's warnings as
-    ChainWarning; with ``strict`` a chain warning or any damage in ``input`` is an error instead. ``progress``
-    is called now and then with the messages read so far and the recording's count when it tells one.
+    ``disable`` as ``--disable``, ``active`` as ``--active`` (filter name -> ``"FROM:TO"`` or a list of them),
+    ``replay_params`` as ``--replay-params`` (the recorded changes of ``node``'s parameters),
+    ``format``/``storage``/``compression`` for the output, ``report`` as ``--report``.
+    Chain warnings (and what a report had to leave out, and what switching filters read around: ``summary.notes``)
+    go to ``on_warning``, else to Python's warnings as ChainWarning; with ``strict`` a chain warning or any damage
+    in ``input`` is an error instead. ``progress`` is called now and then with the messages read so far and the
+    recording's count when it tells one.
 
     Returns the run summary; ``summary.data_lost`` says whether part of the input could not be read (the
     command line's exit code 1). Raises ScanbatchError (see scanbatch.errors for its kinds) for anything the
     caller can mend, before any output exists; an interrupt leaves no half-written output.
     """
     input_path, output_path = os.fspath(input), os.fspath(output)
-    chains = chain_set(chain, node, flavour, disable)
+    chains = chain_set(chain, node, flavour, disable, active)
     _say_warnings(chains.warnings, strict, on_warning)
     if replace and output_topics:
         raise ScanbatchError("--replace and --output-topic exclude each other")
@@ -97,6 +102,7 @@ def filter_recording(
         batch_size,
         record=report is not None,
         tf=tf_options(tf_topics, tf_static_topics, static_transforms, tf_wait, cloud_topic, cloud_frame),
+        replay_nodes=replay_nodes(chains, node) if replay_params else None,
     )
     plan = plan_outputs(input_path, output_path, chains, format, storage, compression, force, report)
     try:
@@ -105,6 +111,8 @@ def filter_recording(
             result = _run(reader, plan, options, progress)
         finally:
             reader.close()
+        for note in result.summary.notes:  # switching filters: what was read around, changes not applied
+            _warn(note, on_warning)
         if plan.report is not None:
             from scanbatch.report.page import write_report
 
@@ -160,6 +168,15 @@ def plan_outputs(
         beside = destination.guard() if destination is not None else stdout_guard()
         plan.report = check_output(report_path, [*guards, beside], force, "--report")
     return plan
+
+
+def replay_nodes(chains: ChainSet, node: str | Mapping[str | None, str] | None) -> dict[str | None, str]:
+    """--replay-params: per chain, the node whose recorded changes apply (the node its file names, else ``node``
+    for its topic or for all, else scan_to_scan_filter_chain)."""
+    from scanbatch.chain.replay import replay_node
+
+    nodes: Mapping[str | None, str] = node if isinstance(node, Mapping) else {} if node is None else {None: node}
+    return {key: replay_node(config, nodes.get(key, nodes.get(None))) for key, config in chains.configs.items()}
 
 
 def tf_options(

@@ -34,14 +34,21 @@ def filters_command(name: str | None, as_json: bool) -> None:
 @click.option("--compat", type=click.Choice(FLAVOURS), help="Read the chain as this laser_filters release.")
 @click.option("--node", metavar="NODE", help=NODE_HELP)
 @click.option("--strict", is_flag=True, help="A chain ROS reads otherwise than it seems to say is an error.")
+@click.option("--active", "active", multiple=True, metavar="NAME=FROM:TO", help="As for filter: a filter's windows.")
 @handles_errors
-def check_command(chain_path: str, compat: str | None, node: str | None, strict: bool) -> None:
-    """Validate a chain file without a recording; print every filter's parameters as it runs with them."""
+def check_command(chain_path: str, compat: str | None, node: str | None, strict: bool, active: tuple[str, ...]) -> None:
+    """Validate a chain file without a recording; print every filter's parameters as it runs with them, and when
+    it runs (its windows and condition)."""
+    from scanbatch.api.chain import with_active_windows
     from scanbatch.chain.chain import FilterChain
     from scanbatch.chain.effective import parameters_text
+    from scanbatch.chain.switches import split_active_options
 
     stdout_open("the verdict")
-    chain = FilterChain(load_chain(chain_path, compat, node))
+    config = load_chain(chain_path, compat, node)
+    if active:
+        config = with_active_windows({None: config}, split_active_options(active))[None]
+    chain = FilterChain(config)
     say_chain_warnings(chain.warnings, strict)
     where = f", node {chain.config.node}" if chain.config.node else ""
     click.echo(f"{chain_path}: ok, {len(chain.stats)} filters, read as {chain.flavour}{where}")

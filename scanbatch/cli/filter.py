@@ -67,6 +67,18 @@ from scanbatch.io import FAMILIES, STDIO
     help="Behave as this laser_filters release (default: the chain file's layout decides).",
 )
 @click.option("--disable", "disabled", multiple=True, metavar="NAME", help="Skip the filter of this name. Repeatable.")
+@click.option(
+    "--active",
+    "active",
+    multiple=True,
+    metavar="NAME=FROM:TO",
+    help="Run filter NAME only FROM..TO seconds after the first message (instead of its windows). Repeatable.",
+)
+@click.option(
+    "--replay-params",
+    is_flag=True,
+    help="Apply the parameter changes recorded for the node (--node; dynamic_reconfigure, /parameter_events).",
+)
 @click.option("--batch-size", type=click.IntRange(1), default=256, show_default=True, help="Scans per batch.")
 @max_chunk_option
 @click.option(
@@ -149,6 +161,8 @@ def filter_command(
     compression: str | None,
     compat: str | None,
     disabled: tuple[str, ...],
+    active: tuple[str, ...],
+    replay_params: bool,
     batch_size: int,
     max_chunk: int,
     tf_topics: tuple[str, ...],
@@ -171,6 +185,7 @@ def filter_command(
     be - for an MCAP stream on stdin/stdout, or a FIFO or device (read once, written in place).
     """
     from scanbatch.api.run import filter_recording
+    from scanbatch.chain.switches import split_active_options
     from scanbatch.report.text import over_limit, summary_dict, summary_text
 
     output_path = _one_output(output_path, output_option)
@@ -190,6 +205,8 @@ def filter_command(
             node=node_of,
             flavour=compat,
             disable=disabled,
+            active=split_active_options(active),
+            replay_params=replay_params,
             topics=topics,
             output_topics=output_topics,
             replace=replace,

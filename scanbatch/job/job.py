@@ -2,7 +2,8 @@
 
 ``run_job`` owns its writer's use from the first record to the last: it closes the writer when the run is done
 (or aborts it on any failure) and accounts for what the writer found damaged while copying. The transforms are the
-tf stage's (scanbatch.job.tf_stage), the batches the batcher's (scanbatch.job.batching).
+tf stage's (scanbatch.job.tf_stage), the batches the batcher's (scanbatch.job.batching), the filters that switch
+on and off and the recorded parameter changes the switch stage's (scanbatch.job.switch_stage).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from scanbatch.io import Chunk, Connection, DamageLog, Extra, RawMessage, Reader
 from scanbatch.job.batching import PENDING_BYTES, Batcher, Budget, Pending, decode_batch
 from scanbatch.job.options import FilterOptions
 from scanbatch.job.summary import RunSummary, TopicSummary
+from scanbatch.job.switch_stage import SwitchedScans, SwitchStage
 from scanbatch.job.tf_stage import Clouds, HeldScans, TfStage, with_versions
 from scanbatch.job.topics import check_scan_topic, taken_error
 from scanbatch.scan_definition import DefinitionError, Transcoder, transcoder_for
@@ -161,6 +163,7 @@ class _TopicRun:
         self.context = FilterContext()
         self.held: HeldScans | None = None  # the tf stage's, when the chain or the clouds look transforms up
         self.clouds: Clouds | None = None
+        self.switched: SwitchedScans | None = None  # the switch stage's, when the chain switches or replays
         self.originals = _Originals()
         self.wrote_filtered = False  # some connection of it has a filtered topic in the output
 
@@ -179,6 +182,13 @@ class _TopicRun:
             self.filter(batch)
 
     def filter(self, scans: list[Pending], versions: np.ndarray | None = None) -> None:
+        """Run a batch through the chain (once the switch stage knows what holds for it) and write it."""
+        if self.switched is not None:
+            self.switched.hold(scans, versions)
+        else:
+            self.filter_now(scans, versions)
+
+    def filter_now(self, scans: list[Pending], versions: np.ndarray | None = None) -> None:
         """Run a batch through the chain and write one payload per scan that passed (and its cloud)."""
         messages = [message for message, _ in scans]
         batch = decode_batch(scans)
@@ -218,6 +228,7 @@ class _Job:
         self.transcoders: dict[int, Transcoder] = {}  # scan connections of another LaserScan definition
         self.budget = Budget()  # payload bytes waiting in the batches of every topic
         self.tf = TfStage.create(options.tf, options.chains)
+        self.switch = SwitchStage.create(options.chains, options.replay_nodes)  # None: no filter switches
         self.records: dict[str, ChainRecorder] = {}
 
     def read(self, reader: Reader, progress: Progress | None) -> None:
@@ -229,6 +240,8 @@ class _Job:
                 continue
             if reader.info.connections_first and not selection_checked:  # a typo in --topic fails before any work
                 self.check_selection()
+                if self.switch is not None:
+                    self.switch.check(self.seen)  # so does a condition on a topic that is not there
                 selection_checked = True
             if isinstance(record, RawMessage):
                 self.message(record)
@@ -253,6 +266,8 @@ class _Job:
         self._note_unkept(connection)
         if self.tf is not None:
             self.tf.watch(connection)
+        if self.switch is not None:
+            self.switch.watch(connection)
         if not self.options.selects(connection):
             return
         try:
@@ -271,6 +286,8 @@ class _Job:
         if new and self.tf is not None:
             in_use = self.seen.keys() | {r.summary.output_topic for r in self.runs.values()}
             run.context, run.held, run.clouds = self.tf.attach(run, connection, self.output.add, in_use)
+        if new and self.switch is not None:
+            run.switched = self.switch.attach(connection.topic, run.chain, run.filter_now)
         if transcoder is not None:
             self.transcoders[connection.id] = transcoder
         self.scan_runs[connection.id] = run
@@ -315,6 +332,8 @@ class _Job:
 
     def message(self, message: RawMessage) -> None:
         self.summary.messages_in += 1
+        if self.switch is not None:
+            self.switch.see(message)
         if self.tf is not None:
             self.tf.message(message)
         if self.scan(message) and self.options.replace:
@@ -354,7 +373,11 @@ class _Job:
         wanted = chunk.channel_ids & self.scan_runs.keys()
         if self.tf is not None:
             wanted |= chunk.channel_ids & self.tf.connection_ids
+        if self.switch is not None:
+            wanted |= chunk.channel_ids & self.switch.connection_ids  # conditions, recorded parameter changes
         try:
+            if self.switch is not None:
+                self.switch.chunk(chunk)  # the recording's first message
             taken = list(chunk.messages_of(wanted)) if wanted and isinstance(chunk, Chunk) else None
             copied = not (self.options.replace and wanted & self.scan_runs.keys()) and (
                 self.writer.copy_chunk(chunk) if isinstance(chunk, Chunk) else self.writer.copy_table(chunk)
@@ -369,6 +392,8 @@ class _Job:
             self.summary.messages_in += chunk.message_count
             self.summary.messages_written += chunk.message_count
             for message in taken if taken is not None else chunk.messages_of(wanted):
+                if self.switch is not None:
+                    self.switch.see(message)
                 if self.tf is not None:
                     self.tf.message(message)
                 self.scan(message)
@@ -389,6 +414,9 @@ class _Job:
     def finish(self) -> dict[str, ChainRecorder]:
         for run in self.runs.values():
             run.flush()
+        if self.switch is not None:
+            self.summary.notes = self.switch.finish(self.seen)
+            self.summary.origin_ns = self.switch.origin_ns
         self.check_selection()
         if self.tf is not None:
             self.tf.finish(self.summary)

@@ -23,6 +23,8 @@ class FilterOptions:
     batch_size: int = DEFAULT_BATCH_SIZE
     record: bool = False
     tf: TfOptions = field(default_factory=TfOptions)
+    # --replay-params: per chain key (as ``chains``), the node whose recorded parameter changes are replayed
+    replay_nodes: dict[str | None, str] | None = None
 
     def selects(self, connection: Connection) -> bool:
         """--topic topics and topics with a chain of their own; without --topic, with a default chain: all scans."""

@@ -44,3 +44,5 @@ class RunSummary:
     damage: list[str] = field(default_factory=list)  # what was damaged in the input, and what became of it
     data_lost: bool = False  # some of the input could not be read
     transforms: dict[str, Any] = field(default_factory=dict)  # tf: TF messages read, refused, failed lookups
+    notes: list[str] = field(default_factory=list)  # switching filters: what was read around or not applied
+    origin_ns: int | None = None  # switching filters: the log time of the recording's first message

@@ -12,7 +12,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 from matplotlib.colors import to_rgba
-from recordings import Scan, scans_from_batch, write_recording
+from recordings import Scan, decode_scan, read_back, scans_from_batch, write_recording
 
 from scanbatch.chain.chain import FilterChain, FilterStats
 from scanbatch.chain.config import load_chain, parse_chain
@@ -375,6 +375,23 @@ def test_timeline_figure_plots_each_filter_share_and_the_dropped_scans():
     assert fig.axes[0].get_title(loc="left") == "/scan through c.yaml: 5 scans over 2.0 s, 2 dropped"
 
 
+def test_timeline_figure_shades_each_switched_filters_active_spans():
+    stamps = np.arange(6, dtype=np.int64) * 10**9
+    inactive = np.array([[True, False], [False, False], [False, False], [True, False], [False, False], [True, False]])
+    timeline = Timeline("/scan", ["box", "range"], stamps, np.full(6, 100), np.zeros((6, 2)), np.full(6, -1), inactive)
+    assert timeline.switched == [0]
+    assert timeline.active_spans(0) == [(1.0, 3.0), (4.0, 5.0)]  # each run to the next scan
+    fig = timeline_figure(timeline, "t")
+    bars = by_gid(fig, "active:box")
+    assert [tuple(np.round(path.vertices[[0, 2], 0], 9)) for path in bars.get_paths()] == [(1.0, 3.0), (4.0, 5.0)]
+    shades = [a for a in fig.axes[0].patches if a.get_gid() == "shade:box"]
+    assert [(p.get_x(), p.get_x() + p.get_width()) for p in shades] == [(1.0, 3.0), (4.0, 5.0)]
+    assert fig.axes[1].get_yticklabels()[0].get_text() == "box" and len(fig.axes) == 3
+    assert all(a.get_gid() != "active:range" for a in fig.axes[1].collections)
+    plain = Timeline("/scan", ["range"], stamps, np.full(6, 100), np.zeros((6, 1)), np.full(6, -1))
+    assert len(timeline_figure(plain, "t").axes) == 2  # nothing switched: no strip
+
+
 def test_long_timelines_keep_their_spikes():
     n = 3 * MAX_TIMELINE_POINTS
     changed = np.zeros((n, 1), np.int64)
@@ -632,3 +649,35 @@ def test_figures_are_outputs_checked_as_output_is(run_cli, tmp_path):
     result = run_cli("-o", chain, "-f")
     assert result.exit_code == 2 and "is the chain file" in result.stderr, result.stderr
     assert chain.read_text().startswith("scan_filter_chain:")
+
+
+# -- a chain whose filters switch: the docking example ---------------------------------------------------------
+
+DOCKING = Path(__file__).resolve().parents[2] / "examples" / "docking"
+
+
+@pytest.mark.parametrize(("index", "docked"), [(60, False), (240, True)])  # 3 s: driving; 12 s: docking
+def test_plot_follows_the_recording_for_a_switched_chain(run_cli, tmp_path, index, docked):
+    """plot --timeline shades the box's spans as the run switched it; a picked scan goes through the box only while
+    /docking/active is true (the same output as scanbatch filter's)."""
+    recording, chain = DOCKING / "docking.mcap", DOCKING / "chain.yaml"
+    out = tmp_path / "p.png"
+    result = run_plot(PlotRequest(str(recording), str(out), chain=load_chain(chain), index=index, timeline=True))
+    t = np.arange(400) / 20.0
+    on = (t > 6.0) & (t <= 14.0)  # /docking/active, logged 2 µs after the scan at each change
+    timeline = result.timeline
+    assert timeline is not None and timeline.inactive is not None
+    assert timeline.inactive[:, 0].tolist() == (~on).tolist()
+    assert timeline.switched == [0] and np.allclose(timeline.active_spans(0), [(6.05, 14.05)])
+    assert by_gid(result.figures[1], "active:dock_box") is not None
+    assert result.trace.inactive == ([] if docked else ["dock_box"])
+    filtered = tmp_path / "out.mcap"
+    assert run_cli("filter", recording, filtered, "--chain", chain).exit_code == 0
+    messages = sorted((m for m in read_back(filtered) if m.topic == "/scan_filtered"), key=lambda m: m.log_time)
+    want = np.array(decode_scan(messages[index].data, "cdr").ranges, np.float32)
+    assert result.trace.final is not None
+    assert result.trace.final.ranges[0].view(np.uint32).tolist() == want.view(np.uint32).tolist()
+    assert (result.trace.counts[0] > 0) == docked
+    cli = run_cli("plot", recording, "--chain", chain, "--index", str(index), "-o", tmp_path / "c.png")
+    assert cli.exit_code == 0, cli.output
+    assert ("note: dock_box was off for this scan (its windows or its condition)" in cli.output) == (not docked)
