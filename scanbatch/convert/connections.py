@@ -83,8 +83,11 @@ class Converter:
         self.converted = 0  # connections converted
 
     def needs(self, connection: Connection) -> bool:
-        """Whether ``connection`` must be converted (a ROS encoding other than the output's)."""
-        return connection.encoding in ROS_ENCODINGS and connection.encoding != self.encoding
+        """Whether ``connection`` cannot travel as it is: a ROS encoding other than the output's, or (into a bag,
+        which holds one encoding) any other encoding. MCAP holds any other encoding as it is."""
+        if connection.encoding == self.encoding:
+            return False
+        return connection.encoding in ROS_ENCODINGS or self.family != MCAP
 
     def prepare(self, connections: Iterable[Connection]) -> None:
         """Learn every connection a recording lists up front: a ROS 2 topic is latched if any ROS1 publisher is."""
@@ -95,9 +98,11 @@ class Converter:
                     self._latched[connection.topic] = latched
 
     def plan(self, connection: Connection) -> Conversion:
-        """The conversion of ``connection`` (which ``needs`` it); Unconvertible when its type cannot be."""
+        """The conversion of ``connection`` (which ``needs`` it); Unconvertible when it cannot be converted."""
         if not self.needs(connection):
             raise ValueError(f"{connection.topic} needs no conversion")
+        if connection.encoding not in ROS_ENCODINGS:
+            raise Unconvertible(f"{connection.encoding or 'unknown'} messages, which a ROS bag cannot hold")
         if not connection.msgtype:
             raise Unconvertible("no schema, so no type to convert")
         plan = self._type_plan(connection)

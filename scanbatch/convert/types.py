@@ -21,6 +21,7 @@ from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_
 
 HEADER = "std_msgs/msg/Header"
 RENAMES = {"tf/msg/tfMessage": "tf2_msgs/msg/TFMessage"}  # rosbags-convert's STATIC_MSGTYPE_RENAMES
+OLD_HEADER = "roslib/msg/Header"  # ROS before 2011 (ROS1 bags of 2010 define their types with it): today's Header
 _HEADER_TEXT = {
     "ros1": "uint32 seq\nbuiltin_interfaces/Time stamp\nstring frame_id",
     "cdr": "builtin_interfaces/Time stamp\nstring frame_id",
@@ -56,7 +57,7 @@ def own_types(msgtype: str, msgdef: str, schema_encoding: str, encoding: str) ->
     try:
         if schema_encoding == "ros2idl":
             return get_types_from_idl(msgdef), ""
-        return get_types_from_msg(msgdef, name), ""
+        return _modern_header(get_types_from_msg(msgdef, name)), ""
     except Exception as err:  # rosbags' parsers raise their own kinds; the first line says what
         why = _first_line(err)
         raise TypeProblem(
@@ -125,6 +126,24 @@ def _fallback_store(which: Stores) -> Any:
 @functools.lru_cache(maxsize=2)
 def _header(encoding: str) -> Any:
     return get_types_from_msg(_HEADER_TEXT[encoding], HEADER)[HEADER]
+
+
+def _modern_header(types: Typesdict) -> Typesdict:
+    """``types`` with ``roslib/Header`` (the same fields and wire format) read as ``std_msgs/Header``."""
+    if OLD_HEADER not in types:
+        return types
+
+    def modern(desc: Any) -> Any:
+        kind, detail = desc
+        if kind == Nodetype.NAME and detail == OLD_HEADER:
+            return (kind, HEADER)
+        if kind in (Nodetype.SEQUENCE, Nodetype.ARRAY):
+            return (kind, (modern(detail[0]), detail[1]))
+        return desc
+
+    out = {k: (consts, [(f, modern(d)) for f, d in fields]) for k, (consts, fields) in types.items() if k != OLD_HEADER}
+    out.setdefault(HEADER, types[OLD_HEADER])
+    return out
 
 
 def _field_names(definition: Any) -> list[str]:

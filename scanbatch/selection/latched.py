@@ -25,6 +25,7 @@ class BeforeStart:
         self.latched_ids: set[int] = set()  # other latched connections: the last message kept
         self._held: dict[int, RawMessage] = {}
         self.kept = 0  # messages from before --start written so far (the released ones included)
+        self.passed = 0  # messages of latched connections a later one of theirs replaced
 
     def watch(self, connection: Connection) -> None:
         if connection.topic in self.static_topics:
@@ -37,6 +38,10 @@ class BeforeStart:
         """The connections whose messages before --start may be kept."""
         return frozenset(self.static_ids | self.latched_ids)
 
+    @property
+    def holding(self) -> bool:
+        return bool(self._held)
+
     def take(self, message: RawMessage) -> RawMessage | None:
         """A message logged before --start: itself when it is to be written now (static transforms), else None
         (held, when it is the latest of a latched connection, until ``release``)."""
@@ -48,6 +53,7 @@ class BeforeStart:
             held = self._held.get(connection_id)
             if held is None or held.log_time <= message.log_time:
                 self._held[connection_id] = message
+            self.passed += held is not None
         return None
 
     def release(self) -> list[RawMessage]:

@@ -168,6 +168,15 @@ def test_what_needs_conversion():
     converter = Converter("cdr", "mcap")
     assert converter.needs(_ros1("/a", SCAN))
     assert not converter.needs(_ros2("/a", SCAN))
-    assert not converter.needs(Connection(1, "/j", "x", "json", "", ""))  # not a ROS encoding: travels as it is
+    assert not converter.needs(Connection(1, "/j", "x", "json", "", ""))  # not a ROS encoding: MCAP holds it
     with pytest.raises(ValueError, match="needs no conversion"):
         converter.plan(_ros2("/a", SCAN))
+
+
+def test_a_bag_cannot_hold_other_encodings():
+    converter = Converter("ros1", "rosbag1")
+    assert not converter.needs(_ros1("/a", SCAN))
+    json = Connection(1, "/j", "x", "json", "", "")
+    assert converter.needs(json)
+    with pytest.raises(Unconvertible, match="^json messages, which a ROS bag cannot hold$"):
+        converter.plan(json)

@@ -54,4 +54,4 @@ def test_static_transforms_are_all_kept_and_latched_ones_last_per_connection():
     assert before.take(_message(plain, 7)) is None
     released = before.release()
     assert [(m.connection.id, m.log_time) for m in released] == [(3, 3), (2, 5)]  # in log-time order
-    assert before.kept == 4 and before.release() == []
+    assert before.kept == 4 and before.passed == 1 and before.release() == []
