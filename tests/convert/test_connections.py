@@ -178,5 +178,5 @@ def test_a_bag_cannot_hold_other_encodings():
     assert not converter.needs(_ros1("/a", SCAN))
     json = Connection(1, "/j", "x", "json", "", "")
     assert converter.needs(json)
-    with pytest.raises(Unconvertible, match="^json messages, which a ROS bag cannot hold$"):
+    with pytest.raises(Unconvertible, match=r"^json messages, which a ROS bag cannot hold$"):
         converter.plan(json)

@@ -210,6 +210,7 @@ def write_recording(
     more_scans: dict[str, list[Scan]] | None = None,
     extra_messages: list[tuple[str, str, int, Any]] | None = None,
     chunk_size: int = 1024 * 1024,
+    latched: tuple[str, ...] = ("/tf_static",),
 ) -> Path:
     """Write ``scans`` on ``topic`` (plus a few other topics) as a real recording of the given kind.
 
@@ -217,7 +218,7 @@ def write_recording(
     (none/bz2/lz4) and the storage for ROS 2 bags (sqlite3/mcap). Scan log times are the scans'
     stamps unless ``log_times`` is given. ``transforms`` (parity-vector form) go on /tf_static and /tf.
     ``more_scans`` adds other scan topics (log time = stamp); ``extra_messages`` (topic, type, log time,
-    rosbags message) anything else.
+    rosbags message) anything else. ``latched`` topics are latched (ROS1), transient-local (ROS 2).
     """
     encoding = encoding_of(family, detail)
     times = log_times or [s.sec * 10**9 + s.nsec for s in scans]
@@ -236,15 +237,15 @@ def write_recording(
         messages += _other_messages(encoding, first)
     messages.sort(key=lambda m: m[2])
     if family == "mcap":
-        _write_mcap(path, messages, encoding, chunk_size)
+        _write_mcap(path, messages, encoding, chunk_size, latched)
     elif family == "rosbag1":
-        _write_bag1(path, messages, detail, chunk_size)
+        _write_bag1(path, messages, detail, chunk_size, latched)
     else:
-        _write_bag2(path, messages, detail)
+        _write_bag2(path, messages, detail, latched)
     return path
 
 
-def _write_mcap(path: Path, messages, encoding: str, chunk_size: int) -> None:
+def _write_mcap(path: Path, messages, encoding: str, chunk_size: int, latched=("/tf_static",)) -> None:
     store = ROS1_STORE if encoding == "ros1" else ROS2_STORE
     with path.open("wb") as stream:
         writer = McapWriter(stream, compression=CompressionType.ZSTD, chunk_size=chunk_size)
@@ -255,7 +256,10 @@ def _write_mcap(path: Path, messages, encoding: str, chunk_size: int) -> None:
                 name = denormalize_msgtype(msgtype) if encoding == "ros1" else msgtype
                 msgdef = store.generate_msgdef(msgtype, ros_version=1 if encoding == "ros1" else 2)[0]
                 schema = writer.register_schema(name, "ros1msg" if encoding == "ros1" else "ros2msg", msgdef.encode())
-                meta = {"callerid": "/tests"} if encoding == "ros1" else {"offered_qos_profiles": ""}
+                if encoding == "ros1":
+                    meta = {"callerid": "/tests"} | ({"latching": "true"} if topic in latched else {})
+                else:
+                    meta = {"offered_qos_profiles": LATCHED_QOS_TEXT if topic in latched else ""}
                 channels[topic] = writer.register_channel(topic, encoding, schema, meta)
             writer.add_message(channels[topic], t, serialize(msg, msgtype, encoding), t + 1, sequence=7)
         writer.add_metadata("robot", {"name": "testbot", "site": "lab"})
@@ -263,7 +267,7 @@ def _write_mcap(path: Path, messages, encoding: str, chunk_size: int) -> None:
         writer.finish()
 
 
-def _write_bag1(path: Path, messages, compression: str, chunk_size: int = 1 << 20) -> None:
+def _write_bag1(path: Path, messages, compression: str, chunk_size: int = 1 << 20, latched=("/tf_static",)) -> None:
     writer = Bag1Writer(path)
     writer.chunk_threshold = chunk_size
     if compression != "none":
@@ -272,20 +276,20 @@ def _write_bag1(path: Path, messages, compression: str, chunk_size: int = 1 << 2
         connections = {}
         for topic, msgtype, t, msg in messages:
             if topic not in connections:
-                latching = 1 if topic == "/tf_static" else None
+                latching = 1 if topic in latched else None
                 connections[topic] = writer.add_connection(
                     topic, msgtype, typestore=ROS1_STORE, callerid="/recorder", latching=latching
                 )
             writer.write(connections[topic], t, serialize(msg, msgtype, "ros1"))
 
 
-def _write_bag2(path: Path, messages, storage: str) -> None:
+def _write_bag2(path: Path, messages, storage: str, latched=("/tf_static",)) -> None:
     plugin = StoragePlugin.SQLITE3 if storage == "sqlite3" else StoragePlugin.MCAP
     with Bag2Writer(path, version=9, storage_plugin=plugin) as writer:
         connections = {}
         for topic, msgtype, t, msg in messages:
             if topic not in connections:
-                qos = [_qos(transient_local=topic == "/tf_static")]
+                qos = [_qos(transient_local=topic in latched)]
                 connections[topic] = writer.add_connection(
                     topic, msgtype, typestore=ROS2_STORE, offered_qos_profiles=qos
                 )
@@ -309,6 +313,15 @@ def _qos(transient_local: bool):
             }
         ]
     )[0]
+
+
+# rosbag2's own QoS text of a transient-local publisher (metadata version 9, as an MCAP channel holds it)
+LATCHED_QOS_TEXT = (
+    "- history: keep_last\n  depth: 1\n  reliability: reliable\n  durability: transient_local\n"
+    "  deadline:\n    sec: 9223372036\n    nsec: 854775807\n  lifespan:\n    sec: 9223372036\n    nsec: 854775807\n"
+    "  liveliness: automatic\n  liveliness_lease_duration:\n    sec: 9223372036\n    nsec: 854775807\n"
+    "  avoid_ros_namespace_conventions: false"
+)
 
 
 @dataclass
