@@ -30,6 +30,8 @@ from scanbatch.io.atomic import atomic_output
 from scanbatch.io.destination import Destination, check_output, check_stdout, input_guards, stdout_guard
 from scanbatch.output_choice import ALL_COMPRESSIONS, OutputChoice, choose_output
 from scanbatch.pipeline import FilterOptions, RunSummary, run_filter
+from scanbatch.selection import TimeRange, TopicSelection
+from scanbatch.selection.times import START_HELP
 from scanbatch.shell import (
     ScanbatchGroup,
     command_line,
@@ -262,6 +264,35 @@ def _percent(ctx: click.Context, param: click.Parameter, value: str | None) -> f
 @click.option("--format", "fmt", type=click.Choice(FAMILIES), help="Output format (default: by OUTPUT's extension).")
 @click.option("--storage", type=click.Choice(["mcap", "sqlite3"]), help="ROS 2 bag storage (default mcap).")
 @click.option(
+    "--encoding",
+    type=click.Choice(["ros1", "cdr"]),
+    help="MCAP OUTPUT's message encoding (cdr: ROS 2); messages in the other are converted (default: as in "
+    "INPUT). A ROS1 bag holds ros1 messages, a ROS 2 bag cdr: converted as needed.",
+)
+@click.option(
+    "--skip-unconvertible",
+    is_flag=True,
+    help="Leave out the topics whose messages cannot be converted to OUTPUT's encoding (named in the summary) "
+    "instead of refusing the run.",
+)
+@click.option("--start", metavar="T", help=START_HELP)
+@click.option("--end", metavar="T", help="Keep only the messages logged before T (T as for --start).")
+@click.option(
+    "--include-topic-regex",
+    "include_topics",
+    multiple=True,
+    metavar="RE",
+    help="Copy only the original topics whose whole name matches RE (a Python regular expression). Repeatable. "
+    "Filtered scans are written all the same.",
+)
+@click.option(
+    "--exclude-topic-regex",
+    "exclude_topics",
+    multiple=True,
+    metavar="RE",
+    help="Leave out the original topics whose whole name matches RE. Repeatable; not with --include-topic-regex.",
+)
+@click.option(
     "--compression",
     type=click.Choice(ALL_COMPRESSIONS),
     help="Output compression: MCAP none/lz4/zstd, ROS1 none/bz2/lz4, ROS 2 none/zstd (default: like INPUT).",
@@ -351,6 +382,12 @@ def filter_command(
     replace: bool,
     fmt: str | None,
     storage: str | None,
+    encoding: str | None,
+    skip_unconvertible: bool,
+    start: str | None,
+    end: str | None,
+    include_topics: tuple[str, ...],
+    exclude_topics: tuple[str, ...],
     compression: str | None,
     compat: str | None,
     disabled: tuple[str, ...],
@@ -391,6 +428,9 @@ def filter_command(
         compat=compat,
         batch_size=batch_size,
         **_parse_tf_options(tf_topics, tf_static_topics, static_transforms, tf_wait, cloud_topics, cloud_frame),
+        time_range=TimeRange.parse(start, end),
+        topic_selection=TopicSelection.parse(include_topics, exclude_topics),
+        skip_unconvertible=skip_unconvertible,
     )
     if replace and renames:
         raise ScanbatchError("--replace and --output-topic exclude each other")
@@ -409,6 +449,9 @@ def filter_command(
     choice = choose_output(output_path, fmt, storage, compression, stream=stream)
     if stream and choice.family != MCAP:
         raise ScanbatchError(f"{output_path}: a device or pipe takes only MCAP (--format mcap)")
+    from scanbatch.convert import output_encoding
+
+    options.encoding = output_encoding(choice.family, encoding)
     report = None
     if report_path:  # plot: per-scan counts for the report's figures
         from scanbatch.report_page import check_report
@@ -487,9 +530,14 @@ def _filter_into(
 ) -> RunSummary:
     """Run the filter into OUTPUT through a temporary beside it (or straight into stdout, a device or a pipe)."""
     output_path = STDIO if destination is None else destination.path
+    profile = None
+    if options.encoding is not None and choice.family == MCAP:  # every message converted to one encoding
+        from scanbatch.convert import PROFILES
+
+        profile = PROFILES[options.encoding]
     if destination is None or destination.stream:
         stream = None if destination is None else destination.open_stream()
-        writer = open_writer(None, choice.family, reader.info, choice.storage, stream, choice.compression)
+        writer = open_writer(None, choice.family, reader.info, choice.storage, stream, choice.compression, profile)
         try:
             return _write(reader, writer, options, output_path, choice.family, progress)
         except (KeyboardInterrupt, Interrupted) as err:
@@ -502,7 +550,9 @@ def _filter_into(
                 "recording (no summary or index; `mcap recover` can read what arrived)",
             ) from None
     with atomic_output(destination) as temporary:
-        writer = open_writer(temporary, choice.family, reader.info, choice.storage, compression=choice.compression)
+        writer = open_writer(
+            temporary, choice.family, reader.info, choice.storage, compression=choice.compression, profile=profile
+        )
         return _write(reader, writer, options, output_path, choice.family, progress)
 
 

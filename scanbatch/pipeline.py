@@ -14,7 +14,9 @@ import numpy as np
 from scanbatch.chain.chain import FilterChain, FilterStats, chain_changed
 from scanbatch.chain.config import ChainConfig
 from scanbatch.chain.record import ChainRecorder
-from scanbatch.codec import CodecError, Layout, decode_scans, encode_groups, layout_of
+from scanbatch.codec import CDR_LE, ROS1, CodecError, Layout, decode_scans, encode_groups, layout_of
+from scanbatch.convert import Converter
+from scanbatch.convert.messages import Convert
 from scanbatch.errors import DamagedInputError, ScanbatchError
 from scanbatch.filters.base import FilterContext
 from scanbatch.io import Connection, Extra, RawMessage, Reader, Writer
@@ -22,6 +24,8 @@ from scanbatch.io.definitions import modern_laserscan
 from scanbatch.io.recording import Chunk, DamageLog
 from scanbatch.scan import ScanBatch
 from scanbatch.scan_definition import DefinitionError, Transcoder, transcoder_for
+from scanbatch.selection import TimeRange, TopicSelection
+from scanbatch.selection.cut import ChunkPlan, Cut, CutSummary, Where
 from scanbatch.tf.gate import DEFAULT_WAIT_NS, TfGate
 
 DEFAULT_BATCH_SIZE = 256
@@ -57,6 +61,11 @@ class FilterOptions:
     cloud_topics: dict[str | None, str] = field(default_factory=dict)  # scan topic (None: any) -> cloud topic
     cloud_frame: str | None = None
     recorders: dict[str, ChainRecorder] | None = None  # plot/report: given, filled with one per scan topic
+    # what the output holds of the originals (see scanbatch.selection.cut)
+    time_range: TimeRange = field(default_factory=TimeRange)  # --start/--end
+    topic_selection: TopicSelection = field(default_factory=TopicSelection)  # --include/--exclude-topic-regex
+    encoding: str | None = None  # the output's message encoding when every message must have it (bags, --encoding)
+    skip_unconvertible: bool = False  # leave out what cannot be converted to ``encoding`` instead of refusing
 
 
 @dataclass
@@ -95,6 +104,7 @@ class RunSummary:
     damage: list[str] = field(default_factory=list)  # what was damaged in the input, and what became of it
     data_lost: bool = False  # some of the input could not be read
     transforms: dict[str, Any] = field(default_factory=dict)  # tf: TF messages read, refused, failed lookups
+    selection: CutSummary | None = None  # what --start/--end, the topic patterns and a conversion left out
 
 
 # Writes filtered scans: the input messages they replace and one payload row per message (tf: or, with a
@@ -121,6 +131,8 @@ class _TopicRun:
         self.context = FilterContext()
         self.cloud: tuple[str, Any] | None = None  # (cloud frame, cloud connection) with --cloud-topic
         self.originals: dict[int, tuple[bytes, Transcoder]] = {}  # id of a transcoded pending scan -> its original
+        self.convert: Convert | None = None  # converting to the other encoding: an original's conversion
+        self.variant: str | None = None  # ... and the filtered scans' codec variant (ROS1 or CDR_LE)
 
     def add(self, message: RawMessage, layout: Layout, emit: Emit) -> None:
         """Queue a scan; a scan of another beam count (or byte order) first flushes the run before it."""
@@ -187,12 +199,19 @@ class _TopicRun:
         summary.scans_out += passed
         summary.beams_in += len(batch) * batch.beams
         summary.beams_dropped += (len(batch) - passed) * batch.beams
+        own = bool(self.originals)  # transcoded scans: written back in their own definition, then converted
+        variant = self.variant if self.variant is not None and not own else layouts[0].variant
+        cloud_encoding = messages[0].connection.encoding if self.variant is None else _encoding_of(self.variant)
         for out in runs:
             summary.beams_changed += chain_changed(batch, out)
-            clouds = self._clouds(out, messages[0].connection.encoding, context) if self.cloud else None
-            for rows, payloads in encode_groups(out, layouts[0].variant):
+            clouds = self._clouds(out, cloud_encoding, context) if self.cloud else None
+            for rows, payloads in encode_groups(out, variant):
                 chosen = [messages[i] for i in out.index[rows].tolist()]
-                emit(chosen, self._own_definitions(chosen, payloads) if self.originals else payloads)
+                if own:
+                    written = self._own_definitions(chosen, payloads)
+                    emit(chosen, written if self.convert is None else [self.convert(p) for p in written])
+                else:
+                    emit(chosen, payloads)
             if clouds:  # tf: each scan's cloud, same log time, as scan_to_cloud_filter_chain
                 kept = [(messages[i], c) for i, c in zip(out.index.tolist(), clouds) if c is not None]
                 emit([m for m, _ in kept], [c for _, c in kept], self.cloud[1])
@@ -244,14 +263,21 @@ def run_filter(
 ) -> RunSummary:
     """Copy every record of ``reader`` to ``writer`` and add the filtered scans; return what was done."""
     summary = RunSummary(reader.info.path, output, reader.info.family, output_format)
-    job = _FilterJob(writer, options, summary, reader.damage)
+    job = _FilterJob(writer, options, summary, reader.damage, output_format)
+    job.cut.begin(reader.info.first_ns, reader.info.last_ns)  # a range outside an indexed recording: refused now
     started = time.perf_counter()
     selection_checked = False
+    listed: list[Connection] = []  # the connections an index lists, taken together before the first message
     for record in reader.records():
         if isinstance(record, Connection):
-            job.connection(record)
+            if reader.info.connections_first and not selection_checked:
+                listed.append(record)
+            else:
+                job.connection(record)
+                job.cut.check()  # a connection a stream defines late: refused at once
             continue
         if reader.info.connections_first and not selection_checked:  # a typo in --topic fails before any work
+            job.connections(listed)
             _check_selection(options, job.seen_topics)
             selection_checked = True
         if isinstance(record, RawMessage):
@@ -263,6 +289,8 @@ def run_filter(
         if progress and job.summary.messages_in >= job.reported + 1000:
             job.reported = job.summary.messages_in
             progress(job.reported)
+    if listed and not selection_checked:  # connections and no message at all
+        job.connections(listed)
     summary = job.finish()
     summary.seconds = time.perf_counter() - started
     if progress:
@@ -273,7 +301,9 @@ def run_filter(
 class _FilterJob:
     """The state of one run: output handles per input connection and one _TopicRun per scan topic."""
 
-    def __init__(self, writer: Writer, options: FilterOptions, summary: RunSummary, damage: DamageLog) -> None:
+    def __init__(
+        self, writer: Writer, options: FilterOptions, summary: RunSummary, damage: DamageLog, output_format: str
+    ) -> None:
         self.writer = writer
         self.options = options
         self.summary = summary
@@ -288,6 +318,24 @@ class _FilterJob:
         self.gated: list[_TopicRun] = []  # tf: the runs that hold scans back for their transforms
         self.transcoders: dict[int, Transcoder] = {}  # scan connections of another LaserScan definition
         self.held = _Held()  # payload bytes waiting in the batches of every topic
+        converter = Converter(options.encoding, output_format) if options.encoding else None
+        self.cut = Cut(
+            options.time_range,
+            options.topic_selection,
+            static_topics=options.tf_static_topics,
+            converter=converter,
+            skip_unconvertible=options.skip_unconvertible,
+            tf_lag_ns=options.tf_wait_ns,
+        )
+        # no range, no topic patterns, every original so far copied as it is: the quick path of every message
+        self.plain = not self.cut.trims and self.cut.topics.everything
+
+    def connections(self, listed: list[Connection]) -> None:
+        """The connections an index lists up front: routed together, refused together before any message."""
+        self.cut.prepare(listed)
+        for connection in listed:
+            self.connection(connection)
+        self.cut.check()
 
     def connection(self, connection: Connection) -> None:
         if connection.topic in {r.summary.output_topic for r in self.runs.values() if r.output_handle is not None}:
@@ -295,8 +343,11 @@ class _FilterJob:
         if connection.topic in {r.summary.cloud_topic for r in self.runs.values()}:  # tf
             raise _taken(connection.topic)
         self.seen_topics.setdefault(connection.topic, connection)
-        self.handles[connection.id] = self.writer.add_connection(connection, connection.topic)
-        self._note_unkept(connection)
+        route = self.cut.route(connection)
+        self.plain = self.plain and route.copied and route.convert is None
+        if route.copied:
+            self.handles[connection.id] = self.writer.add_connection(route.like, connection.topic)
+            self._note_unkept(route.like)
         if self.feed is not None:
             self.feed.watch(connection)  # tf
         if _selected(connection, self.options):
@@ -311,12 +362,20 @@ class _FilterJob:
                 run = self.runs[connection.topic] = _new_run(connection, self.options, self.held)
                 if not self.options.replace and run.summary.output_topic in self.seen_topics:
                     raise _taken(run.summary.output_topic)
+            if route.convert is not None:  # filtered scans in the output's encoding
+                run.convert = route.convert
+                run.variant = ROS1 if route.like.encoding == "ros1" else CDR_LE
+            if self.options.replace and not route.copied:
+                raise ScanbatchError(
+                    f"--replace: {connection.topic} is left out of the output ({route.why_not}), so its filtered "
+                    "scans have no place; drop --replace or keep the topic"
+                )
             if not self.options.replace:  # like its source connection (the writer merges alike ones)
-                like = modern_laserscan(connection)  # a 2010 bag's definition, which modern readers cannot read
+                like = modern_laserscan(route.like)  # a 2010 bag's definition, which modern readers cannot read
                 self.filtered[connection.id] = self.writer.add_connection(like, run.summary.output_topic)
                 run.output_handle = run.output_handle or self.filtered[connection.id]
             if new and self.feed is not None:  # tf
-                _attach_tf(run, connection, self.options, self.feed, self.writer, self.seen_topics, self.runs)
+                _attach_tf(run, route.like, self.options, self.feed, self.writer, self.seen_topics, self.runs)
                 if run.gate is not None:
                     self.gated.append(run)
             if transcoder is not None:
@@ -356,14 +415,54 @@ class _FilterJob:
 
     def message(self, message: RawMessage) -> None:
         self.summary.messages_in += 1
+        if self.plain:
+            if self.feed is not None:
+                self.transforms(message)  # tf
+            if self.scan(message) and self.options.replace:
+                return  # its filtered version takes its place
+            self.writer.write(
+                self.handles[message.connection.id],
+                message.log_time,
+                message.publish_time,
+                message.data,
+                message.sequence,
+            )
+            self.summary.messages_written += 1
+            return
+        self.chosen(message)
+
+    def chosen(self, message: RawMessage) -> None:
+        """A message of a run that cuts, leaves topics out or converts: what of it the output holds."""
+        cut = self.cut
+        where = cut.where(message.log_time) if cut.trims else Where.IN
+        if where is not Where.IN:  # not filtered, not copied; transforms still read around the range
+            if self.feed is not None and cut.feeds_tf(message.log_time):
+                self.transforms(message)  # tf
+            if where is Where.BEFORE:
+                if (kept := cut.keep_before_start(message)) is not None:
+                    self.original(kept)
+            else:
+                cut.leave_out(message)
+            return
+        if cut.before.holding:
+            for kept in cut.release():  # the latched messages from before --start, ahead of the range
+                self.original(kept)
         if self.feed is not None:
             self.transforms(message)  # tf
         if self.scan(message) and self.options.replace:
             return  # its filtered version takes its place
-        self.writer.write(
-            self.handles[message.connection.id], message.log_time, message.publish_time, message.data, message.sequence
-        )
-        self.summary.messages_written += 1
+        if message.connection.id in self.handles:
+            self.original(message)
+        else:
+            cut.leave_out(message)
+
+    def original(self, message: RawMessage) -> None:
+        """Write an original, converted where its route says so (one that does not convert is counted lost)."""
+        data = self.cut.payload(message)
+        if data is not None:
+            handle = self.handles[message.connection.id]
+            self.writer.write(handle, message.log_time, message.publish_time, data, message.sequence)
+            self.summary.messages_written += 1
 
     def scan(self, message: RawMessage) -> bool:
         """Queue a message of a selected scan topic for filtering; False if it is not one (or undecodable)."""
@@ -393,6 +492,15 @@ class _FilterJob:
         A chunk holding scans is read first (decompressed and checked), so a damaged one is left out rather
         than copied into an output other tools would refuse; the writer checks the ones it copies unread.
         """
+        if not self.plain and (span := chunk.span) is not None:
+            transforms = self.feed.connection_ids if self.feed is not None else frozenset()
+            plan, ids = self.cut.chunk_plan(span[0], span[1], chunk.channel_ids, transforms)
+            if plan is not ChunkPlan.COPY:
+                self._chunk_read(chunk, plan, ids)
+                return
+            self.cut.in_range(chunk.message_count)
+            for kept in self.cut.release():  # the latched messages from before --start, ahead of the range
+                self.original(kept)
         wanted = chunk.channel_ids & self.scan_runs.keys()
         if self.feed is not None:
             wanted |= chunk.channel_ids & self.feed.connection_ids  # tf
@@ -411,6 +519,22 @@ class _FilterJob:
                 if self.feed is not None:
                     self.transforms(message)  # tf
                 self.scan(message)
+        except DamagedInputError as err:
+            self.damage.note(str(err), f"its {chunk.message_count} messages could not be read", lost=True)
+
+    def _chunk_read(self, chunk: Chunk, plan: ChunkPlan, ids: frozenset[int]) -> None:
+        """A chunk at an edge of the range, outside it, or with topics left out or converted: read message by
+        message (only ``ids``' messages; the others are left out unread)."""
+        unread = {i: n for i, n in chunk.counts.items() if i not in ids}
+        self.cut.skipped(unread)
+        self.summary.messages_in += sum(unread.values())
+        if plan is ChunkPlan.SKIP:
+            return
+        try:
+            messages = chunk.messages() if ids == chunk.channel_ids else chunk.messages_of(ids)
+            chunk.release()  # the messages are copies: the decompressed content can go
+            for message in messages:
+                self.message(message)
         except DamagedInputError as err:
             self.damage.note(str(err), f"its {chunk.message_count} messages could not be read", lost=True)
 
@@ -439,6 +563,8 @@ class _FilterJob:
         self.summary.messages_written += len(messages)
 
     def finish(self) -> RunSummary:
+        for kept in self.cut.release():  # latched messages from before a --start that nothing followed
+            self.original(kept)
         for run in self.runs.values():
             if run.gate is not None:
                 run.release(0, self.emit, final=True)  # tf: the end of input answers every held scan
@@ -449,6 +575,15 @@ class _FilterJob:
             self.feed.check()
             self.summary.transforms = self.feed.summary()
         self.summary.topics = [run.summary for run in self.runs.values()]
+        converted = self.cut.converter is not None and self.cut.converter.converted
+        if not self.plain or converted:
+            self.summary.selection = self.cut.finish()
+        for topic, count in self.cut.losses():
+            self.damage.note(
+                f"{count} messages of {topic} do not decode as their recorded definition and cannot be converted",
+                "they were left out",
+                lost=True,
+            )
         self.summary.damage = list(self.damage.notes)
         self.summary.data_lost = self.damage.lost
         return self.summary
@@ -514,6 +649,10 @@ def _attach_tf(
         targets.append(options.cloud_frame)
     if targets:
         run.gate = TfGate(feed.buffer, tuple(dict.fromkeys(targets)), options.tf_wait_ns)
+
+
+def _encoding_of(variant: str) -> str:
+    return "ros1" if variant == ROS1 else "cdr"
 
 
 def _batch_key(layout: Layout) -> tuple[str, int, int]:

@@ -6,6 +6,7 @@ import dataclasses
 from typing import Any
 
 from scanbatch.pipeline import RunSummary, TopicSummary
+from scanbatch.selection.cut import CutSummary
 
 
 def summary_dict(summary: RunSummary) -> dict[str, Any]:
@@ -61,7 +62,30 @@ def summary_text(summary: RunSummary) -> str:
             missing = f", {topic.clouds_failed} scans without (no transform)" if topic.clouds_failed else ""
             lines.append(f"    clouds -> {topic.cloud_topic}: {topic.clouds_out}{missing}")
     lines += _transform_lines(summary.transforms)
+    if summary.selection is not None:
+        lines += selection_lines(summary.selection)
     return "\n".join(lines)
+
+
+def selection_lines(selection: CutSummary) -> list[str]:
+    """--start/--end, the topic patterns and a conversion: the range, what was left out and kept, what converted."""
+    from scanbatch.selection import describe
+
+    lines = []
+    if selection.start_ns is not None or selection.end_ns is not None:
+        start = "the start" if selection.start_ns is None else describe(selection.start_ns, selection.first_ns)
+        end = "the end" if selection.end_ns is None else describe(selection.end_ns, selection.first_ns)
+        lines.append(
+            f"  range: {start} to {end}: {selection.outside_range} messages outside it left out, "
+            f"{selection.kept_before_start} kept from before it (static transforms, latched topics)"
+        )
+    if selection.left_out:
+        listed = ", ".join(f"{t} ({e['why']}, {e['messages']} messages)" for t, e in selection.left_out.items())
+        lines.append(f"  left out: {listed}")
+    if selection.converted_to:
+        lines.append(f"  converted to {selection.converted_to} messages")
+    lines += [f"    {note}" if selection.converted_to else f"  {note}" for note in selection.notes]
+    return lines
 
 
 def _transform_lines(transforms: dict[str, Any]) -> list[str]:

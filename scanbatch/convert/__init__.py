@@ -4,7 +4,22 @@
 ``Conversion`` with the converted connection and the function that re-serialises each of its messages.
 """
 
-from scanbatch.convert.connections import Conversion, Converter, Unconvertible, UnconvertibleError
+from scanbatch.convert.connections import (
+    PROFILES,
+    Conversion,
+    Converter,
+    Unconvertible,
+    UnconvertibleError,
+    output_encoding,
+)
 from scanbatch.convert.messages import MessageConversionError
 
-__all__ = ["Conversion", "Converter", "MessageConversionError", "Unconvertible", "UnconvertibleError"]
+__all__ = [
+    "PROFILES",
+    "Conversion",
+    "Converter",
+    "MessageConversionError",
+    "Unconvertible",
+    "UnconvertibleError",
+    "output_encoding",
+]

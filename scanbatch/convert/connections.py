@@ -25,12 +25,24 @@ from dataclasses import dataclass
 from scanbatch.convert import types as typesys
 from scanbatch.convert.messages import Convert, converter
 from scanbatch.errors import ScanbatchError
-from scanbatch.io import MCAP, Connection
+from scanbatch.io import MCAP, ROSBAG1, ROSBAG2, Connection
 from scanbatch.latching import QOS_KEY, is_latched, ros2_qos
 from scanbatch.scan_definition import DefinitionError, transcoder_for
 
 ROS_ENCODINGS = ("ros1", "cdr")
 _WORDS = {"ros1": "ROS1", "cdr": "ROS 2 (cdr)"}
+HELD = {ROSBAG1: "ros1", ROSBAG2: "cdr"}  # the one encoding a bag holds
+PROFILES = {"ros1": "ros1", "cdr": "ros2"}  # an MCAP header's profile for messages of an encoding
+
+
+def output_encoding(family: str, requested: str | None) -> str | None:
+    """The encoding every message of an output of ``family`` must have (a bag's, or --encoding for MCAP); None:
+    MCAP without --encoding, which holds each message as it is. ScanbatchError for one the family cannot hold."""
+    held = HELD.get(family)
+    if requested is not None and held is not None and requested != held:
+        bag = "ROS1 bag" if family == ROSBAG1 else "ROS 2 bag"
+        raise ScanbatchError(f"--encoding {requested}: a {bag} holds {held} messages")
+    return held or requested
 
 
 class Unconvertible(Exception):

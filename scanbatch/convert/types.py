@@ -16,8 +16,7 @@ from __future__ import annotations
 import functools
 from typing import Any
 
-from rosbags.interfaces import Nodetype
-from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
+# rosbags is imported where it is used: importing it costs a run that converts nothing (or a --help) 60 ms.
 
 HEADER = "std_msgs/msg/Header"
 RENAMES = {"tf/msg/tfMessage": "tf2_msgs/msg/TFMessage"}  # rosbags-convert's STATIC_MSGTYPE_RENAMES
@@ -27,7 +26,7 @@ _HEADER_TEXT = {
     "cdr": "builtin_interfaces/Time stamp\nstring frame_id",
 }
 # Where a type comes from when the recording holds no definition of it (a ROS 2 bag of Humble records none).
-FALLBACK = {"ros1": Stores.ROS1_NOETIC, "cdr": Stores.ROS2_HUMBLE}
+FALLBACK = {"ros1": "ros1_noetic", "cdr": "ros2_humble"}  # rosbags.typesys.Stores values
 
 Typesdict = dict[str, Any]
 
@@ -51,9 +50,11 @@ def ros1_name(msgtype: str) -> str:
 def own_types(msgtype: str, msgdef: str, schema_encoding: str, encoding: str) -> tuple[Typesdict, str]:
     """The types of a connection's definition (its type and every type it uses), and where they came from: ''
     for the recording itself, else the rosbags store used because the recording holds no definition."""
+    from rosbags.typesys import get_types_from_idl, get_types_from_msg
+
     name = ros2_name(msgtype)
     if not msgdef.strip():
-        return _fallback_types(name, encoding), FALLBACK[encoding].value
+        return _fallback_types(name, encoding), FALLBACK[encoding]
     try:
         if schema_encoding == "ros2idl":
             return get_types_from_idl(msgdef), ""
@@ -68,6 +69,8 @@ def own_types(msgtype: str, msgdef: str, schema_encoding: str, encoding: str) ->
 def wire_store(types: Typesdict, name: str, lazy: bool = False) -> Any:
     """A store for converting bytes (and for ROS 2 definitions): ``types`` with ROS 2's Header; ``lazy``: its
     (de)serialisers are generated when first used (a LaserScan spliced by scanbatch needs none)."""
+    from rosbags.typesys import Stores, get_typestore
+
     header = _header("cdr")
     own_header = types.get(HEADER)
     if own_header is not None and _field_names(own_header) not in (_field_names(header), _field_names(_header("ros1"))):
@@ -85,6 +88,8 @@ def wire_store(types: Typesdict, name: str, lazy: bool = False) -> Any:
 def ros1_store(types: Typesdict) -> Any:
     """A store for ROS1 definitions and md5sums: ``types`` with ROS1's Header, bounded strings and sequences
     unbounded (ROS1 has no bounds; their wire format is the unbounded one's)."""
+    from rosbags.typesys import Stores, get_typestore
+
     store = get_typestore(Stores.EMPTY)
     unbounded = {k: (consts, [(f, _unbounded(d)) for f, d in fields]) for k, (consts, fields) in types.items()}
     try:
@@ -100,36 +105,41 @@ def renamed(types: Typesdict, name: str, target: str) -> Typesdict:
 
 
 @functools.lru_cache(maxsize=1)
-def noetic_md5s() -> Any:
-    """ROS1 Noetic's own store (loaded only to compare md5sums of converted ROS 2 types)."""
-    return get_typestore(Stores.ROS1_NOETIC)
-
-
 def noetic_md5(name: str) -> str | None:
-    store = noetic_md5s()
+    """ROS1 Noetic's own md5sum of a type (None: Noetic has no such type)."""
+    store = _store("ros1_noetic")
     return store.generate_msgdef(name)[1] if name in store.fielddefs else None
 
 
 def _fallback_types(name: str, encoding: str) -> Typesdict:
-    store = _fallback_store(FALLBACK[encoding])
+    from rosbags.typesys import get_types_from_msg
+
+    store = _store(FALLBACK[encoding])
     if name not in store.fielddefs:
-        raise TypeProblem(f"the recording holds no definition of it, and rosbags' {FALLBACK[encoding].value} has none")
+        raise TypeProblem(f"the recording holds no definition of it, and rosbags' {FALLBACK[encoding]} has none")
     text = store.generate_msgdef(name, ros_version=1 if encoding == "ros1" else 2)[0]
     return get_types_from_msg(text, name)
 
 
 @functools.lru_cache(maxsize=2)
-def _fallback_store(which: Stores) -> Any:
-    return get_typestore(which)
+def _store(which: str) -> Any:
+    """One of rosbags' own stores (loaded once, only when needed: a store takes a tenth of a second)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores(which))
 
 
 @functools.lru_cache(maxsize=2)
 def _header(encoding: str) -> Any:
+    from rosbags.typesys import get_types_from_msg
+
     return get_types_from_msg(_HEADER_TEXT[encoding], HEADER)[HEADER]
 
 
 def _modern_header(types: Typesdict) -> Typesdict:
     """``types`` with ``roslib/Header`` (the same fields and wire format) read as ``std_msgs/Header``."""
+    from rosbags.interfaces import Nodetype
+
     if OLD_HEADER not in types:
         return types
 
@@ -151,6 +161,8 @@ def _field_names(definition: Any) -> list[str]:
 
 
 def _unbounded(desc: Any) -> Any:
+    from rosbags.interfaces import Nodetype
+
     kind, detail = desc
     if kind == Nodetype.BASE and detail[0] == "string":
         return (kind, ("string", 0))

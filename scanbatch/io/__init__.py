@@ -156,18 +156,21 @@ def open_writer(
     storage: str | None = None,
     stream: BinaryIO | None = None,
     compression: str | None = None,
+    profile: str | None = None,
 ) -> Writer:
     """A writer of ``family`` at ``target`` (None: an MCAP stream into ``stream``, a device or FIFO opened for
     it, else stdout). ``compression`` (none, lz4, zstd, bz2 as the family allows) recompresses what is copied
-    where it differs; None: like the input."""
+    where it differs; None: like the input. ``profile``: an MCAP header's (None: as the input's messages)."""
     if family == MCAP:
         from scanbatch.io.mcap_writer import McapFileWriter
 
         if target is None:
             if stream is not None:
-                return McapFileWriter(stream, source, owns_stream=True, compression=compression)
-            return McapFileWriter(sys.stdout.buffer, source, owns_stream=False, compression=compression)
-        return McapFileWriter(target.open("wb"), source, owns_stream=True, compression=compression)
+                return McapFileWriter(stream, source, owns_stream=True, compression=compression, profile=profile)
+            return McapFileWriter(
+                sys.stdout.buffer, source, owns_stream=False, compression=compression, profile=profile
+            )
+        return McapFileWriter(target.open("wb"), source, owns_stream=True, compression=compression, profile=profile)
     if target is None:
         raise ScanbatchError("only MCAP can be written to stdout")
     if family == ROSBAG1:

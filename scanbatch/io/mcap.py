@@ -79,6 +79,15 @@ class McapChunk:
         return sum(len(index.records) for index in self.indexes)
 
     @property
+    def span(self) -> tuple[int, int] | None:
+        times = [t for index in self.indexes for t, _ in index.records]
+        return (min(times), max(times)) if times else None
+
+    @property
+    def counts(self) -> dict[int, int]:
+        return {index.channel_id: len(index.records) for index in self.indexes if index.records}
+
+    @property
     def size(self) -> int:
         """Bytes this chunk holds in memory (its record, and its content once decompressed)."""
         return len(self.record.data) + (len(self._content) if self._content is not None else 0)
@@ -254,6 +263,9 @@ class McapReader:
         self.info.connections_first = listed and not self._waiting  # else chunks may hold more definitions
         if summary.statistics is not None:
             self.info.message_count = self.promised = summary.statistics.message_count
+            if summary.statistics.message_count:
+                self.info.first_ns = summary.statistics.message_start_time
+                self.info.last_ns = summary.statistics.message_end_time
         if summary.chunk_indexes:
             self.info.compression = self.info.chunk_compression = summary.chunk_indexes[0].compression
         elif stats is None or stats.chunk_count:  # chunks the summary does not index: the first one says

@@ -72,6 +72,16 @@ class Chunk(Protocol):
     @property
     def message_count(self) -> int: ...
 
+    @property
+    def span(self) -> tuple[int, int] | None:
+        """The log times of its first and last message, from its index (None when it has no message)."""
+        ...
+
+    @property
+    def counts(self) -> dict[int, int]:
+        """Messages per connection, from its index."""
+        ...
+
     def messages(self) -> list[RawMessage]:
         """Every message in the chunk."""
         ...
@@ -109,6 +119,8 @@ class SourceInfo:
     connections_first: bool = False  # every connection comes before the first other record (an index has them)
     mcap_channels: bool = False  # connections are MCAP channels keeping their file's ids (chunks can be copied)
     chunk_compression: str = ""  # MCAP chunks (mcap_channels): their compression, once the first one is seen
+    first_ns: int | None = None  # the log times of the first and last message, as the index states them
+    last_ns: int | None = None
 
 
 def zeros_from(stream: BinaryIO, start: int) -> int:

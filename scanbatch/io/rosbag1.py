@@ -140,6 +140,18 @@ class Bag1Chunk:
         return sum(len(entries) for entries in self.indexes.values())
 
     @property
+    def span(self) -> tuple[int, int] | None:
+        entries = [e for e in self.indexes.values() if len(e)]
+        if not entries:
+            return None
+        times = np.concatenate([e["sec"].astype(np.int64) * 10**9 + e["nsec"] for e in entries])
+        return int(times.min()), int(times.max())
+
+    @property
+    def counts(self) -> dict[int, int]:
+        return {conn: len(entries) for conn, entries in self.indexes.items() if len(entries)}
+
+    @property
     def size(self) -> int:
         """Bytes this chunk holds in memory (its data, and its content once decompressed)."""
         return len(self.data) + (len(self._content) if self._content is not None else 0)
@@ -311,6 +323,9 @@ class Rosbag1Reader:
                     ChunkInfo(position, time_ns(fields["start_time"]), time_ns(fields["end_time"]), counts)
                 )
         self.info.message_count = self._promised = count
+        spans = [(c.start_ns, c.end_ns) for c in self.chunk_infos if sum(c.counts.values())]
+        if spans:
+            self.info.first_ns, self.info.last_ns = min(s for s, _ in spans), max(e for _, e in spans)
         self.info.channel_ids = frozenset(self.connections)
         self.info.connections_first = True
 
@@ -607,6 +622,8 @@ class Rosbag1Writer:
             for name in ("callerid", "latching"):
                 if name in like.metadata:
                     fields[name] = like.metadata[name].encode()
+            if fields.get("latching", b"").lower() in (b"true", b"false"):  # MCAP's ros1 profile spells it so
+                fields["latching"] = b"1" if fields["latching"].lower() == b"true" else b"0"
         self._connections[conn] = ConnectionRecord(conn, topic, build_header(fields))
         return conn
 

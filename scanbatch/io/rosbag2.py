@@ -85,6 +85,7 @@ def open_rosbag2(path: Path, strict: bool = False, max_chunk: int = DEFAULT_MAX_
         custom_data=custom_data(meta or {}, damage),
         message_count=_count(meta),
     )
+    info.first_ns, info.last_ns = time_span(meta)
     return McapBagReader(files, damage, info, _count(meta), max_chunk)
 
 
@@ -126,6 +127,16 @@ def _listed_files(directory: Path, meta: dict) -> list[Path] | None:
         return None
     files = [directory / str(name) for name in names]
     return files if all(f.is_file() for f in files) else None
+
+
+def time_span(meta: dict | None) -> tuple[int | None, int | None]:
+    """The log times of the first and last message as metadata.yaml states them (None, None: it does not)."""
+    try:
+        assert meta and int(meta["message_count"]) > 0
+        start = int(meta["starting_time"]["nanoseconds_since_epoch"])
+        return start, start + int(meta["duration"]["nanoseconds"])
+    except (AssertionError, KeyError, TypeError, ValueError):
+        return None, None
 
 
 def _count(meta: dict | None) -> int | None:
@@ -184,6 +195,10 @@ class Rosbag2Reader:
             message_count=sum(b.message_count for b in bags),
             connections_first=True,
         )
+        self.info.first_ns, self.info.last_ns = time_span(meta)
+        if self.info.first_ns is None and any(b.message_count for b in bags):
+            self.info.first_ns = min(b.start_time for b in bags if b.message_count)
+            self.info.last_ns = max(b.end_time for b in bags if b.message_count) - 1  # rosbags' end is exclusive
 
     def _unpack(self, directory: Path, meta: dict) -> Path:
         """Per-file compression: each storage file decompressed into a temporary bag folder (at most what its
@@ -342,6 +357,11 @@ class SqliteTable:
         return frozenset(i for i, count in self.counts.items() if count)
 
     @property
+    def span(self) -> tuple[int, int] | None:
+        rows = [(first, last) for _, count, first, last in self.spans if count]
+        return (min(f for f, _ in rows), max(last for _, last in rows)) if rows else None
+
+    @property
     def message_count(self) -> int:
         return sum(self.counts.values())
 
@@ -494,6 +514,11 @@ class Rosbag2Writer:
         if topic != like.topic or like.id < 0:  # not a copy of an input topic (clouds have no input id)
             self._new_topics.append(new)
             return new
+        if like.native is None:  # converted from ROS1: several publishers of one topic are one ROS 2 topic
+            for connection in self._mirrors.values():
+                if connection.topic == topic and connection.msgtype == like.msgtype:
+                    self._mirrors[like.id] = connection
+                    return connection
         self._send()
         connection = self._create(new)
         self._mirrors[like.id] = connection

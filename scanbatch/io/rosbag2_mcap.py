@@ -70,6 +70,8 @@ class McapBagReader:
             info.connections_first = first.connections_first and len(files) == 1
             if info.message_count is None:
                 info.message_count = first.message_count if len(files) == 1 else None
+            if info.first_ns is None and len(files) == 1:
+                info.first_ns, info.last_ns = first.first_ns, first.last_ns
 
     def _open(self, file: Path) -> McapReader | None:
         try:

@@ -58,6 +58,7 @@ class CutSummary:
 
     start_ns: int | None = None  # the range [start, end) in nanoseconds since the epoch (None: open)
     end_ns: int | None = None
+    first_ns: int | None = None  # the recording's first log time, which relative times count from
     left_out: dict[str, dict[str, object]] = field(default_factory=dict)  # topic -> {"why", "messages"}
     outside_range: int = 0  # original messages before --start or at/after --end, not kept
     kept_before_start: int = 0  # static transforms and latched messages from before --start
@@ -275,6 +276,7 @@ class Cut:
         if self.trims and self.window is not None:
             summary.start_ns = self.window.start if self.time_range.start else None
             summary.end_ns = self.window.end
+            summary.first_ns = self._first
         for topic in self._why:
             summary.left_out[topic] = {"why": self._why[topic], "messages": self._left[topic]}
         summary.outside_range = self._outside + self.before.passed

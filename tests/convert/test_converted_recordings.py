@@ -176,7 +176,7 @@ def test_cut_select_and_convert_in_one_pass(tmp_path, run_cli):
         and (start <= m.log_time < end or m.topic == "/tf_static" or m.value == {"data": "map 1"})
     ]
     assert _split(out)[0] == expected
-    assert doc["selection"]["left_out"]["/camera/status"]["messages"] == 100 - 37  # those in the range counted too
+    assert doc["selection"]["left_out"]["/camera/status"]["messages"] == 100  # all of them, in the range or not
     assert doc["selection"]["converted_to"] == "cdr"
 
 

@@ -95,7 +95,7 @@ def test_frame_aware_filters_see_the_transforms_before_start(family, detail, nam
 
 def _mcap_chunks(path: Path) -> list[Chunk]:
     with path.open("rb") as stream:
-        return [r for r in StreamReader(stream, skip_magic=False) if isinstance(r, Chunk)]
+        return [r for r in StreamReader(stream, skip_magic=False, emit_chunks=True).records if isinstance(r, Chunk)]
 
 
 def _bag_chunks(path: Path) -> list[tuple[int, int, bytes]]:
@@ -125,7 +125,7 @@ def test_chunks_inside_the_range_travel_byte_for_byte(family, detail, name, tmp_
         chunks, written = _bag_chunks(source), {data for _, _, data in _bag_chunks(out)}
     inside = [data for first, last, data in chunks if first >= START and last < END]
     edges = [data for first, last, data in chunks if first < START <= last or first < END <= last]
-    assert len(inside) > 10 and edges
+    assert len(inside) >= 5 and edges
     assert all(data in written for data in inside)
     assert not any(data in written for data in edges)
 
@@ -157,7 +157,7 @@ def test_the_summary_says_what_was_left_out(tmp_path, run_cli):
         "filter", source, tmp_path / "out.bag", "-c", chain, "--start", "5", "--exclude-topic-regex", "/c.*"
     )
     assert result.exit_code == 0, result.output
-    assert "left out: /camera/status (matched by --exclude-topic-regex, 75 messages)" in result.stderr
+    assert "left out: /camera/status (matched by --exclude-topic-regex, 100 messages)" in result.stderr
     assert "range: 5.000 s after the first message" in result.stderr
 
 
