@@ -3,8 +3,10 @@ any moment ends the run with one line and exit code 130 or 143 (a run under way 
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
+import threading
 from typing import Any
 
 from scanbatch.errors import Interrupted
@@ -14,6 +16,20 @@ def main() -> None:
     def interrupted(signum: int, frame: Any) -> None:
         raise Interrupted(signum)
 
+    def swallowed(unraisable: Any) -> None:
+        """A signal that came while Python ran a finaliser or a weak reference's callback: there the exception
+        is printed and dropped, so the signal is sent again (from a thread, a moment later: a handler run inside
+        this hook would be dropped too), to be raised where the run can clean up."""
+        if isinstance(unraisable.exc_value, Interrupted):
+            threading.Timer(0.01, os.kill, (os.getpid(), unraisable.exc_value.signum)).start()
+        else:
+            sys.__unraisablehook__(unraisable)
+
+    sys.unraisablehook = swallowed
+
+    # SIGINT too: a KeyboardInterrupt would reach click while it parses the arguments, which then says
+    # "Aborted!" (or a blank line) and exits 1; Interrupted passes through click to the one line below.
+    signal.signal(signal.SIGINT, interrupted)
     signal.signal(signal.SIGTERM, interrupted)
     try:
         from scanbatch.cli import cli

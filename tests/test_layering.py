@@ -2,9 +2,12 @@
 inside a function, under TYPE_CHECKING), and no module imports a higher layer, and no modules import each
 other in a cycle.
 
-Layers, bottom to top: the ground floor (errors, flavour, scan, codec, bounded_yaml) < io < tf < filters
-(their framework and kernels < the filter modules < the registry that lists them < the catalogue) < chain
-< the rest (the job, reports, plots, the CLI: not ranked here). ``pytest tests/test_layering.py`` shows it.
+Layers, bottom to top: the ground floor (errors, flavour, scan, codec, bounded_yaml, version, simulate) < io
+(and what reads through it: scan_definition, info) < tf < filters (their framework and kernels < the filter
+modules < the registry that lists them < the catalogue) < chain < job < the views of a run (report/, plot/'s
+figures) < the library's face (api/, and plot/command.py, which reads through it) < the package's root (its
+public names) < the command line (cli/, console, __main__). Every module has a layer: one no entry names is
+the root's. ``pytest tests/test_layering.py`` shows it.
 """
 
 from __future__ import annotations
@@ -23,15 +26,27 @@ FILTER = 3.1  # the 15 filter modules
 REGISTRY = 3.2  # lists the filters
 CATALOG = 3.3  # documents the registered filters
 CHAIN = 4
+JOB = 5
+VIEWS = 6
+API = 7
+ROOT = 8
+CLI = 9
 
-#: Most specific first; a module none of them names is above every ranked layer (not checked here).
+#: Most specific first.
 RANKS: tuple[tuple[str, float], ...] = (
     ("scanbatch.errors", GROUND),
     ("scanbatch.flavour", GROUND),
     ("scanbatch.scan", GROUND),
     ("scanbatch.codec", GROUND),
     ("scanbatch.bounded_yaml", GROUND),
+    ("scanbatch.version", GROUND),
+    ("scanbatch.simulate", GROUND),
     ("scanbatch.io", IO),
+    ("scanbatch.scan_definition", IO),
+    ("scanbatch.info", IO),
+    ("scanbatch.latching", IO),  # what latched means in each family (reads connection metadata)
+    ("scanbatch.convert", IO),  # ROS1 <-> ROS 2 conversion of connections and messages
+    ("scanbatch.selection", IO),  # --start/--end, topic patterns, a cut's choices (through convert)
     ("scanbatch.tf", TF),
     ("scanbatch.filters.kernels", FILTER_FRAMEWORK),
     ("scanbatch.filters.base", FILTER_FRAMEWORK),
@@ -42,11 +57,21 @@ RANKS: tuple[tuple[str, float], ...] = (
     ("scanbatch.filters.catalog", CATALOG),
     ("scanbatch.filters", FILTER),  # the package itself (a docstring) and every filter module
     ("scanbatch.chain", CHAIN),
+    ("scanbatch.job", JOB),
+    ("scanbatch.report", VIEWS),
+    ("scanbatch.plot.command", API),
+    ("scanbatch.plot", VIEWS),
+    ("scanbatch.api", API),
+    ("scanbatch.cli", CLI),
+    ("scanbatch.console", CLI),
+    ("scanbatch.__main__", CLI),
+    ("scanbatch", ROOT),  # the root itself, and any module no entry above names
 )
 
-#: Cycles that another part of issue 14 removes (seam 2 reshapes io/ into a subpackage per format): each must
-#: still be there, so that this list is emptied when it goes, and no other cycle may appear.
-KNOWN_CYCLES: list[frozenset[str]] = [frozenset({"scanbatch.io.rosbag2", "scanbatch.io.rosbag2_mcap"})]
+#: Cycles between modules: none (each family subpackage keeps what its reader, writer and summary share in a leaf
+#: module: mcap/chunk.py, rosbag1/chunk.py, rosbag2/sqlite_database.py; io/magic.py the bytes files begin with).
+#: A new cycle fails the test.
+KNOWN_CYCLES: list[frozenset[str]] = []
 
 
 def module_files(package: Path = PACKAGE) -> dict[str, Path]:
@@ -87,29 +112,20 @@ def import_graph(package: Path = PACKAGE) -> dict[str, dict[str, set[str]]]:
     return {name: imports_of(name, path, modules) for name, path in modules.items()}
 
 
-def rank(module: str) -> float | None:
+def rank(module: str) -> float:
     for prefix, value in RANKS:
         if module == prefix or module.startswith(prefix + "."):
             return value
-    return None
+    raise ValueError(f"{module} is not in scanbatch")
 
 
 def upward_imports(graph: Mapping[str, Mapping[str, set[str]]]) -> list[str]:
-    """``importer -> imported`` for every import of a higher layer (or of an unranked module) by a ranked one.
-
-    The package's root (its ``__version__``) may be imported from anywhere for that name alone."""
+    """``importer -> imported`` for every import of a higher layer."""
     wrong = []
     for importer, targets in sorted(graph.items()):
         low = rank(importer)
-        if low is None:
-            continue
-        for target, names in sorted(targets.items()):
-            if target == "scanbatch":
-                if names - {"__version__"}:
-                    wrong.append(f"{importer} -> scanbatch ({', '.join(sorted(names))})")
-                continue
-            high = rank(target)
-            if high is None or high > low:
+        for target in sorted(targets):
+            if rank(target) > low:
                 wrong.append(f"{importer} -> {target}")
     return wrong
 
@@ -203,12 +219,16 @@ def test_the_checks_catch_what_they_look_for() -> None:
     assert cycles({"a": {"b"}, "b": set()}) == []
     graph = {
         "scanbatch.filters.range": {"scanbatch.chain.config": {"ROS1"}, "scanbatch.filters.base": {"ScanFilter"}},
-        "scanbatch.io.mcap": {"scanbatch": {"__version__"}, "scanbatch.pipeline": {"run"}},
+        "scanbatch.io.mcap": {"scanbatch.version": {"__version__"}, "scanbatch.job.job": {"run_job"}},
         "scanbatch.filters.kernels.wirth": {"scanbatch.filters.speckle": {"x"}},
-        "scanbatch.pipeline": {"scanbatch.cli": {"*"}},  # unranked: not checked here
+        "scanbatch.report.page": {"scanbatch.api.run": {"*"}},
+        "scanbatch.cli.filter": {"scanbatch.api.run": {"*"}, "scanbatch": {"open"}},  # downward: fine
+        "scanbatch.newmodule": {"scanbatch.cli": {"*"}},  # unnamed: the root's layer
     }
     assert upward_imports(graph) == [
         "scanbatch.filters.kernels.wirth -> scanbatch.filters.speckle",
         "scanbatch.filters.range -> scanbatch.chain.config",
-        "scanbatch.io.mcap -> scanbatch.pipeline",
+        "scanbatch.io.mcap -> scanbatch.job.job",
+        "scanbatch.newmodule -> scanbatch.cli",
+        "scanbatch.report.page -> scanbatch.api.run",
     ]

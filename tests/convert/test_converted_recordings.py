@@ -79,7 +79,9 @@ def test_every_message_converts_field_for_field(key, name, options, encoding, tm
     assert filtered == _split(unconverted)[1] and len(filtered) == 200
     assert doc["selection"]["converted_to"] == encoding
     stored = read_back(out)
-    assert Counter(m.topic for m in stored) == Counter(m.topic for m in read_back(source)) + {"/scan_filtered": 200}
+    assert Counter(m.topic for m in stored) == Counter(m.topic for m in read_back(source)) + Counter(
+        {"/scan_filtered": 200}
+    )
     _check_encoding_and_latching(out, stored, encoding)
 
 
@@ -121,7 +123,7 @@ def test_ros1s_rosbag_reads_converted_bags(tmp_path, run_cli):
         "    e['count'] += 1\n"
         "    if topic == '/scan_filtered': e['frame'] = msg.header.frame_id; e['beams'] = len(msg.ranges)\n"
         "    if topic == '/status': e['last'] = msg.data\n"
-        "info = {c.topic: c.header.get('latching') for c in bag._get_connections()}\n"
+        "info = {c.topic: (c.header.get('latching') or b'').decode() for c in bag._get_connections()}\n"
         "print(json.dumps({'topics': out, 'latching': info}))\n"
     )
     done = subprocess.run([SYSTEM_PYTHON, "-c", script, str(out)], capture_output=True, text=True, timeout=120)
@@ -182,12 +184,13 @@ def test_cut_select_and_convert_in_one_pass(tmp_path, run_cli):
 
 def test_the_real_psen_bag_becomes_a_ros2_bag(tmp_path, run_cli):
     """The issue's example: `scanbatch filter psen.bag out/psen_ros2`, refused before, converted now."""
-    source = REAL / "psen_scan_v2_template.bag"
+    source = REAL / "psen_scan_v2_template_success.bag"
     out = tmp_path / "psen_ros2"
     doc = _filter(run_cli, source, out, _chain(tmp_path))
-    originals, filtered = _split(out)
-    assert originals == decoded(source)
-    assert len(filtered) == doc["topics"][0]["scans_out"] > 1000
+    stored = decoded(out)
+    filtered = [m for m in stored if m.topic == "/laser_scanner/scan_filtered"]
+    assert [m for m in stored if m not in filtered] == decoded(source)
+    assert len(filtered) == doc["topics"][0]["scans_out"] > 700
     meta = (out / "metadata.yaml").read_text()
     assert "/rosout" in meta and meta.count("name: /rosout\n") == 1  # three ROS1 publishers, one ROS 2 topic
     rosout = {m.topic: m.connection["qos"] for m in read_back(out)}["/rosout"]
@@ -212,7 +215,7 @@ def _mcap_with(path: Path, channels: list[tuple[str, str, str, str, bytes]]) -> 
         for k, (topic, encoding, name, text, data) in enumerate(channels):
             schema = writer.register_schema(name, "ros2msg" if encoding == "cdr" else "jsonschema", text.encode())
             channel = writer.register_channel(topic, encoding, schema, {"offered_qos_profiles": ""})
-            writer.add_message(channel, T0 + k, T0 + k, data)
+            writer.add_message(channel, T0 + k, data, T0 + k)
         writer.finish()
     return path
 

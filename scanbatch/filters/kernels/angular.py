@@ -83,9 +83,7 @@ def clear_beams(batch: ScanBatch, mask: np.ndarray, value: Value) -> ScanBatch:
     return batch.replace(ranges=ranges, intensities=intensities)
 
 
-def clear_spans(
-    batch: ScanBatch, value: Value, parts: list[tuple[list[tuple[int, int]], Test | None]]
-) -> ScanBatch:
+def clear_spans(batch: ScanBatch, value: Value, parts: list[tuple[list[tuple[int, int]], Test | None]]) -> ScanBatch:
     """``clear_beams`` for column spans shared by every scan: a copy, then writes into the spans only.
 
     Each part is ``(spans, test)``: every beam of the spans is cleared, or, with a test, those for which
