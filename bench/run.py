@@ -6,7 +6,8 @@ For each format it times, as separate processes in the same run (median of --rep
 scanbatch filter, the copy floor (bench/baselines.py copy) and the naive script (bench/baselines.py
 naive), and reports scans/s, MB/s of input, peak RSS, and the ratios. On the MCAP it times reading every
 scan through the Python API against rosbags' AnyReader and against decompressing the chunks only
-(bench/readers.py); on a tiny file, the start-up of ``--help``, ``check`` and ``filter``. Then it times each
+(bench/readers.py); on the ROS1 bag, scanbatch filter into a ROS 2 bag beside rosbags-convert (bench/convert.py);
+on a tiny file, the start-up of ``--help``, ``check`` and ``filter``. Then it times each
 filter's update() on batches of 256 scans beside the C++ timings of tests/data/parity/TIMINGS.md. The table
 is printed and written to OUT/results.json.
 """
@@ -333,7 +334,7 @@ def main() -> None:
     args = parser.parse_args()
     formats = args.formats.split(",")
     results = []
-    api = startup = None
+    api = startup = conversion = None
     if not args.skip_formats:
         started = time.perf_counter()
         # In a child process: the forked children's peak RSS would otherwise include this process's.
@@ -362,6 +363,11 @@ def main() -> None:
         if "mcap" in sources:
             api = bench_api_read(sources["mcap"], args.repeat)
             print(json.dumps(api), file=sys.stderr)
+        if "rosbag1" in sources:
+            from convert import bench_conversion
+
+            conversion = bench_conversion(sources["rosbag1"], args.scratch or args.out, args.chain, args.repeat, _run)
+            print(json.dumps(conversion), file=sys.stderr)
     if not args.skip_startup:
         generate = [sys.executable, str(HERE / "generate.py"), "--scans", "20", "--formats", "mcap"]
         tiny = (
@@ -392,6 +398,7 @@ def main() -> None:
         "chain": args.chain.read_text(),
         "formats": results,
         "api_read": api,
+        "conversion": conversion,
         "startup": startup,
         "filters": costs,
     }
@@ -400,6 +407,11 @@ def main() -> None:
     print(f"machine: {machine}")
     print(_table(results, costs))
     print(_extra_table(startup, api))
+    if conversion:
+        from convert import conversion_table
+
+        print()
+        print(conversion_table(conversion))
 
 
 def _cpu_name() -> str:

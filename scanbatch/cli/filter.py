@@ -22,7 +22,12 @@ from scanbatch.cli.shell import command_line, emit_json, handles_errors, json_mo
 from scanbatch.errors import EXIT_DAMAGED, EXIT_TOO_CHANGED, ScanbatchError
 from scanbatch.flavour import FLAVOURS
 from scanbatch.io import FAMILIES, STDIO
-from scanbatch.selection.times import START_HELP
+
+START_HELP = (
+    "Keep only the messages logged at or after T. T is seconds after the recording's first message (12.5; "
+    "with units: 90s, 1m30s, 250ms), or an absolute time: Unix time in seconds (1700000012.5: any plain number "
+    "from 1000000000 on) or ISO 8601 with a time zone (2023-11-14T22:13:32Z). Never nanoseconds."
+)
 
 
 @click.command("filter", short_help=COMMANDS["filter"][2])

@@ -23,11 +23,6 @@ from decimal import Decimal, InvalidOperation
 from scanbatch.errors import ScanbatchError
 
 NS = 10**9
-START_HELP = (
-    "Keep only the messages logged at or after T. T is seconds after the recording's first message (12.5; "
-    "with units: 90s, 1m30s, 250ms), or an absolute time: Unix time in seconds (1700000012.5: any plain number "
-    "from 1000000000 on) or ISO 8601 with a time zone (2023-11-14T22:13:32Z). Never nanoseconds."
-)
 ABSOLUTE_FROM_S = 10**9  # a plain number at or above this many seconds is Unix time
 _LATEST_S = 253402300800  # 10000-01-01T00:00:00Z
 _UNITS = {"h": 3600 * NS, "min": 60 * NS, "m": 60 * NS, "s": NS, "ms": 10**6, "us": 10**3, "µs": 10**3, "ns": 1}

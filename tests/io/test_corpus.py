@@ -3,7 +3,9 @@
 Checked with readers that are not scanbatch's (tests/corpus_view.py): every original message is in the output
 (topic, log and publish time, bytes), every connection with its type, definition and metadata (as far as the
 output family can hold them, the rest named in a warning), attachments and metadata records; the filtered
-topic has one message per scan; or the refusal is one line with the documented exit code. The entries marked
+topic has one message per scan; or the refusal is one line with the documented exit code. Into a bag of the other
+encoding every message is converted (each at its log time; field for field in tests/convert), or the topics that
+cannot be are named in one line. The entries marked
 ``fast`` run in every `make test`; `pytest -m corpus` runs the rest.
 """
 
@@ -119,6 +121,9 @@ def test_filter(entry, target, source, run_cli, tmp_path):
         assert not output.exists()
         return
     view = view_any(path)
+    if _converts(view, target):
+        _check_conversion(view, output, target, result)
+        return
     refusal = _refusal(view, target)
     if refusal is not None:
         assert result.exit_code == 2, result.output
@@ -138,16 +143,48 @@ def test_filter(entry, target, source, run_cli, tmp_path):
     _check_readers(output, out, target)
 
 
+def _held(target: str) -> str | None:
+    return "ros1" if target == "rosbag1" else "cdr" if target.startswith("rosbag2") else None
+
+
+def _converts(view: View, target: str) -> bool:
+    """Whether the output family holds another encoding than some of the input's messages have."""
+    held = _held(target)
+    return held is not None and any(c.encoding != held for cs in view.connections.values() for c in cs)
+
+
+def _check_conversion(view: View, output: Path, target: str, result) -> None:
+    """Converted (each message at its log time, field for field in tests/convert), or refused in one line
+    naming the topics that cannot be, with no output."""
+    if result.exit_code == 2:
+        line = _one_error_line(result)
+        converter = "cannot convert to" in line and "--skip-unconvertible" in line  # what the converter refuses
+        writer = f"a {'ROS1' if target == 'rosbag1' else 'ROS 2'} bag holds {_held(target)} messages only" in line
+        assert converter or writer, line  # (the writer: a bag's other format, where its family needs no conversion)
+        assert any(f"{topic} " in line for topic in view.connections), line
+        assert not output.exists()
+        return
+    assert result.exit_code in (0, 1), result.output
+    summary = json.loads(result.stdout)
+    assert summary["selection"]["converted_to"] == _held(target)
+    out = view_any(output)
+    scan_topics = [t for t, cs in view.connections.items() if {c.type for c in cs} & SCAN_TYPES]
+    filtered = {f"{t}_filtered" for t in scan_topics}
+    times = Counter({(key[0], key[1]): n for key, n in view.messages.items()})
+    got = Counter()
+    for key, n in out.messages.items():
+        if key[0] not in filtered:
+            got[(key[0], key[1])] += n
+    assert got == times
+    assert {c.encoding for cs in out.connections.values() for c in cs} <= {_held(target)}
+    _check_readers(output, out, target)
+
+
 def _refusal(view: View, target: str) -> str | None:
     """The words of the refusal an output family owes this input, or None."""
     connections = [c for cs in view.connections.values() for c in cs]
-    if target == "rosbag1" and any(c.encoding != "ros1" for c in connections):
-        return "a ROS1 bag holds ros1 messages only"
-    if target.startswith("rosbag2"):
-        if any(c.encoding != "cdr" for c in connections):
-            return "a ROS 2 bag holds cdr messages only"
-        if any(not c.type for c in connections):
-            return "a ROS 2 bag needs each topic's type"
+    if target.startswith("rosbag2") and any(not c.type for c in connections):
+        return "a ROS 2 bag needs each topic's type"
     return None
 
 
