@@ -18,11 +18,11 @@ from pathlib import Path
 from scanbatch.api.chain import ChainsSource, chain_set
 from scanbatch.api.output_choice import OutputChoice, choose_output
 from scanbatch.chain.chain_set import ChainSet
+from scanbatch.convert import PROFILES
 from scanbatch.errors import Interrupted, ScanbatchError
 from scanbatch.filters.notes import ChainWarning
 from scanbatch.io import (
     DEFAULT_MAX_CHUNK,
-    MCAP,
     STDIO,
     STREAMING,
     Destination,
@@ -246,8 +246,8 @@ def _run(reader: Reader, plan: OutputPlan, options: FilterOptions, progress: Pro
     tick = None if progress is None else lambda done: progress(done, total)
     choice, destination = plan.choice, plan.output
     source = reader.info
-    if options.cut.encoding is not None and choice.family == MCAP:  # every message converted to one encoding
-        source = dataclasses.replace(source, profile="ros1" if options.cut.encoding == "ros1" else "ros2")
+    if options.cut.encoding is not None:  # every message in one encoding: an MCAP header says its profile
+        source = dataclasses.replace(source, profile=PROFILES[options.cut.encoding])
     if destination is None or destination.stream:
         stream = None if destination is None else destination.open_stream()
         writer = open_writer(None, choice.family, source, choice.storage, stream, choice.compression)

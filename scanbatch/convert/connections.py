@@ -25,23 +25,22 @@ from dataclasses import dataclass
 from scanbatch.convert import types as typesys
 from scanbatch.convert.messages import Convert, converter
 from scanbatch.errors import ScanbatchError
-from scanbatch.io import MCAP, ROSBAG1, ROSBAG2, Connection
+from scanbatch.io import Connection, family_of
 from scanbatch.latching import QOS_KEY, is_latched, ros2_qos
 from scanbatch.scan_definition import DefinitionError, transcoder_for
 
 ROS_ENCODINGS = ("ros1", "cdr")
 _WORDS = {"ros1": "ROS1", "cdr": "ROS 2 (cdr)"}
-HELD = {ROSBAG1: "ros1", ROSBAG2: "cdr"}  # the one encoding a bag holds
 PROFILES = {"ros1": "ros1", "cdr": "ros2"}  # an MCAP header's profile for messages of an encoding
 
 
 def output_encoding(family: str, requested: str | None) -> str | None:
     """The encoding every message of an output of ``family`` must have (a bag's, or --encoding for MCAP); None:
     MCAP without --encoding, which holds each message as it is. ScanbatchError for one the family cannot hold."""
-    held = HELD.get(family)
+    row = family_of(family)
+    held = row.encoding
     if requested is not None and held is not None and requested != held:
-        bag = "ROS1 bag" if family == ROSBAG1 else "ROS 2 bag"
-        raise ScanbatchError(f"--encoding {requested}: a {bag} holds {held} messages")
+        raise ScanbatchError(f"--encoding {requested}: {row.title} holds {held} messages")
     return held or requested
 
 
@@ -89,6 +88,7 @@ class Converter:
             raise ValueError(f"no conversion to {encoding!r}")
         self.encoding = encoding
         self.family = family
+        self._row = family_of(family)
         self.notes: list[str] = []  # what the conversion could not carry, each said once (for the summary)
         self._plans: dict[tuple[str, str, str, str, bool], _TypePlan | str] = {}
         self._latched: dict[str, bool] = {}  # topic -> whether its converted topic is latched (ROS 2 outputs)
@@ -99,7 +99,7 @@ class Converter:
         which holds one encoding) any other encoding. MCAP holds any other encoding as it is."""
         if connection.encoding == self.encoding:
             return False
-        return connection.encoding in ROS_ENCODINGS or self.family != MCAP
+        return connection.encoding in ROS_ENCODINGS or self._row.encoding is not None
 
     def prepare(self, connections: Iterable[Connection]) -> None:
         """Learn every connection a recording lists up front: a ROS 2 topic is latched if any ROS1 publisher is."""
@@ -186,9 +186,8 @@ class Converter:
     def _metadata(self, connection: Connection) -> dict[str, str]:
         latched = is_latched(connection)
         if self.encoding == "ros1":
-            if self.family == MCAP:
-                return {"latching": "true" if latched else "false"}  # MCAP's ros1 profile spells it so
-            return {"latching": "1" if latched else "0"}
+            yes, no = self._row.latched_words  # MCAP's ros1 profile spells them true/false, a bag 1/0
+            return {"latching": yes if latched else no}
         topic_latched = self._latched.setdefault(connection.topic, latched)
         if topic_latched != latched:
             self._note_once(

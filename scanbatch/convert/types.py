@@ -29,6 +29,8 @@ _HEADER_TEXT = {
 FALLBACK = {"ros1": "ros1_noetic", "cdr": "ros2_humble"}  # rosbags.typesys.Stores values
 
 Typesdict = dict[str, Any]
+# A field's kind in rosbags' ``fielddefs`` (its Nodetype; checked in tests/io/test_rosbags_contract.py)
+_BASE, _NAME, _ARRAY, _SEQUENCE = 1, 2, 3, 4
 
 
 class TypeProblem(Exception):
@@ -138,16 +140,14 @@ def _header(encoding: str) -> Any:
 
 def _modern_header(types: Typesdict) -> Typesdict:
     """``types`` with ``roslib/Header`` (the same fields and wire format) read as ``std_msgs/Header``."""
-    from rosbags.interfaces import Nodetype
-
     if OLD_HEADER not in types:
         return types
 
     def modern(desc: Any) -> Any:
         kind, detail = desc
-        if kind == Nodetype.NAME and detail == OLD_HEADER:
+        if kind == _NAME and detail == OLD_HEADER:
             return (kind, HEADER)
-        if kind in (Nodetype.SEQUENCE, Nodetype.ARRAY):
+        if kind in (_SEQUENCE, _ARRAY):
             return (kind, (modern(detail[0]), detail[1]))
         return desc
 
@@ -161,14 +161,12 @@ def _field_names(definition: Any) -> list[str]:
 
 
 def _unbounded(desc: Any) -> Any:
-    from rosbags.interfaces import Nodetype
-
     kind, detail = desc
-    if kind == Nodetype.BASE and detail[0] == "string":
+    if kind == _BASE and detail[0] == "string":
         return (kind, ("string", 0))
-    if kind == Nodetype.SEQUENCE:
+    if kind == _SEQUENCE:
         return (kind, (_unbounded(detail[0]), 0))
-    if kind == Nodetype.ARRAY:
+    if kind == _ARRAY:
         return (kind, (_unbounded(detail[0]), detail[1]))
     return desc
 

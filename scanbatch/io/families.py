@@ -33,6 +33,8 @@ class Family:
     open_reader: OpenReader
     open_writer: OpenWriter
     storages: tuple[str, ...] = ()  # what --storage can choose (the first is the default)
+    encoding: str | None = None  # the one message encoding it holds (ros1, cdr); None: any, each as it is
+    latched_words: tuple[str, str] = ("1", "0")  # a ROS1 connection's latching value, latched and not
     streams: bool = False  # read from and written to stdin, stdout, a FIFO or a device
     part_of: Callable[[Path, bytes], Path | None] | None = None  # a file that is part of a recording: that one
     also_named: Mapping[str, str] = field(default_factory=dict)  # other suffixes naming it: suffix -> words
@@ -50,6 +52,7 @@ TABLE: tuple[Family, ...] = (
         open_reader=mcap.open_reader,
         open_writer=mcap.open_writer,
         streams=True,
+        latched_words=("true", "false"),  # the ros1 profile's channel metadata
     ),
     Family(
         name=ROSBAG1,
@@ -61,6 +64,7 @@ TABLE: tuple[Family, ...] = (
         detect=rosbag1.detect,
         open_reader=rosbag1.open_reader,
         open_writer=rosbag1.open_writer,
+        encoding="ros1",
     ),
     Family(
         name=ROSBAG2,
@@ -72,6 +76,7 @@ TABLE: tuple[Family, ...] = (
         detect=rosbag2.detect,
         open_reader=rosbag2.open_reader,
         open_writer=rosbag2.open_writer,
+        encoding="cdr",
         storages=rosbag2.STORAGES,  # mcap, sqlite3
         part_of=rosbag2.part_of,  # a .db3 or .mcap beside a metadata.yaml: the whole bag
         also_named={".db3": "a ROS 2 bag's sqlite3 file"},

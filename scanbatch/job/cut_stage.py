@@ -11,7 +11,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from scanbatch.io import Chunk, Connection, DamageLog, RawMessage, SourceInfo, Table
+from scanbatch.io import Chunk, Connection, DamageLog, RawMessage, SourceInfo, Table, family_of
 
 if TYPE_CHECKING:
     from scanbatch.selection.cut import Cut, CutSummary, Route
@@ -57,9 +57,7 @@ class CutStage:
     ) -> CutStage | None:
         """The stage of a run that cuts or converts into ``family`` (None for a plain run); a range that misses the
         recording's span as its index states it is refused here, before any work."""
-        from scanbatch.convert.connections import HELD
-
-        if not options.active(HELD.get(source.family)):
+        if not options.active(family_of(source.family).encoding):
             return None
         from scanbatch.convert import Converter
         from scanbatch.selection.cut import Cut

@@ -170,30 +170,30 @@ def test_empty_chain_passes_scans_through_byte_identical(tmp_path, run_cli):
 
 
 @pytest.mark.parametrize(
-    "source_kind, target, ok",
+    "source_kind, target, converted",
     [
-        (("mcap", "ros1"), "out.bag", True),
-        (("rosbag1", "none"), "out.mcap", True),
-        (("rosbag2", "sqlite3"), "out.mcap", True),
-        (("mcap", "cdr"), "outdir", True),
-        (("rosbag2", "mcap"), "out.bag", False),
-        (("rosbag1", "none"), "outdir", False),
-        (("mcap", "cdr"), "out.bag", False),
+        (("mcap", "ros1"), "out.bag", False),
+        (("rosbag1", "none"), "out.mcap", False),
+        (("rosbag2", "sqlite3"), "out.mcap", False),
+        (("mcap", "cdr"), "outdir", False),
+        (("rosbag2", "mcap"), "out.bag", True),  # refused before issue 17; converted now (tests/convert)
+        (("rosbag1", "none"), "outdir", True),
+        (("mcap", "cdr"), "out.bag", True),
     ],
 )
-def test_cross_format(source_kind, target, ok, tmp_path, chain, run_cli):
+def test_cross_format(source_kind, target, converted, tmp_path, chain, run_cli):
+    from decoded import decoded
+
     family, detail = source_kind
     scans = _scans(4)
     source = write_recording(tmp_path / output_name(family, "in"), family, detail, scans)
     output = tmp_path / target
     result = run_cli("filter", source, output, "--chain", chain, "-q")
-    if not ok:
-        assert result.exit_code == 2
-        assert "serialisation is not supported" in result.stderr
-        assert not output.exists() and not list(tmp_path.glob(".*tmp"))
-        return
     assert result.exit_code == 0, result.output
-    _originals_identical(source, output)
+    if converted:  # every original field for field (header.seq aside), in the output family's encoding
+        assert [m for m in decoded(output) if m.topic != "/scan_filtered"] == decoded(source)
+    else:
+        _originals_identical(source, output)
     assert len([m for m in read_back(output) if m.topic == "/scan_filtered"]) == len(scans)
 
 

@@ -184,6 +184,24 @@ def test_the_field_definitions_scanbatch_walks():
     assert nested["headers"][0] == 4 and nested["headers"][1][0] == (2, "std_msgs/msg/Header")
 
 
+def test_bytes_convert_between_ros1_and_cdr_on_a_ros2_header_store():
+    """scanbatch.convert re-serialises through ``ros1_to_cdr``/``cdr_to_ros1`` on a store whose Header is ROS 2's
+    (header.seq dropped one way, 0 the other), and makes ROS1 definitions on a store whose Header has a seq."""
+    ros1, ros2 = _store("ROS1_NOETIC"), _store("LATEST")
+    Header, Time = ros1.types["std_msgs/msg/Header"], ros1.types["builtin_interfaces/msg/Time"]
+    header = Header(seq=7, stamp=Time(sec=3, nanosec=4), frame_id="laser")
+    raw = bytes(ros1.serialize_ros1(header, "std_msgs/msg/Header"))
+    cdr = bytes(ros2.ros1_to_cdr(raw, "std_msgs/msg/Header"))
+    back = ros2.deserialize_cdr(cdr, "std_msgs/msg/Header")
+    assert (back.stamp.sec, back.stamp.nanosec, back.frame_id) == (3, 4, "laser")
+    again = ros1.deserialize_ros1(bytes(ros2.cdr_to_ros1(cdr, "std_msgs/msg/Header")), "std_msgs/msg/Header")
+    assert (again.seq, again.frame_id) == (0, "laser")
+    assert ros1.generate_msgdef("sensor_msgs/msg/LaserScan", ros_version=1)[1] == "90c7ef2dc6895d81024acba2ac42f369"
+    from rosbags.interfaces import Nodetype
+
+    assert (Nodetype.BASE, Nodetype.NAME, Nodetype.ARRAY, Nodetype.SEQUENCE) == (1, 2, 3, 4)  # convert/types.py's
+
+
 def test_idl_definitions_parse():
     from rosbags.typesys import get_types_from_idl
 
