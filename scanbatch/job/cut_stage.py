@@ -11,10 +11,11 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from scanbatch.convert import Converter
 from scanbatch.io import Chunk, Connection, DamageLog, RawMessage, SourceInfo, Table, family_of
+from scanbatch.selection.cut import ChunkPlan, Cut, CutSummary, Route, Where
 
 if TYPE_CHECKING:
-    from scanbatch.selection.cut import Cut, CutSummary, Route
     from scanbatch.selection.topics import TopicSelection
     from scanbatch.selection.window import TimeRange
 
@@ -44,7 +45,6 @@ class CutStage:
 
     def __init__(self, cut: Cut) -> None:
         self.cut = cut
-        self.listed: list[Connection] | None = None  # an index's connections, gathered to be routed together
 
     @classmethod
     def create(
@@ -59,9 +59,6 @@ class CutStage:
         recording's span as its index states it is refused here, before any work."""
         if not options.active(family_of(source.family).encoding):
             return None
-        from scanbatch.convert import Converter
-        from scanbatch.selection.cut import Cut
-
         cut = Cut(
             options.time_range,
             options.topics,
@@ -94,8 +91,6 @@ class CutStage:
         around the range (``transforms``) for frame-aware filters."""
         cut = self.cut
         if cut.trims:
-            from scanbatch.selection.cut import Where
-
             where = cut.where(message.log_time)
             if where is not Where.IN:
                 if transforms is not None and cut.feeds_tf(message.log_time):
@@ -133,8 +128,6 @@ class CutStage:
         else the messages to read of it one by one, and how many were left out unread (those of connections
         left out, or a chunk wholly outside the range: counted, never decompressed). ``transforms``: the
         connections the job reads transforms from, also around the range."""
-        from scanbatch.selection.cut import ChunkPlan
-
         cut = self.cut
         if isinstance(record, Table):  # never held: copied whole when nothing of it is cut or converted
             return None if not cut.trims and cut.copied_as_is(record.channel_ids) else (record.messages(), 0)
