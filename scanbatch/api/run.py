@@ -18,7 +18,6 @@ from pathlib import Path
 from scanbatch.api.chain import ChainsSource, chain_set
 from scanbatch.api.output_choice import OutputChoice, choose_output
 from scanbatch.chain.chain_set import ChainSet
-from scanbatch.convert import PROFILES
 from scanbatch.errors import Interrupted, ScanbatchError
 from scanbatch.filters.notes import ChainWarning
 from scanbatch.io import (
@@ -214,15 +213,25 @@ def cut_options(
     encoding: str | None = None,
     skip_unconvertible: bool = False,
 ) -> CutOptions:
-    """--start/--end, the topic patterns and the output's encoding, checked (one line, exit 2, for a bad one)."""
-    from scanbatch.convert import output_encoding
-    from scanbatch.selection import TimeRange, TopicSelection
-
+    """--start/--end, the topic patterns and the output's encoding (a bag's, or MCAP's ``encoding``), checked (one
+    line, exit 2, for a bad one); what a run does not ask for is not even loaded."""
+    row = family_of(family)
+    if encoding is not None and encoding not in ("ros1", "cdr"):
+        raise ScanbatchError(f"--encoding {encoding}: give ros1 or cdr")
+    if encoding is not None and row.encoding is not None and encoding != row.encoding:
+        raise ScanbatchError(f"--encoding {encoding}: {row.title} holds {row.encoding} messages")
     if isinstance(include_topics, str) or isinstance(exclude_topics, str):
         raise ScanbatchError("include_topics/exclude_topics: give a list of regular expressions, not one string")
-    time_range = TimeRange.parse(_time_text(start), _time_text(end))
-    topics = TopicSelection.parse(tuple(include_topics), tuple(exclude_topics))
-    return CutOptions(time_range, topics, output_encoding(family, encoding), skip_unconvertible)
+    time_range = topics = None
+    if start is not None or end is not None:
+        from scanbatch.selection.window import TimeRange
+
+        time_range = TimeRange.parse(_time_text(start), _time_text(end))
+    if include_topics or exclude_topics:
+        from scanbatch.selection.topics import TopicSelection
+
+        topics = TopicSelection.parse(tuple(include_topics), tuple(exclude_topics))
+    return CutOptions(time_range, topics, encoding or row.encoding, skip_unconvertible)
 
 
 def _time_text(value: str | float | None) -> str | None:
@@ -247,6 +256,8 @@ def _run(reader: Reader, plan: OutputPlan, options: FilterOptions, progress: Pro
     choice, destination = plan.choice, plan.output
     source = reader.info
     if options.cut.encoding is not None:  # every message in one encoding: an MCAP header says its profile
+        from scanbatch.convert import PROFILES
+
         source = dataclasses.replace(source, profile=PROFILES[options.cut.encoding])
     if destination is None or destination.stream:
         stream = None if destination is None else destination.open_stream()

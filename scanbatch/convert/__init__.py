@@ -10,7 +10,6 @@ from scanbatch.convert.connections import (
     Converter,
     Unconvertible,
     UnconvertibleError,
-    output_encoding,
 )
 from scanbatch.convert.messages import MessageConversionError
 
@@ -21,5 +20,4 @@ __all__ = [
     "MessageConversionError",
     "Unconvertible",
     "UnconvertibleError",
-    "output_encoding",
 ]

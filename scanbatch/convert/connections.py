@@ -34,16 +34,6 @@ _WORDS = {"ros1": "ROS1", "cdr": "ROS 2 (cdr)"}
 PROFILES = {"ros1": "ros1", "cdr": "ros2"}  # an MCAP header's profile for messages of an encoding
 
 
-def output_encoding(family: str, requested: str | None) -> str | None:
-    """The encoding every message of an output of ``family`` must have (a bag's, or --encoding for MCAP); None:
-    MCAP without --encoding, which holds each message as it is. ScanbatchError for one the family cannot hold."""
-    row = family_of(family)
-    held = row.encoding
-    if requested is not None and held is not None and requested != held:
-        raise ScanbatchError(f"--encoding {requested}: {row.title} holds {held} messages")
-    return held or requested
-
-
 class Unconvertible(Exception):
     """Why one connection cannot be converted (one clause)."""
 

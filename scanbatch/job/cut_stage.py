@@ -11,11 +11,10 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from scanbatch.convert import Converter
 from scanbatch.io import Chunk, Connection, DamageLog, RawMessage, SourceInfo, Table, family_of
-from scanbatch.selection.cut import ChunkPlan, Cut, CutSummary, Route, Where
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # loaded by a run that cuts (a plain run's start-up does without them)
+    from scanbatch.selection.cut import Cut, CutSummary, Route
     from scanbatch.selection.topics import TopicSelection
     from scanbatch.selection.window import TimeRange
 
@@ -44,7 +43,10 @@ class CutStage:
     chunks copied whole, left unread or read."""
 
     def __init__(self, cut: Cut) -> None:
+        from scanbatch.selection.cut import Where
+
         self.cut = cut
+        self._in, self._before = Where.IN, Where.BEFORE
 
     @classmethod
     def create(
@@ -59,6 +61,9 @@ class CutStage:
         recording's span as its index states it is refused here, before any work."""
         if not options.active(family_of(source.family).encoding):
             return None
+        from scanbatch.convert import Converter
+        from scanbatch.selection.cut import Cut
+
         cut = Cut(
             options.time_range,
             options.topics,
@@ -92,10 +97,10 @@ class CutStage:
         cut = self.cut
         if cut.trims:
             where = cut.where(message.log_time)
-            if where is not Where.IN:
+            if where is not self._in:
                 if transforms is not None and cut.feeds_tf(message.log_time):
                     transforms(message)
-                if where is Where.BEFORE:
+                if where is self._before:
                     if (kept := cut.keep_before_start(message)) is not None:
                         write(kept)
                 else:
@@ -128,6 +133,8 @@ class CutStage:
         else the messages to read of it one by one, and how many were left out unread (those of connections
         left out, or a chunk wholly outside the range: counted, never decompressed). ``transforms``: the
         connections the job reads transforms from, also around the range."""
+        from scanbatch.selection.cut import ChunkPlan
+
         cut = self.cut
         if isinstance(record, Table):  # never held: copied whole when nothing of it is cut or converted
             return None if not cut.trims and cut.copied_as_is(record.channel_ids) else (record.messages(), 0)
