@@ -44,6 +44,9 @@ RANKS: tuple[tuple[str, float], ...] = (
     ("scanbatch.io", IO),
     ("scanbatch.scan_definition", IO),
     ("scanbatch.info", IO),
+    ("scanbatch.latching", IO),  # what latched means in each family (reads connection metadata)
+    ("scanbatch.convert", IO),  # ROS1 <-> ROS 2 conversion of connections and messages
+    ("scanbatch.selection", IO),  # --start/--end, topic patterns, a cut's choices (through convert)
     ("scanbatch.tf", TF),
     ("scanbatch.filters.kernels", FILTER_FRAMEWORK),
     ("scanbatch.filters.base", FILTER_FRAMEWORK),

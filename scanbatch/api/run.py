@@ -7,6 +7,7 @@ and the writer are closed however the run ends; what could not be read or copied
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import warnings
@@ -35,7 +36,7 @@ from scanbatch.io import (
     open_writer,
     stdout_guard,
 )
-from scanbatch.job import DEFAULT_BATCH_SIZE, FilterOptions, JobResult, RunSummary, TfOptions, run_job
+from scanbatch.job import DEFAULT_BATCH_SIZE, CutOptions, FilterOptions, JobResult, RunSummary, TfOptions, run_job
 from scanbatch.job.tf_stage import static_record
 
 Progress = Callable[[int, "int | None"], None]  # (messages read, messages in the recording when it says)
@@ -66,6 +67,12 @@ def filter_recording(
     tf_wait: float = 1.0,
     cloud_topic: str | Mapping[str | None, str] | None = None,
     cloud_frame: str | None = None,
+    start: str | float | None = None,
+    end: str | float | None = None,
+    include_topics: Sequence[str] = (),
+    exclude_topics: Sequence[str] = (),
+    encoding: str | None = None,
+    skip_unconvertible: bool = False,
     force: bool = False,
     strict: bool = False,
     report: str | os.PathLike[str] | None = None,
@@ -79,7 +86,10 @@ def filter_recording(
     text, a Chain, or a mapping of topic, None for the others, to one of those), ``flavour`` as ``--compat``,
     ``disable`` as ``--disable``, ``active`` as ``--active`` (filter name -> ``"FROM:TO"`` or a list of them),
     ``replay_params`` as ``--replay-params`` (the recorded changes of ``node``'s parameters),
-    ``format``/``storage``/``compression`` for the output, ``report`` as ``--report``.
+    ``format``/``storage``/``compression`` for the output, ``report`` as ``--report``;
+    ``start``/``end`` as ``--start``/``--end`` (a number is seconds, as on the command line: after the first
+    message, or Unix time from 1e9 on), ``include_topics``/``exclude_topics`` as ``--include-topic-regex`` /
+    ``--exclude-topic-regex``, ``encoding`` and ``skip_unconvertible`` as ``--encoding``/``--skip-unconvertible``.
     Chain warnings (and what a report had to leave out, and what switching filters read around: ``summary.notes``)
     go to ``on_warning``, else to Python's warnings as ChainWarning; with ``strict`` a chain warning or any damage
     in ``input`` is an error instead. ``progress`` is called now and then with the messages read so far and the
@@ -105,6 +115,8 @@ def filter_recording(
         replay_nodes=replay_nodes(chains, node) if replay_params else None,
     )
     plan = plan_outputs(input_path, output_path, chains, format, storage, compression, force, report)
+    family = plan.choice.family
+    options.cut = cut_options(start, end, include_topics, exclude_topics, family, encoding, skip_unconvertible)
     try:
         reader = open_reader(input_path, strict, max_chunk_size)
         try:
@@ -209,6 +221,44 @@ def tf_options(
     )
 
 
+def cut_options(
+    start: str | float | None,
+    end: str | float | None,
+    include_topics: Sequence[str],
+    exclude_topics: Sequence[str],
+    family: str,
+    encoding: str | None = None,
+    skip_unconvertible: bool = False,
+) -> CutOptions:
+    """--start/--end, the topic patterns and the output's encoding (a bag's, or MCAP's ``encoding``), checked (one
+    line, exit 2, for a bad one); what a run does not ask for is not even loaded."""
+    row = family_of(family)
+    if encoding is not None and encoding not in ("ros1", "cdr"):
+        raise ScanbatchError(f"--encoding {encoding}: give ros1 or cdr")
+    if encoding is not None and row.encoding is not None and encoding != row.encoding:
+        raise ScanbatchError(f"--encoding {encoding}: {row.title} holds {row.encoding} messages")
+    if isinstance(include_topics, str) or isinstance(exclude_topics, str):
+        raise ScanbatchError("include_topics/exclude_topics: give a list of regular expressions, not one string")
+    time_range = topics = None
+    if start is not None or end is not None:
+        from scanbatch.selection.window import TimeRange
+
+        time_range = TimeRange.parse(_time_text(start), _time_text(end))
+    if include_topics or exclude_topics:
+        from scanbatch.selection.topics import TopicSelection
+
+        topics = TopicSelection.parse(tuple(include_topics), tuple(exclude_topics))
+    return CutOptions(time_range, topics, encoding or row.encoding, skip_unconvertible)
+
+
+def _time_text(value: str | float | None) -> str | None:
+    if value is None or isinstance(value, str):
+        return value
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ScanbatchError(f"start/end {value!r}: give seconds (a number) or a time as --start takes it")
+    return repr(value) if isinstance(value, float) else str(value)
+
+
 def wait_ns(seconds: float) -> int:
     """--tf-wait in nanoseconds: ``inf`` (or any wait longer than a recording) waits until the end of the input."""
     if math.isnan(seconds) or seconds < 0:
@@ -221,9 +271,14 @@ def _run(reader: Reader, plan: OutputPlan, options: FilterOptions, progress: Pro
     total = reader.info.message_count
     tick = None if progress is None else lambda done: progress(done, total)
     choice, destination = plan.choice, plan.output
+    source = reader.info
+    if options.cut.encoding is not None:  # every message in one encoding: an MCAP header says its profile
+        from scanbatch.convert import PROFILES
+
+        source = dataclasses.replace(source, profile=PROFILES[options.cut.encoding])
     if destination is None or destination.stream:
         stream = None if destination is None else destination.open_stream()
-        writer = open_writer(None, choice.family, reader.info, choice.storage, stream, choice.compression)
+        writer = open_writer(None, choice.family, source, choice.storage, stream, choice.compression)
         try:
             return run_job(reader, writer, options, plan.path, choice.family, tick)
         except (KeyboardInterrupt, Interrupted) as err:
@@ -236,7 +291,7 @@ def _run(reader: Reader, plan: OutputPlan, options: FilterOptions, progress: Pro
                 "recording (no summary or index; `mcap recover` can read what arrived)",
             ) from None
     with atomic_output(destination) as temporary:
-        writer = open_writer(temporary, choice.family, reader.info, choice.storage, compression=choice.compression)
+        writer = open_writer(temporary, choice.family, source, choice.storage, compression=choice.compression)
         return run_job(reader, writer, options, plan.path, choice.family, tick)
 
 

@@ -23,6 +23,12 @@ from scanbatch.errors import EXIT_DAMAGED, EXIT_TOO_CHANGED, ScanbatchError
 from scanbatch.flavour import FLAVOURS
 from scanbatch.io import FAMILIES, STDIO
 
+START_HELP = (
+    "Keep only the messages logged at or after T. T is seconds after the recording's first message (12.5; "
+    "with units: 90s, 1m30s, 250ms), or an absolute time: Unix time in seconds (1700000012.5: any plain number "
+    "from 1000000000 on) or ISO 8601 with a time zone (2023-11-14T22:13:32Z). Never nanoseconds."
+)
+
 
 @click.command("filter", short_help=COMMANDS["filter"][2])
 @click.argument("input_path", metavar="INPUT")
@@ -56,6 +62,35 @@ from scanbatch.io import FAMILIES, STDIO
 @click.option("--replace", is_flag=True, help="Put the filtered scans on the original topic instead of the originals.")
 @click.option("--format", "fmt", type=click.Choice(FAMILIES), help="Output format (default: by OUTPUT's extension).")
 @click.option("--storage", type=click.Choice(["mcap", "sqlite3"]), help="ROS 2 bag storage (default mcap).")
+@click.option(
+    "--encoding",
+    type=click.Choice(["ros1", "cdr"]),
+    help="MCAP OUTPUT's message encoding (cdr: ROS 2); messages in the other one are converted (default: as in "
+    "INPUT). A ROS1 bag holds ros1 messages and a ROS 2 bag cdr: converted as needed without this option.",
+)
+@click.option(
+    "--skip-unconvertible",
+    is_flag=True,
+    help="Leave out (and name in the summary) the topics whose type cannot be converted to OUTPUT's encoding, "
+    "instead of refusing the run.",
+)
+@click.option("--start", metavar="T", help=START_HELP)
+@click.option("--end", metavar="T", help="Keep only the messages logged before T (T as for --start).")
+@click.option(
+    "--include-topic-regex",
+    "include_topics",
+    multiple=True,
+    metavar="RE",
+    help="Copy only the original topics whose whole name matches RE (a Python regular expression, as mcap "
+    "filter's). Repeatable. Filtered scans are written all the same.",
+)
+@click.option(
+    "--exclude-topic-regex",
+    "exclude_topics",
+    multiple=True,
+    metavar="RE",
+    help="Leave out the original topics whose whole name matches RE. Repeatable; not with --include-topic-regex.",
+)
 @click.option(
     "--compression",
     type=click.Choice(ALL_COMPRESSIONS),
@@ -158,6 +193,12 @@ def filter_command(
     replace: bool,
     fmt: str | None,
     storage: str | None,
+    encoding: str | None,
+    skip_unconvertible: bool,
+    start: str | None,
+    end: str | None,
+    include_topics: tuple[str, ...],
+    exclude_topics: tuple[str, ...],
     compression: str | None,
     compat: str | None,
     disabled: tuple[str, ...],
@@ -221,6 +262,12 @@ def filter_command(
             tf_wait=tf_wait,
             cloud_topic=clouds,
             cloud_frame=cloud_frame,
+            start=start,
+            end=end,
+            include_topics=include_topics,
+            exclude_topics=exclude_topics,
+            encoding=encoding,
+            skip_unconvertible=skip_unconvertible,
             force=force,
             strict=strict,
             report=report_path,

@@ -107,6 +107,16 @@ class Stored(abc.ABC):
 class Chunk(Stored):
     """A block of stored messages small enough to hold whole (an MCAP or ROS1 bag chunk), with its index."""
 
+    @property
+    @abc.abstractmethod
+    def span(self) -> tuple[int, int] | None:
+        """The log times of its first and last message, from its index (None when it has no message)."""
+
+    @property
+    @abc.abstractmethod
+    def counts(self) -> dict[int, int]:
+        """Messages per connection, from its index."""
+
     @abc.abstractmethod
     def messages(self) -> list[RawMessage]: ...
 
@@ -153,6 +163,8 @@ class SourceInfo:
     connections_first: bool = False  # every connection comes before the first other record (an index has them)
     mcap_channels: bool = False  # connections are MCAP channels keeping their file's ids (chunks can be copied)
     chunk_compression: str = ""  # MCAP chunks (mcap_channels): their compression, once the first one is seen
+    first_ns: int | None = None  # the log times of the first and last message, as the index states them
+    last_ns: int | None = None
 
 
 def zeros_from(stream: IO[bytes], start: int) -> int:

@@ -11,23 +11,38 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from scanbatch.chain.chain import FilterChain, chain_changed
 from scanbatch.chain.record import ChainRecorder
-from scanbatch.codec import CodecError, Layout, encode_groups, layout_of
+from scanbatch.codec import CDR_LE, ROS1, CodecError, Layout, encode_groups, layout_of
 from scanbatch.errors import DamagedInputError, RefusedDamageError, ScanbatchError
 from scanbatch.filters.base import FilterContext
-from scanbatch.io import Chunk, Connection, DamageLog, Extra, RawMessage, Reader, Table, Writer, modern_laserscan
+from scanbatch.io import (
+    Chunk,
+    Connection,
+    DamageLog,
+    Extra,
+    RawMessage,
+    Reader,
+    SourceInfo,
+    Table,
+    Writer,
+    modern_laserscan,
+)
 from scanbatch.job.batching import PENDING_BYTES, Batcher, Budget, Pending, decode_batch
+from scanbatch.job.cut_stage import CutStage
 from scanbatch.job.options import FilterOptions
 from scanbatch.job.summary import RunSummary, TopicSummary
 from scanbatch.job.switch_stage import SwitchedScans, SwitchStage
 from scanbatch.job.tf_stage import Clouds, HeldScans, TfStage, with_versions
 from scanbatch.job.topics import check_scan_topic, taken_error
 from scanbatch.scan_definition import DefinitionError, Transcoder, transcoder_for
+
+if TYPE_CHECKING:
+    from scanbatch.convert.messages import Convert
 
 Progress = Callable[[int], None]  # messages read so far
 _PROGRESS_EVERY = 1000
@@ -54,7 +69,7 @@ def run_job(
     summary = RunSummary(reader.info.path, output, reader.info.family, output_format)
     started = time.perf_counter()
     try:
-        job = _Job(writer, options, summary, reader.damage)
+        job = _Job(writer, options, summary, reader.damage, output_format, reader.info)
         job.read(reader, progress)
         records = job.finish()
         writer.close()
@@ -91,10 +106,11 @@ class _Output:
     def add(self, like: Connection, topic: str) -> Any:
         return self.writer.add_connection(like, topic)
 
-    def copy(self, message: RawMessage) -> None:
-        """An original message, unchanged, on its own connection."""
+    def copy(self, message: RawMessage, data: bytes | None = None) -> None:
+        """An original message on its own connection: unchanged, or as ``data`` (converted)."""
         handle = self.copies[message.connection.id]
-        self.writer.write(handle, message.log_time, message.publish_time, message.data, message.sequence)
+        payload = message.data if data is None else data
+        self.writer.write(handle, message.log_time, message.publish_time, payload, message.sequence)
         self.summary.messages_written += 1
 
     def scans(self, handles: dict[int, Any], messages: list[RawMessage], payloads: np.ndarray | list[bytes]) -> None:
@@ -166,6 +182,8 @@ class _TopicRun:
         self.switched: SwitchedScans | None = None  # the switch stage's, when the chain switches or replays
         self.originals = _Originals()
         self.wrote_filtered = False  # some connection of it has a filtered topic in the output
+        self.convert: Convert | None = None  # converting to the other encoding: an original scan's conversion
+        self.variant: str | None = None  # ... and the codec variant the filtered scans are written in
 
     def add(self, message: RawMessage, layout: Layout) -> None:
         if self.held is not None:
@@ -200,13 +218,21 @@ class _TopicRun:
         summary.scans_out += passed
         summary.beams_in += len(batch) * batch.beams
         summary.beams_dropped += (len(batch) - passed) * batch.beams
+        own = bool(self.originals.kept)  # transcoded scans: written back in their own definition (then converted)
+        variant = self.variant if self.variant is not None and not own else scans[0][1].variant
+        encoding = (
+            messages[0].connection.encoding if self.variant is None else "ros1" if self.variant == ROS1 else "cdr"
+        )
         for out in runs:
             summary.beams_changed += chain_changed(batch, out)
             chosen = [messages[i] for i in out.index.tolist()]
-            clouds = self.clouds.encode(out, messages[0].connection.encoding, context) if self.clouds else None
-            for rows, payloads in encode_groups(out, scans[0][1].variant):
+            clouds = self.clouds.encode(out, encoding, context) if self.clouds else None
+            for rows, payloads in encode_groups(out, variant):
                 group = [chosen[i] for i in rows.tolist()]
-                self.output.scans(self.handles, group, self.originals.restore(group, payloads))
+                written = self.originals.restore(group, payloads)
+                if own and self.convert is not None:
+                    written = [self.convert(bytes(p)) for p in written]
+                self.output.scans(self.handles, group, written)
             if self.clouds is not None and clouds is not None:  # each scan's cloud, as scan_to_cloud_filter_chain
                 kept = [(message, cloud) for message, cloud in zip(chosen, clouds, strict=True) if cloud is not None]
                 self.output.each(self.clouds.handle, [m for m, _ in kept], [c for _, c in kept])
@@ -216,7 +242,15 @@ class _TopicRun:
 class _Job:
     """The state of one run: the output, one _TopicRun per scan topic, the transforms."""
 
-    def __init__(self, writer: Writer, options: FilterOptions, summary: RunSummary, damage: DamageLog) -> None:
+    def __init__(
+        self,
+        writer: Writer,
+        options: FilterOptions,
+        summary: RunSummary,
+        damage: DamageLog,
+        family: str,
+        source: SourceInfo,
+    ) -> None:
         self.writer = writer
         self.options = options
         self.summary = summary
@@ -229,15 +263,25 @@ class _Job:
         self.budget = Budget()  # payload bytes waiting in the batches of every topic
         self.tf = TfStage.create(options.tf, options.chains)
         self.switch = SwitchStage.create(options.chains, options.replay_nodes)  # None: no filter switches
+        self.cut = CutStage.create(options.cut, family, source, options.tf.static_topics, options.tf.wait_ns)
         self.records: dict[str, ChainRecorder] = {}
 
     def read(self, reader: Reader, progress: Progress | None) -> None:
         selection_checked = False
         reported = 0
+        listed: list[Connection] | None = [] if self.cut is not None and reader.info.connections_first else None
         for record in reader.records():
             if isinstance(record, Connection):
-                self.connection(record)
+                if listed is not None:  # routed together once the index's list is whole
+                    listed.append(record)
+                else:
+                    self.connection(record)
+                    if self.cut is not None:
+                        self.cut.check()  # a connection a stream defines late: refused at once
                 continue
+            if listed is not None:
+                self.connections(listed)
+                listed = None
             if reader.info.connections_first and not selection_checked:  # a typo in --topic fails before any work
                 self.check_selection()
                 if self.switch is not None:
@@ -252,6 +296,16 @@ class _Job:
             if progress and self.summary.messages_in >= reported + _PROGRESS_EVERY:
                 reported = self.summary.messages_in
                 progress(reported)
+        if listed is not None:  # connections and no message at all
+            self.connections(listed)
+
+    def connections(self, listed: list[Connection]) -> None:
+        """The connections an index lists up front: routed together, refused together before any message."""
+        assert self.cut is not None
+        self.cut.gather(listed)
+        for connection in listed:
+            self.connection(connection)
+        self.cut.check()
 
     def _outputs(self) -> set[str]:
         """The topics this run writes besides the originals."""
@@ -262,8 +316,11 @@ class _Job:
         if connection.topic in self._outputs():
             raise taken_error(connection.topic)
         self.seen.setdefault(connection.topic, connection)
-        self.output.copies[connection.id] = self.output.add(connection, connection.topic)
-        self._note_unkept(connection)
+        route = self.cut.route(connection) if self.cut is not None else None
+        like = connection if route is None else route.like  # the output's connection: its conversion, if any
+        if route is None or route.copied:
+            self.output.copies[connection.id] = self.output.add(like, connection.topic)
+            self._note_unkept(like)
         if self.tf is not None:
             self.tf.watch(connection)
         if self.switch is not None:
@@ -279,13 +336,21 @@ class _Job:
         new = run is None
         if run is None:
             run = self._new_run(connection)
+        if route is not None and route.convert is not None:  # filtered scans in the output's encoding
+            run.convert = route.convert
+            run.variant = ROS1 if like.encoding == "ros1" else CDR_LE
+        if route is not None and not route.copied and self.options.replace:
+            raise ScanbatchError(
+                f"--replace: {connection.topic} is left out of the output ({route.why_not}), so its filtered scans "
+                "have no place; drop --replace or keep the topic"
+            )
         if not self.options.replace:  # like its source connection (the writer merges alike ones)
-            like = modern_laserscan(connection)  # a 2010 bag's definition, which modern readers cannot read
-            self.output.filtered[connection.id] = self.output.add(like, run.summary.output_topic)
+            filtered = modern_laserscan(like)  # a 2010 bag's definition, which modern readers cannot read
+            self.output.filtered[connection.id] = self.output.add(filtered, run.summary.output_topic)
             run.wrote_filtered = True
         if new and self.tf is not None:
             in_use = self.seen.keys() | {r.summary.output_topic for r in self.runs.values()}
-            run.context, run.held, run.clouds = self.tf.attach(run, connection, self.output.add, in_use)
+            run.context, run.held, run.clouds = self.tf.attach(run, like, self.output.add, in_use)
         if new and self.switch is not None:
             run.switched = self.switch.attach(connection.topic, run.chain, run.filter_now)
         if transcoder is not None:
@@ -334,11 +399,24 @@ class _Job:
         self.summary.messages_in += 1
         if self.switch is not None:
             self.switch.see(message)
+        cut = self.cut
+        if cut is not None and not cut.admit(message, self.original, self.tf.message if self.tf else None):
+            return  # outside the range: kept (state from before --start) or left out
         if self.tf is not None:
             self.tf.message(message)
         if self.scan(message) and self.options.replace:
             return  # its filtered version takes its place
-        self.output.copy(message)
+        if cut is None:
+            self.output.copy(message)
+        elif cut.copied(message):
+            self.original(message)
+
+    def original(self, message: RawMessage) -> None:
+        """An original of a run that cuts: written as its route says (one that does not convert is counted lost)."""
+        assert self.cut is not None
+        data = self.cut.payload(message)
+        if data is not None:
+            self.output.copy(message, data)
 
     def scan(self, message: RawMessage) -> bool:
         """Queue a message of a selected scan topic for filtering; False if it is not one (or undecodable)."""
@@ -370,14 +448,28 @@ class _Job:
         than copied into an output other tools would refuse; the writer checks the ones it copies unread. A
         table is never held: its scans are read out of it once it is copied.
         """
+        transforms = self.tf.connection_ids if self.tf is not None else frozenset()
+        followed = self.switch.connection_ids if self.switch is not None else frozenset()
+        try:
+            if self.switch is not None:
+                self.switch.chunk(chunk)  # the recording's first message, even in a chunk the cut leaves out
+            if self.cut is not None:
+                taken_apart = self.cut.take_apart(chunk, transforms, followed)
+                if taken_apart is not None:  # at an edge of the range, outside it, or with topics cut or converted
+                    messages, unread = taken_apart
+                    self.summary.messages_in += unread
+                    for message in messages:
+                        self.message(message)
+                    return
+                self.cut.release(self.original)  # latched messages from before --start, ahead of the range
+        except DamagedInputError as err:
+            self.damage.note(str(err), f"its {chunk.message_count} messages could not be read", lost=True)
+            return
         wanted = chunk.channel_ids & self.scan_runs.keys()
-        if self.tf is not None:
-            wanted |= chunk.channel_ids & self.tf.connection_ids
+        wanted |= chunk.channel_ids & transforms
         if self.switch is not None:
             wanted |= chunk.channel_ids & self.switch.connection_ids  # conditions, recorded parameter changes
         try:
-            if self.switch is not None:
-                self.switch.chunk(chunk)  # the recording's first message
             taken = list(chunk.messages_of(wanted)) if wanted and isinstance(chunk, Chunk) else None
             copied = not (self.options.replace and wanted & self.scan_runs.keys()) and (
                 self.writer.copy_chunk(chunk) if isinstance(chunk, Chunk) else self.writer.copy_table(chunk)
@@ -412,6 +504,8 @@ class _Job:
                 )
 
     def finish(self) -> dict[str, ChainRecorder]:
+        if self.cut is not None:
+            self.cut.release(self.original)  # latched messages from before a --start that nothing followed
         for run in self.runs.values():
             run.flush()
         if self.switch is not None:
@@ -421,6 +515,8 @@ class _Job:
         if self.tf is not None:
             self.tf.finish(self.summary)
         self.summary.topics = [run.summary for run in self.runs.values()]
+        if self.cut is not None:
+            self.summary.selection = self.cut.finish(self.original, self.damage)
         self.summary.damage = list(self.damage.notes)
         self.summary.data_lost = self.damage.lost
         return self.records

@@ -1,4 +1,4 @@
-"""What a filter job is asked to do: the chains, the topics, where the filtered scans go, the transforms."""
+"""What a filter job is asked to do: the chains, the topics, where the filtered scans go, the transforms, the cut."""
 
 from __future__ import annotations
 
@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 from scanbatch.chain.chain_set import ChainSet
 from scanbatch.io import Connection
+from scanbatch.job.cut_stage import CutOptions
 from scanbatch.job.tf_stage import TfOptions
 
 DEFAULT_BATCH_SIZE = 256
@@ -25,6 +26,7 @@ class FilterOptions:
     tf: TfOptions = field(default_factory=TfOptions)
     # --replay-params: per chain key (as ``chains``), the node whose recorded parameter changes are replayed
     replay_nodes: dict[str | None, str] | None = None
+    cut: CutOptions = field(default_factory=CutOptions)  # --start/--end, the original topics, their encoding
 
     def selects(self, connection: Connection) -> bool:
         """--topic topics and topics with a chain of their own; without --topic, with a default chain: all scans."""

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from scanbatch.chain.chain import FilterStats
+
+if TYPE_CHECKING:
+    from scanbatch.selection.cut import CutSummary
 
 
 @dataclass
@@ -46,3 +49,4 @@ class RunSummary:
     transforms: dict[str, Any] = field(default_factory=dict)  # tf: TF messages read, refused, failed lookups
     notes: list[str] = field(default_factory=list)  # switching filters: what was read around or not applied
     origin_ns: int | None = None  # switching filters: the log time of the recording's first message
+    selection: CutSummary | None = None  # what --start/--end, the topic patterns and a conversion left out or did

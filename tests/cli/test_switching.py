@@ -561,3 +561,30 @@ def test_one_topic_switches_and_another_does_not(tmp_path, run_cli):
     ]
     got = output_scans(output, "mcap", "cdr", "/rear_filtered")
     assert [bits(m.ranges) for _, m in got] == [bits(r) for r in rear]
+
+
+@pytest.mark.parametrize("chunk_size", [1, 1 << 20])
+def test_a_cut_keeps_the_conditions_and_the_origin_from_before_start(tmp_path, run_cli, chunk_size):
+    """--start with switching filters: a condition's last message before --start still holds at the range's first
+    scans (read even from a chunk the cut otherwise leaves unread), and windows still count from the recording's
+    first message, not from --start."""
+    scans = make_scans(9)
+    source = tmp_path / "mixed.mcap"
+    _mixed_mcap(source, scans, "cdr", chunk_size)
+    chain = write_chain(tmp_path, [{**CHAIN[0], "active": ["1.2:"]}])
+    output = tmp_path / "out.mcap"
+    result, summary = run_filter(run_cli, source, output, chain, "--start", "1.5")
+    assert result.exit_code == 0, result.output
+    start = FIRST + int(1.5 * NS)
+    kept = [(scan, t) for scan, t in zip(scans, SCAN_AT, strict=True) if t >= start]
+    want, on = [], 0
+    for scan, t in kept:
+        ranges = np.array(scan.ranges, np.float32)
+        if latest(DOCK, t) and inside([(1.2, None)], t):  # /dock became true at 1.05 s, before --start
+            ranges = np.where(ranges <= np.float32(0.5), np.float32(-1.0), ranges)
+            on += 1
+        want.append(ranges)
+    assert on > 0 and on < len(kept)
+    assert summary["topics"][0]["filters"][0]["scans"] == on
+    got = output_scans(output, "mcap", "cdr")
+    assert [bits(m.ranges) for _, m in got] == [bits(r) for r in want]

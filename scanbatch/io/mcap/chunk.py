@@ -48,6 +48,15 @@ class McapChunk(Chunk):
         return sum(len(index.records) for index in self.indexes)
 
     @property
+    def span(self) -> tuple[int, int] | None:
+        times = [t for index in self.indexes for t, _ in index.records]
+        return (min(times), max(times)) if times else None
+
+    @property
+    def counts(self) -> dict[int, int]:
+        return {index.channel_id: len(index.records) for index in self.indexes if index.records}
+
+    @property
     def size(self) -> int:
         """Bytes this chunk holds in memory (its record, and its content once decompressed)."""
         return len(self.record.data) + (len(self._content) if self._content is not None else 0)

@@ -187,6 +187,9 @@ class McapReader(Reader):
         self.info.connections_first = listed and not self._waiting  # else chunks may hold more definitions
         if summary.statistics is not None:
             self.info.message_count = self.promised = summary.statistics.message_count
+            if summary.statistics.message_count:
+                self.info.first_ns = summary.statistics.message_start_time
+                self.info.last_ns = summary.statistics.message_end_time
         if summary.chunk_indexes:
             self.info.compression = self.info.chunk_compression = summary.chunk_indexes[0].compression
         elif stats is None or stats.chunk_count:  # chunks the summary does not index: the first one says

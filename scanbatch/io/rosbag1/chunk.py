@@ -77,6 +77,18 @@ class Bag1Chunk(Chunk):
         return sum(len(entries) for entries in self.indexes.values())
 
     @property
+    def span(self) -> tuple[int, int] | None:
+        entries = [e for e in self.indexes.values() if len(e)]
+        if not entries:
+            return None
+        times = np.concatenate([e["sec"].astype(np.int64) * 10**9 + e["nsec"] for e in entries])
+        return int(times.min()), int(times.max())
+
+    @property
+    def counts(self) -> dict[int, int]:
+        return {conn: len(entries) for conn, entries in self.indexes.items() if len(entries)}
+
+    @property
     def size(self) -> int:
         """Bytes this chunk holds in memory (its data, and its content once decompressed)."""
         return len(self.data) + (len(self._content) if self._content is not None else 0)

@@ -165,6 +165,9 @@ class Rosbag1Reader(Reader):
                     ChunkInfo(position, time_ns(fields["start_time"]), time_ns(fields["end_time"]), counts)
                 )
         self.info.message_count = self._promised = count
+        spans = [(c.start_ns, c.end_ns) for c in self.chunk_infos if sum(c.counts.values())]
+        if spans:
+            self.info.first_ns, self.info.last_ns = min(s for s, _ in spans), max(e for _, e in spans)
         self.info.channel_ids = frozenset(self.connections)
         self.info.connections_first = True
 

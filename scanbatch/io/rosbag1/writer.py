@@ -125,11 +125,7 @@ class Rosbag1Writer(Writer):
         if like.encoding != "ros1":
             raise ScanbatchError(
                 f"{like.topic} holds {like.encoding} messages; a ROS1 bag holds ros1 messages only"
-                + (
-                    " (converting between ROS 2 and ROS1 serialisation is not supported)"
-                    if like.encoding == "cdr"
-                    else ""
-                )
+                + (" (give no --encoding, or convert them: scanbatch converts cdr)" if like.encoding == "cdr" else "")
             )
         native = like.native if isinstance(like.native, ConnectionRecord) else None
         if self._mirror and native is not None and topic == native.topic and native.conn not in self._connections:
@@ -154,6 +150,8 @@ class Rosbag1Writer(Writer):
             for name in ("callerid", "latching"):
                 if name in like.metadata:
                     fields[name] = like.metadata[name].encode()
+            if fields.get("latching", b"").lower() in (b"true", b"false"):  # MCAP's ros1 profile spells it so
+                fields["latching"] = b"1" if fields["latching"].lower() == b"true" else b"0"
         self._connections[conn] = ConnectionRecord(conn, topic, build_header(fields))
         return conn
 

@@ -41,6 +41,7 @@ class BagMetadata:
     message_count: int | None = None
     topics: dict[tuple[str, str], str] = field(default_factory=dict)  # (name, type) -> its type hash ('' unknown)
     custom_data: object = None  # as it is: checked by custom_data()
+    span: tuple[int, int] | None = None  # the log times of the first and last message (None: it does not say)
 
 
 def read_metadata(directory: Path) -> BagMetadata:
@@ -81,7 +82,17 @@ def read_metadata(directory: Path) -> BagMetadata:
         message_count=count if isinstance(count, int) and not isinstance(count, bool) else None,
         topics=_listed_topics(info.get("topics_with_message_count")),
         custom_data=info.get("custom_data"),
+        span=_span(info) if isinstance(count, int) and count > 0 else None,
     )
+
+
+def _span(info: dict) -> tuple[int, int] | None:
+    """starting_time and duration as rosbag2 writes them (the duration ends at the last message's log time)."""
+    try:
+        start = int(info["starting_time"]["nanoseconds_since_epoch"])
+        return start, start + int(info["duration"]["nanoseconds"])
+    except (KeyError, TypeError, ValueError):
+        return None
 
 
 def _listed_topics(entries: object) -> dict[tuple[str, str], str]:

@@ -37,6 +37,8 @@ def open_rosbag2(path: Path, strict: bool = False, max_chunk: int = DEFAULT_MAX_
         custom_data=custom_data(meta.custom_data, damage) if meta is not None else {},
         message_count=meta.message_count if meta is not None else None,
     )
+    if meta is not None and meta.span is not None:
+        info.first_ns, info.last_ns = meta.span
     with contextlib.ExitStack() as stack:
         unpacked = None
         if mode == "file":

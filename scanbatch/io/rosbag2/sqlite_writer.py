@@ -70,6 +70,7 @@ class Sqlite3BagWriter(Writer):
         self._pending: list[Row] = []
         self._held = 0  # bytes in _pending
         self._mirrors: dict[int, int] = {}  # input connection id -> the output topic of the same topic
+        self._converted: dict[tuple[str, str], int] = {}  # (topic, type) of converted connections -> topics.id
         self._entries: dict[int, TopicEntry] = {}  # topics.id -> its metadata.yaml entry
         self._types: set[str] = set()  # types with a row in message_definitions
         self._new_topics: list[_NewTopic] = []
@@ -85,9 +86,14 @@ class Sqlite3BagWriter(Writer):
         if topic != like.topic or like.id < 0:  # not a copy of an input topic (clouds have no input id)
             self._new_topics.append(new)
             return new
+        if like.native is None and (topic, like.msgtype) in self._converted:  # converted: one topic of a name
+            topic_id = self._mirrors[like.id] = self._converted[topic, like.msgtype]
+            return topic_id
         self._send()
         topic_id = self._create(new)
         self._mirrors[like.id] = topic_id
+        if like.native is None:  # converted from ROS1: several publishers of one topic are one ROS 2 topic
+            self._converted[topic, like.msgtype] = topic_id
         return topic_id
 
     def _create(self, topic: _NewTopic) -> int:
