@@ -170,8 +170,10 @@ def _check_conversion(view: View, output: Path, target: str, result) -> None:
     out = view_any(output)
     scan_topics = [t for t, cs in view.connections.items() if {c.type for c in cs} & SCAN_TYPES]
     filtered = {f"{t}_filtered" for t in scan_topics}
-    times = Counter({(key[0], key[1]): n for key, n in view.messages.items()})
-    got = Counter()
+    times: Counter = Counter()
+    for key, n in view.messages.items():  # messages of one topic and log time may differ in their bytes: add up
+        times[(key[0], key[1])] += n
+    got: Counter = Counter()
     for key, n in out.messages.items():
         if key[0] not in filtered:
             got[(key[0], key[1])] += n
