@@ -8,6 +8,7 @@ calls the same internals ``scanbatch filter`` calls; switching to it is an edit 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import os
 from collections.abc import Mapping
 from pathlib import Path
@@ -132,9 +133,15 @@ def filter_one(source: str | IO[bytes], name: str, output: str, options: Recordi
 
 
 def _configs(options: RecordingOptions) -> dict[str | None, Any]:
+    return {c.topic: _parsed(c, options.flavour) for c in options.chains}
+
+
+@functools.lru_cache(maxsize=64)
+def _parsed(chain: ChainText, flavour: str | None) -> Any:
+    """A chain's ChainConfig (immutable), parsed once per worker: YAML costs more than filtering a small file."""
     from scanbatch.chain.config import parse_chain
 
-    return {c.topic: parse_chain(c.text, c.source, options.flavour, c.node) for c in options.chains}
+    return parse_chain(chain.text, chain.source, flavour, chain.node)
 
 
 def _filter_options(options: RecordingOptions, configs: dict[str | None, Any]) -> Any:

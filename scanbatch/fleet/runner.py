@@ -60,7 +60,8 @@ class LocalPool(Pool):
     each filtering one recording at a time (the memory bound of one run per worker)."""
 
     def __init__(self, jobs: int) -> None:
-        self.window = self.workers = jobs
+        self.workers = jobs
+        self.window = 2 * jobs  # one waiting per worker, so that none waits for this process between recordings
         self.where = f"{jobs} local worker process{'es' if jobs > 1 else ''}"
         method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
         self._context = multiprocessing.get_context(method)

@@ -30,6 +30,7 @@ from scanbatch.fleet.options import RecordingOptions
 from scanbatch.fleet.storage import RemoteStore, Store, remove, store_for
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
+RELEASE_AFTER = 16 << 20  # input bytes past which a worker gives its freed memory back (10 ms; not per tiny file)
 
 
 @dataclass(frozen=True)
@@ -108,7 +109,8 @@ def run_task(task: Task) -> Outcome:
         outcome.seconds = time.perf_counter() - started
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
         outcome.peak_rss = peak if sys.platform == "darwin" else peak * 1024  # bytes on macOS, else KiB
-        _release_memory()
+        if task.size > RELEASE_AFTER:
+            _release_memory()
     return outcome
 
 
@@ -124,7 +126,15 @@ def _run(task: Task, outcome: Outcome) -> None:
             else:
                 output = out_path
                 os.makedirs(os.path.dirname(os.path.abspath(output)), exist_ok=True)
-            summary = adapter.filter_one(source, task.input, output, task.options, force=task.replace)
+            staged = source if isinstance(source, str) and source != source_path else None
+            try:
+                summary = adapter.filter_one(source, task.input, output, task.options, force=task.replace)
+            except ScanbatchError as err:
+                if staged is None:
+                    raise
+                raise type(err)(str(err).replace(staged, task.input)) from None  # say the URL, not the temporary
+            if staged is not None:
+                summary.damage = [note.replace(staged, task.input) for note in summary.damage]
         if isinstance(out_store, RemoteStore):
             out_store.put(Path(output), out_path)
     summary.output = task.output
