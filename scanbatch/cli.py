@@ -231,7 +231,7 @@ def _percent(ctx: click.Context, param: click.Parameter, value: str | None) -> f
 
 @cli.command("filter")
 @click.argument("input_path", metavar="INPUT")
-@click.argument("output_path", metavar="OUTPUT", required=False)
+@click.argument("paths", metavar="[INPUT...] OUTPUT", nargs=-1)
 @click.option("-o", "--output", "output_option", metavar="OUTPUT", help="OUTPUT, as an option (as mcap filter -o).")
 @click.option(
     "-c",
@@ -339,10 +339,22 @@ def _percent(ctx: click.Context, param: click.Parameter, value: str | None) -> f
 @click.option(
     "--report", "report_path", metavar="FILE", help="Also write the run as a page: .html or .md, with figures."
 )
+@click.option(
+    "-j",
+    "--jobs",
+    type=click.IntRange(1),
+    metavar="N",
+    help="Several INPUTs: filter N recordings at once, in worker processes (default: one per core).",
+)
+@click.option(
+    "--scheduler",
+    metavar="ADDRESS",
+    help="Several INPUTs: filter them on the Dask cluster of this scheduler (tcp://HOST:8786; scanbatch[dask]).",
+)
 @handles_errors
 def filter_command(
     input_path: str,
-    output_path: str | None,
+    paths: tuple[str, ...],
     output_option: str | None,
     chains: tuple[str, ...],
     nodes: tuple[str, ...],
@@ -368,17 +380,61 @@ def filter_command(
     quiet: bool,
     max_changed: float | None,
     report_path: str | None,
+    jobs: int | None,
+    scheduler: str | None,
 ) -> None:
     """Filter the scans of INPUT and write OUTPUT: every original message plus the filtered scans.
 
     INPUT is an MCAP file, a ROS1 bag or a ROS 2 bag (directory, or a file in it), told by content.
     OUTPUT's extension picks its format: .mcap, .bag, or none for a ROS 2 bag directory. Either may
     be - for an MCAP stream on stdin/stdout, or a FIFO or device (read once, written in place).
+
+    Several INPUTs (recordings, ROS 2 bag folders, folders searched for recordings, globs, s3:// URLs) go
+    into the folder OUTPUT (OUTDIR), which mirrors their paths, on all cores (--jobs) or a Dask cluster
+    (--scheduler); a rerun skips the recordings already done the same way.
     """
     from scanbatch.chain.chain import FilterChain, check_disabled
+    from scanbatch.cli_fleet import is_fleet, run_fleet
     from scanbatch.report import over_limit, summary_dict, summary_text
 
-    output_path = _one_output(output_path, output_option)
+    inputs, output_path = _inputs_and_output((input_path, *paths), output_option)
+    if is_fleet(inputs, output_path):
+        code = run_fleet(
+            inputs,
+            output_path,
+            chains=chains,
+            nodes=nodes,
+            renames=_parse_renames(renames),
+            cloud_topics=cloud_topics,
+            as_json=as_json,
+            quiet=quiet,
+            report_path=report_path,
+            flavour=compat,
+            disable=disabled,
+            topics=topics,
+            replace=replace,
+            format=fmt,
+            storage=storage,
+            compression=compression,
+            batch_size=batch_size,
+            max_chunk_size=max_chunk,
+            tf_topics=tf_topics,
+            tf_static_topics=tf_static_topics,
+            static_transforms=static_transforms,
+            tf_wait=tf_wait,
+            cloud_frame=cloud_frame,
+            force=force,
+            strict=strict,
+            max_changed=max_changed,
+            jobs=jobs,
+            scheduler=scheduler,
+        )
+        sys.exit(code)
+    if scheduler:
+        raise ScanbatchError(
+            "--scheduler runs several recordings: give several INPUTs or a folder of them, and OUTDIR"
+        )
+    input_path = inputs[0]
     if as_json:
         json_mode(err=output_path == STDIO)
     refuse_terminals(input_path, output_path)
@@ -450,15 +506,17 @@ def filter_command(
     sys.exit(code)
 
 
-def _one_output(positional: str | None, option: str | None) -> str:
-    """OUTPUT, given as the second argument or as -o OUTPUT (not both, not neither)."""
-    if positional is not None and option is not None:
-        raise ScanbatchError(f"OUTPUT given twice ({positional} and -o {option}): give one")
-    if positional is None and option is None:
+def _inputs_and_output(paths: tuple[str, ...], option: str | None) -> tuple[tuple[str, ...], str]:
+    """INPUT... and OUTPUT, given as the last argument or as -o OUTPUT (not both, not neither)."""
+    if option is not None:
+        if option in paths[1:]:
+            raise ScanbatchError(f"OUTPUT given twice ({option} and -o {option}): give one")
+        return paths, option
+    if len(paths) == 1:
         raise ScanbatchError(
             "missing OUTPUT: give it after INPUT or as -o OUTPUT, - for stdout (see 'scanbatch filter --help')"
         )
-    return positional if positional is not None else option
+    return paths[:-1], paths[-1]
 
 
 def _run(

@@ -1,0 +1,174 @@
+"""``scanbatch filter INPUT... OUTDIR``: the command line's side of a fleet (scanbatch.fleet does the work).
+
+Which meaning a ``filter`` command line has: one INPUT that is one local recording and one local OUTPUT keep
+today's (OUTPUT is the output recording); several INPUTs, a folder of recordings, a glob, or a URL (as INPUT or
+OUTPUT) make it a fleet, whose OUTPUT is OUTDIR.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import click
+
+from scanbatch.errors import ScanbatchError
+from scanbatch.shell import command_line, emit_json, json_mode, warn
+
+
+def is_fleet(inputs: tuple[str, ...], output: str) -> bool:
+    """Whether the command line names a fleet (see the module's docstring)."""
+    from scanbatch.fleet.storage import GLOB_CHARS, is_url
+
+    if len(inputs) != 1 or is_url(output):
+        return True
+    (source,) = inputs
+    if is_url(source) or (GLOB_CHARS & set(source) and not Path(source).exists()):
+        return True
+    folder = Path(source)
+    return folder.is_dir() and not _one_bag(folder) and _holds_anything(folder)
+
+
+def _one_bag(folder: Path) -> bool:
+    from scanbatch.io.folders import check_one_bag
+
+    if (folder / "metadata.yaml").is_file():
+        return True
+    try:
+        check_one_bag(folder)
+    except ScanbatchError:
+        return False
+    return True
+
+
+def _holds_anything(folder: Path) -> bool:
+    """Whether a folder holds a folder or a recording (an empty one is refused as INPUT, as it always was)."""
+    from scanbatch.fleet.discovery import RECORDING_SUFFIXES
+
+    try:
+        return any(p.is_dir() or p.name.endswith(RECORDING_SUFFIXES) for p in folder.iterdir())
+    except OSError:
+        return False
+
+
+def run_fleet(
+    inputs: tuple[str, ...],
+    outdir: str,
+    *,
+    chains: tuple[str, ...],
+    nodes: tuple[str, ...],
+    renames: dict[str, str],
+    cloud_topics: tuple[str, ...],
+    as_json: bool,
+    quiet: bool,
+    report_path: str | None,
+    **options: Any,
+) -> int:
+    """Run the fleet as ``scanbatch filter`` says it: warnings and each recording's error on stderr as they come (or
+    in the ``--json`` document), a progress bar over recordings and bytes on a terminal, the totals at the end.
+    Returns the exit code: the worst of the recordings'."""
+    from scanbatch.fleet.run import filter_recordings
+    from scanbatch.fleet.summary import FAILED
+
+    if "-" in inputs or outdir == "-":
+        raise ScanbatchError("- (standard input or output) takes one recording: give files or folders for several")
+    if as_json:
+        json_mode(err=False)
+        if sys.stdout is None:
+            raise ScanbatchError("standard output is closed; the --json document would be lost")
+
+    def said(result: Any) -> None:
+        if result.error and not as_json and (result.status == FAILED or result.exit_code):
+            error = result.error if result.error.startswith(result.input) else f"{result.input}: {result.error}"
+            click.echo(f"scanbatch: error: {error}", err=True)
+
+    with _progress(quiet or as_json) as progress:
+        summary = filter_recordings(
+            inputs,
+            outdir,
+            _chain_mapping(chains),
+            node=_node_mapping(nodes),
+            output_topics=renames,
+            cloud_topic=_cloud_mapping(cloud_topics),
+            report=report_path,
+            progress=progress,
+            on_warning=warn,
+            on_result=said,
+            command=command_line(),
+            **options,
+        )
+    code = summary.exit_code
+    if as_json:
+        failed = summary.count(FAILED)
+        error = f"{failed} of {len(summary.recordings)} recordings failed" if failed else None
+        if error is None and code:
+            error = "see the recordings' errors"
+        emit_json(summary.as_dict(), error, code)
+    elif not quiet:
+        click.echo(f"scanbatch: {summary.text()}", err=True)
+    return code
+
+
+def _chain_mapping(values: tuple[str, ...]) -> dict[str | None, str]:
+    """``--chain FILE`` (all topics) and ``--chain TOPIC=FILE`` (one topic), as ``filter`` reads them."""
+    chains: dict[str | None, str] = {}
+    for value in values:
+        topic: str | None = None
+        path = value
+        if not Path(value).exists() and "=" in value:
+            topic, path = value.split("=", 1)
+        if topic in chains:
+            raise ScanbatchError(f"--chain given twice for {f'topic {topic}' if topic else 'all topics'}")
+        chains[topic] = path
+    return chains
+
+
+def _node_mapping(values: tuple[str, ...]) -> dict[str | None, str] | None:
+    nodes: dict[str | None, str] = {}
+    for value in values:
+        topic, sep, node = value.rpartition("=")
+        if (sep and not topic) or not node:
+            raise ScanbatchError(f"--node {value!r}: write NODE or TOPIC=NODE, e.g. /scan_rear=rear_filter")
+        nodes[topic or None] = node
+    return nodes or None
+
+
+def _cloud_mapping(values: tuple[str, ...]) -> dict[str | None, str] | None:
+    clouds: dict[str | None, str] = {}
+    for value in values:
+        source, sep, target = value.rpartition("=")
+        if (sep and not source) or not target:
+            raise ScanbatchError(f"--cloud-topic {value!r}: write TOPIC or SCAN_TOPIC=TOPIC, e.g. /scan=/cloud")
+        clouds[source or None] = target
+    return clouds or None
+
+
+@contextlib.contextmanager
+def _progress(quiet: bool) -> Iterator[Any]:
+    """A progress bar over the run's input bytes, with the recordings done, on a terminal only."""
+    if quiet or not sys.stderr.isatty():
+        yield None
+        return
+    state = {"bar": None, "bytes": 0, "label": ""}
+
+    def update(done: int, total: int, done_bytes: int, total_bytes: int) -> None:
+        if state["bar"] is None:
+            state["bar"] = click.progressbar(
+                length=max(total_bytes, 1),
+                label="filtering",
+                file=sys.stderr,
+                item_show_func=lambda _: state["label"],
+            ).__enter__()
+        state["label"] = f"{done}/{total} recordings"
+        state["bar"].update(done_bytes - state["bytes"], done)
+        state["bytes"] = done_bytes
+
+    try:
+        yield update
+    finally:
+        if state["bar"] is not None:
+            state["bar"].__exit__(None, None, None)
+
