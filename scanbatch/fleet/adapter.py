@@ -17,6 +17,19 @@ from typing import IO, Any
 from scanbatch.errors import ScanbatchError
 from scanbatch.fleet.options import ChainText, RecordingOptions
 
+#: What a worker process imports before its first recording (the job, the readers and writers of every family), so
+#: that the local pool's server imports them once and each worker it forks starts with them.
+PRELOAD = (
+    "scanbatch.fleet.work",
+    "scanbatch.cli",
+    "scanbatch.pipeline",
+    "scanbatch.io.mcap",
+    "scanbatch.io.mcap_writer",
+    "scanbatch.io.rosbag1",
+    "scanbatch.io.rosbag2",
+    "scanbatch.io.rosbag2_mcap",
+)
+
 #: A chain file's path or a chain's YAML text; or a mapping of topic (None: every other topic) to one of those.
 ChainsSource = str | os.PathLike[str] | Mapping[str | None, "str | os.PathLike[str]"]
 

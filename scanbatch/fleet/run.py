@@ -182,7 +182,8 @@ class _Fleet:
             ) from None
 
     def _decide(self, p: Planned, now: str | None) -> Task | None:
-        """Skip what is done, refuse an output that is not this fleet's without --force, give the rest out."""
+        """Skip what is done; refuse, without --force, an output that the manifest does not know as this fleet's
+        (one it knows is redone when stale, damaged or unfinished); give the rest out."""
         url, out_url = self.source.url(p.found.path), self.out.url(p.output)
         entry = self.manifest.lookup(p.relative)
         done = entry is not None and entry.done_from(url, identity(p.found), self.job) and entry.summary is not None
@@ -192,8 +193,7 @@ class _Fleet:
             warned = list(entry.warnings)
             self._result(RecordingResult(url, out_url, SKIPPED, code, error, warned, summary, p.found.size))
             return None
-        ours = entry is not None and now is not None and (entry.state == "started" or entry.output_id == now)
-        if now is not None and not self.force and not ours:
+        if now is not None and not self.force and entry is None:  # not this fleet's output (its manifest says)
             error = f"{out_url} exists; use --force to replace it"
             self._result(RecordingResult(url, out_url, FAILED, EXIT_USAGE, error, input_bytes=p.found.size))
             return None

@@ -25,7 +25,7 @@ from urllib.parse import urlsplit
 
 from scanbatch import __version__
 from scanbatch.errors import EXIT_DAMAGED, Interrupted, ScanbatchError
-from scanbatch.fleet import work
+from scanbatch.fleet import adapter, work
 from scanbatch.fleet.work import Outcome, Task
 
 CONNECT_SECONDS = 10.0  # how long to try reaching a Dask scheduler
@@ -66,7 +66,7 @@ class LocalPool(Pool):
         method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
         self._context = multiprocessing.get_context(method)
         if method == "forkserver":
-            self._context.set_forkserver_preload(["scanbatch.fleet.work"])
+            self._context.set_forkserver_preload(list(adapter.PRELOAD))
         self._executor = self._start()
 
     def _start(self) -> cf.ProcessPoolExecutor:

@@ -82,7 +82,9 @@ def same_tree(a: Path, b: Path, relative: str) -> bool:
     )
 
 
-def scanbatch(*args: str | Path, env: dict[str, str] | None = None, timeout: float = 120) -> subprocess.CompletedProcess:
+def scanbatch(
+    *args: str | Path, env: dict[str, str] | None = None, timeout: float = 120
+) -> subprocess.CompletedProcess[str]:
     """The real command, as a process."""
     return subprocess.run(
         [sys.executable, "-m", "scanbatch", *map(str, args)],
