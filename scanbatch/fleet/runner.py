@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import dataclasses
 import multiprocessing
 import os
 import signal
@@ -189,7 +190,7 @@ def run(
     calling thread); on an interrupt, stop the pool, take the outcomes already in, and let the interrupt go on."""
     waiting = deque(tasks)
     alone: deque[Task] = deque()  # under way when a worker died: tried again one at a time
-    deaths: Counter[int] = Counter()
+    deaths: Counter[str] = Counter()
     running: dict[cf.Future[Outcome], Task] = {}
     broken = False
     try:
@@ -216,11 +217,11 @@ def run(
                         on_outcome(task, _failed(task, f"{type(err).__name__}: {err}"))
                         continue
                     broken = broken or isinstance(pool, LocalPool)
-                    deaths[id(task)] += 1
-                    if deaths[id(task)] > 1 or isinstance(pool, DaskPool):
+                    deaths[task.output] += 1
+                    if deaths[task.output] > 1 or isinstance(pool, DaskPool):
                         on_outcome(task, _failed(task, f"{why}; nothing of it was written"))
-                    else:
-                        alone.append(task)
+                    else:  # its output may be in place by now (the pool fell while it was reported): replace it
+                        alone.append(dataclasses.replace(task, replace=True))
                         on_note(f"{task.input}: {why} while it was filtered; it is tried again on its own")
                     continue
                 on_outcome(task, outcome)

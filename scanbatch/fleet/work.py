@@ -63,6 +63,7 @@ class Outcome:
 
 
 _busy = False  # a recording is being filtered: a signal interrupts it (otherwise it ends the idle worker)
+_stopped: int | None = None  # the signal that interrupted it: whatever the job then raises is that interrupt
 
 
 def init_worker() -> None:
@@ -71,7 +72,9 @@ def init_worker() -> None:
     ends when the process that started the pool is gone (SIGKILL), instead of going on alone."""
 
     def stop(signum: int, frame: Any) -> None:
+        global _stopped
         if _busy:
+            _stopped = signum
             raise Interrupted(signum)
         os._exit(128 + signum)
 
@@ -84,26 +87,16 @@ def init_worker() -> None:
 
 def run_task(task: Task) -> Outcome:
     """Filter one recording (see the module's docstring)."""
-    global _busy
+    global _busy, _stopped
     outcome = Outcome(task.input, task.output, worker=f"{socket.gethostname()}:{os.getpid()}")
     started = time.perf_counter()
-    _busy = True
+    _busy, _stopped = True, None
     try:
         _run(task, outcome)
-    except ScanbatchError as err:
-        outcome.exit_code, outcome.error = err.exit_code, str(err)
-    except PermissionError as err:
-        outcome.exit_code, outcome.error = EXIT_USAGE, f"{err.filename or task.input}: permission denied"
-    except MemoryError:
-        outcome.exit_code, outcome.error = EXIT_DAMAGED, "ran out of memory while filtering it; nothing was written"
-    except OSError as err:
-        where = f"{err.filename}: " if err.filename else ""
-        outcome.exit_code, outcome.error = EXIT_DAMAGED, f"{where}{err.strerror or err}"
     except Exception as err:
-        if os.environ.get("SCANBATCH_DEBUG"):
-            raise
-        outcome.exit_code = EXIT_DAMAGED
-        outcome.error = f"internal error ({type(err).__name__}: {err}); SCANBATCH_DEBUG=1 shows where"
+        if _stopped is not None:  # the interrupt, met inside a lock or a thread's join, became another error
+            raise Interrupted(_stopped) from None
+        outcome.exit_code, outcome.error = _failure(err, task)
     finally:
         _busy = False
         outcome.seconds = time.perf_counter() - started
@@ -112,6 +105,22 @@ def run_task(task: Task) -> Outcome:
         if task.size > RELEASE_AFTER:
             _release_memory()
     return outcome
+
+
+def _failure(err: Exception, task: Task) -> tuple[int, str]:
+    """The exit code and the one line ``scanbatch filter`` gives a recording that failed so."""
+    if isinstance(err, ScanbatchError):
+        return err.exit_code, str(err)
+    if isinstance(err, PermissionError):
+        return EXIT_USAGE, f"{err.filename or task.input}: permission denied"
+    if isinstance(err, MemoryError):
+        return EXIT_DAMAGED, "ran out of memory while filtering it; nothing was written"
+    if isinstance(err, OSError):
+        where = f"{err.filename}: " if err.filename else ""
+        return EXIT_DAMAGED, f"{where}{err.strerror or err}"
+    if os.environ.get("SCANBATCH_DEBUG"):
+        raise err
+    return EXIT_DAMAGED, f"internal error ({type(err).__name__}: {err}); SCANBATCH_DEBUG=1 shows where"
 
 
 def _run(task: Task, outcome: Outcome) -> None:
