@@ -133,12 +133,16 @@ class DaskPool(Pool):
             )
         threads = sum(self._client.nthreads().values()) or 1
         self.workers = len(versions)
-        self.window = 2 * threads
+        # one task per worker thread: a task waiting on a worker counts as failed with it when that worker dies,
+        # and two such deaths give an innocent recording up (allowed-failures)
+        self.window = threads
         self.where = f"{self.workers} Dask worker{'s' if self.workers != 1 else ''} at {address}"
         self._executor = self._client.get_executor(pure=False)
 
     def submit(self, task: Task) -> cf.Future[Outcome]:
-        return self._executor.submit(work.run_task, task)
+        # Dask may run a task again after it ended (its result lost with a worker that died): its own output, put in
+        # place by the first run, is then replaced (no other run writes into OUTDIR meanwhile: it is locked)
+        return self._executor.submit(work.run_task, dataclasses.replace(task, replace=True))
 
     def died(self, err: BaseException) -> str | None:
         from distributed import KilledWorker

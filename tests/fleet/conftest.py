@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import filecmp
 import os
+import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -13,6 +15,7 @@ from click.testing import CliRunner
 from recordings import scans_from_batch, write_recording
 
 from scanbatch.cli import cli
+from scanbatch.io.destination import TEMPORARY_NAME
 from scanbatch.simulate import simulate_scans
 
 CHAIN = """scan_filter_chain:
@@ -23,6 +26,8 @@ CHAIN = """scan_filter_chain:
   type: laser_filters/LaserScanSpeckleFilter
   params: {filter_type: 0, max_range: 5.0, max_range_difference: 0.1, filter_window: 2}
 """
+
+RECORDINGS, SCANS = 4, 600  # slow_data: recordings that take a good part of a second each
 
 # where each recording of the dataset is, below its folder, and how it is written (family, detail)
 DATASET = {
@@ -69,6 +74,34 @@ def reference(dataset, chain_file, tmp_path_factory) -> Path:
         result = runner.invoke(cli, args, catch_exceptions=False)
         assert result.exit_code == 0, result.output
     return out
+
+
+@pytest.fixture(scope="module")
+def slow_data(tmp_path_factory) -> tuple[Path, Path]:
+    """Recordings that take a good part of a second each, and the chain."""
+    folder = tmp_path_factory.mktemp("slow")
+    data = folder / "data"
+    data.mkdir()
+    first = write_recording(data / "r0.mcap", "mcap", "cdr", scans_from_batch(simulate_scans(SCANS, beams=720, seed=4)))
+    for k in range(1, RECORDINGS):
+        shutil.copy(first, data / f"r{k}.mcap")
+    chain = folder / "chain.yaml"
+    chain.write_text(CHAIN)
+    return data, chain
+
+
+def writing(
+    out: Path, process: subprocess.Popen[str], name: str = "*", seen: frozenset[int] = frozenset(), timeout: float = 60
+) -> tuple[str, int]:
+    """Wait (for the event, not a time) until a worker is writing an output (``name``, by a worker not ``seen``);
+    the output's name and the pid in its temporary's name."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and process.poll() is None:
+        for path in out.glob(f".{name}.scanbatch-*") if out.exists() else ():
+            if (match := TEMPORARY_NAME.fullmatch(path.name)) and int(match["pid"]) not in seen:
+                return match["name"], int(match["pid"])
+        time.sleep(0.005)
+    raise AssertionError(f"no worker started writing; the run ended: {process.communicate()}")
 
 
 def same_tree(a: Path, b: Path, relative: str) -> bool:

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -13,29 +12,10 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import CHAIN, temporaries
-from recordings import read_back, scans_from_batch, write_recording
+from conftest import RECORDINGS, SCANS, temporaries, writing
+from recordings import read_back
 
 from scanbatch.fleet.run import filter_recordings
-from scanbatch.io.destination import TEMPORARY_NAME
-from scanbatch.simulate import simulate_scans
-
-RECORDINGS = 4
-SCANS = 600
-
-
-@pytest.fixture(scope="module")
-def slow_data(tmp_path_factory) -> tuple[Path, Path]:
-    """Recordings that take a good part of a second each, and the chain."""
-    folder = tmp_path_factory.mktemp("slow")
-    data = folder / "data"
-    data.mkdir()
-    first = write_recording(data / "r0.mcap", "mcap", "cdr", scans_from_batch(simulate_scans(SCANS, beams=720, seed=4)))
-    for k in range(1, RECORDINGS):
-        shutil.copy(first, data / f"r{k}.mcap")
-    chain = folder / "chain.yaml"
-    chain.write_text(CHAIN)
-    return data, chain
 
 
 def _start(*args: str | Path) -> subprocess.Popen[str]:
@@ -46,20 +26,6 @@ def _start(*args: str | Path) -> subprocess.Popen[str]:
         text=True,
         start_new_session=True,  # its own process group, as a shell gives a job: Ctrl-C goes to all of it
     )
-
-
-def _writing(
-    out: Path, process: subprocess.Popen[str], name: str = "*", seen: frozenset[int] = frozenset(), timeout: float = 60
-) -> tuple[str, int]:
-    """Wait (for the event, not a time) until a worker is writing an output (``name``, by a worker not ``seen``);
-    the output's name and the pid in its temporary's name."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline and process.poll() is None:
-        for path in out.glob(f".{name}.scanbatch-*") if out.exists() else ():
-            if (match := TEMPORARY_NAME.fullmatch(path.name)) and int(match["pid"]) not in seen:
-                return match["name"], int(match["pid"])
-        time.sleep(0.005)
-    raise AssertionError(f"no worker started writing; the run ended: {process.communicate()}")
 
 
 def _gone(pid: int, timeout: float = 30) -> bool:
@@ -88,7 +54,7 @@ def test_an_interrupt_keeps_what_was_finished_leaves_nothing_half_written_and_a_
     data, chain = slow_data
     out = tmp_path / "out"
     process = _start(data, out, "-c", chain, "-j", "2")
-    _, worker = _writing(out, process)
+    _, worker = writing(out, process)
     if signum == signal.SIGINT:
         os.killpg(process.pid, signal.SIGINT)  # Ctrl-C: the terminal signals the whole group, workers too
     else:
@@ -119,7 +85,7 @@ def test_a_worker_killed_mid_recording_is_replaced_and_its_recording_tried_again
     data, chain = slow_data
     out = tmp_path / "out"
     process = _start(data, out, "-c", chain, "-j", "2")
-    os.kill(_writing(out, process)[1], signal.SIGKILL)  # as the kernel's OOM killer would
+    os.kill(writing(out, process)[1], signal.SIGKILL)  # as the kernel's OOM killer would
     _, stderr = process.communicate(timeout=120)
     assert process.returncode == 0, stderr
     assert "its worker process died (killed, or out of memory) while it was filtered; it is tried again" in stderr
@@ -135,9 +101,9 @@ def test_a_recording_whose_worker_dies_again_on_its_own_is_named_and_the_others_
     data, chain = slow_data
     out = tmp_path / "out"
     process = _start(data, out, "-c", chain, "-j", "1", "--json")
-    victim, first = _writing(out, process)
+    victim, first = writing(out, process)
     os.kill(first, signal.SIGKILL)
-    _, again = _writing(out, process, victim, frozenset({first}))  # tried again, on its own, by a new worker
+    _, again = writing(out, process, victim, frozenset({first}))  # tried again, on its own, by a new worker
     os.kill(again, signal.SIGKILL)
     stdout, _ = process.communicate(timeout=120)
     assert process.returncode == 1
