@@ -161,8 +161,9 @@ class RemoteStore(Store):
             try:
                 info = self.fs.info(path)
             except FileNotFoundError:
-                if "/" not in path.strip("/"):
-                    raise  # a bucket that does not exist
+                bucket = path.strip("/").split("/", 1)[0]
+                if bucket == path.strip("/") or not self.fs.exists(bucket):
+                    raise FileNotFoundError("no such bucket") from None
                 return None
         return "dir" if info.get("type") == "directory" else "file"
 
@@ -187,7 +188,7 @@ class RemoteStore(Store):
 
     def glob(self, pattern: str) -> list[str]:
         with self.errors(pattern):
-            return sorted(self.fs.glob(self.strip(pattern)))
+            return sorted(self.fs.glob(pattern))
 
     def real(self, path: str) -> str:
         return self.url(path)
@@ -262,20 +263,23 @@ class RemoteStore(Store):
 
 
 def storage_error(err: BaseException, where: str, writing: bool = False) -> ScanbatchError:
-    """One line for a failure to reach, list, read or write ``where``: a bucket that does not exist and access
-    denied are the user's to mend (exit 2); so is an endpoint that cannot be reached before any work; a failed
-    upload of a finished output is a write that failed (exit 1)."""
-    bucket = where.split("://", 1)[-1].split("/", 1)[0]
-    scheme = where.split("://", 1)[0] + "://" if "://" in where else ""
+    """One line for a failure to reach, list, read or write ``where``: a path or bucket that does not exist and
+    access denied are the user's to mend (exit 2), and so is an object store that cannot be reached before any
+    work; a failed upload of a finished output is a write that failed (exit 1)."""
     text = str(err).strip() or type(err).__name__
+    if "://" not in where:  # the local file system, said as scanbatch filter says it
+        if isinstance(err, PermissionError):
+            return ScanbatchError(f"{where}: permission denied")
+        if isinstance(err, FileNotFoundError):
+            return ScanbatchError(f"{where}: no such file or directory")
+        return (OutputError if writing else ScanbatchError)(f"{where}: {getattr(err, 'strerror', None) or text}")
+    scheme, rest = where.split("://", 1)
     if isinstance(err, PermissionError):
         return ScanbatchError(f"{where}: access denied ({text})")
     if isinstance(err, FileNotFoundError):
-        if (scheme and "/" not in where.split("://", 1)[-1].strip("/")) or "bucket" in text.lower():
-            return ScanbatchError(f"{scheme}{bucket}: no such bucket ({text})")
+        if "bucket" in text.lower():
+            return ScanbatchError(f"{scheme}://{rest.split('/', 1)[0]}: no such bucket")
         return ScanbatchError(f"{where}: no such file or directory")
-    if isinstance(err, OSError) and not scheme:
-        return ScanbatchError(f"{where}: {err.strerror or text}")
     kind = OutputError if writing else ScanbatchError
     return kind(f"{where}: {'writing failed' if writing else 'cannot be read'} ({type(err).__name__}: {text})")
 
