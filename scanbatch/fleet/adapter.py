@@ -1,8 +1,6 @@
-"""The one place where a fleet meets the one-recording job: checking the options once, filtering one recording,
-and the summary as data. Everything else in scanbatch.fleet goes through these functions.
-
-Until ``scanbatch.filter_recording`` (the command line's job for one recording, as a function) is on main, this
-calls the same internals ``scanbatch filter`` calls; switching to it is an edit of this module alone.
+"""The one place where a fleet meets the one-recording job, ``scanbatch.api.run.filter_recording`` (what
+``scanbatch filter`` runs): checking the options once, filtering one recording, and the summary as data.
+Everything else in scanbatch.fleet goes through these functions.
 """
 
 from __future__ import annotations
@@ -21,13 +19,15 @@ from scanbatch.fleet.options import ChainText, RecordingOptions
 #: that the local pool's server imports them once and each worker it forks starts with them.
 PRELOAD = (
     "scanbatch.fleet.work",
-    "scanbatch.cli",
-    "scanbatch.pipeline",
-    "scanbatch.io.mcap",
-    "scanbatch.io.mcap_writer",
-    "scanbatch.io.rosbag1",
-    "scanbatch.io.rosbag2",
-    "scanbatch.io.rosbag2_mcap",
+    "scanbatch.api.run",
+    "scanbatch.report.text",
+    "scanbatch.io.mcap.reader",
+    "scanbatch.io.mcap.writer",
+    "scanbatch.io.rosbag1.reader",
+    "scanbatch.io.rosbag1.writer",
+    "scanbatch.io.rosbag2.reader",
+    "scanbatch.io.rosbag2.sqlite_writer",
+    "scanbatch.io.rosbag2.mcap_storage",
 )
 
 #: A chain file's path or a chain's YAML text; or a mapping of topic (None: every other topic) to one of those.
@@ -85,105 +85,98 @@ def _chain_text(source: str | os.PathLike[str]) -> tuple[str, str]:
 def check_options(options: RecordingOptions) -> list[str]:
     """Check everything about the options that does not depend on a recording, before any work, as ``scanbatch
     filter`` does before it reads; return the chains' warnings (with ``strict``, the first is an error)."""
-    from scanbatch.chain.chain import FilterChain, check_disabled
-    from scanbatch.output_choice import choose_output
+    from scanbatch.api.chain import chain_set
+    from scanbatch.api.output_choice import choose_output
+    from scanbatch.api.run import tf_options
 
     if options.replace and options.output_topics:
         raise ScanbatchError("--replace and --output-topic exclude each other")
-    configs = _configs(options)
-    check_disabled(configs.values(), options.disable)
-    notes = list(
-        dict.fromkeys(
-            note for c in configs.values() for note in FilterChain(c, options.disable, options.flavour).warnings
-        )
-    )
+    notes = chain_set(_chains(options), None, options.flavour, options.disable).warnings
     if options.strict and notes:
         more = len(notes) - 1
         more_text = f"; {more} more warning{'s' if more > 1 else ''}" if more else ""
         raise ScanbatchError(f"{notes[0]} (refused: --strict{more_text})")
-    _filter_options(options, configs)  # the transform and cloud options
+    tf_options(**_tf(options))  # the transform and cloud options
     if options.format:  # --storage and --compression against --format (else against each output's family)
         name = {"mcap": "x.mcap", "rosbag1": "x.bag"}.get(options.format, "x")
         choose_output(name, options.format, options.storage, options.compression)
-    return notes
+    return list(notes)
 
 
 def filter_one(source: str | IO[bytes], name: str, output: str, options: RecordingOptions, force: bool) -> Any:
-    """Filter one recording into ``output`` as ``scanbatch filter SOURCE OUTPUT`` does (output checks, the output
-    written beside and renamed into place, the lost-data accounting) and return its RunSummary.
+    """Filter one recording into ``output`` as ``scanbatch filter SOURCE OUTPUT`` does (``filter_recording``: the
+    output checks, the output written beside and renamed into place, the lost-data accounting) and return its
+    RunSummary.
 
     ``source`` is a path, or an MCAP file opened for reading (object storage, read with ranged reads) whose name
     is ``name``. Without ``options.format`` the output is of the input's family. Raises ScanbatchError for a
     recording that cannot be filtered, before any output exists.
     """
-    from scanbatch.cli import _filter_into
-    from scanbatch.io import MCAP, detect_input, open_reader
-    from scanbatch.io.destination import check_output, input_guards
-    from scanbatch.io.mcap import McapReader
-    from scanbatch.output_choice import choose_output
+    from scanbatch.api.run import filter_recording
+    from scanbatch.io import MCAP, detect_input
 
-    filter_options = _filter_options(options, _configs(options))
-    if isinstance(source, str):
-        family, recording = detect_input(source)
-        guards = input_guards(source, recording, [], stdin=False)
-    else:
-        family, guards = MCAP, []
+    family = detect_input(source)[0] if isinstance(source, str) else MCAP
     claimed = _SUFFIX_FAMILY.get(Path(output).suffix.lower())
     if options.format is None and claimed not in (None, family):
         raise ScanbatchError(f"{name}: its content is a {family} recording, not what its name says; give --format")
-    destination = check_output(output, guards, force)
-    choice = choose_output(output, options.format or family, options.storage, options.compression)
-    if isinstance(source, str):
-        reader = open_reader(source, options.strict, options.max_chunk_size)
-    else:
-        reader = McapReader(source, name, options.strict, max_chunk=options.max_chunk_size)
-    try:
-        summary = _filter_into(reader, destination, choice, filter_options, None)
-    finally:
-        reader.close()
+    summary = filter_recording(
+        source if isinstance(source, str) else name,
+        output,
+        _chains(options),
+        flavour=options.flavour,
+        disable=options.disable,
+        topics=options.topics,
+        output_topics=dict(options.output_topics),
+        replace=options.replace,
+        format=options.format,
+        storage=options.storage,
+        compression=options.compression,
+        batch_size=options.batch_size,
+        max_chunk_size=options.max_chunk_size,
+        force=force,
+        strict=options.strict,
+        on_warning=_said_before,
+        opened=None if isinstance(source, str) else source,  # type: ignore[arg-type]
+        **_tf(options),
+    )
     summary.input = name
     return summary
 
 
-def _configs(options: RecordingOptions) -> dict[str | None, Any]:
+def _said_before(note: str) -> None:
+    """A chain's warnings are said once, where the run starts (check_options), not for every recording."""
+
+
+def _chains(options: RecordingOptions) -> dict[str | None, Any]:
+    """The chains as ``filter_recording`` takes them: topic -> Chain, each parsed once per worker."""
     return {c.topic: _parsed(c, options.flavour) for c in options.chains}
 
 
 @functools.lru_cache(maxsize=64)
 def _parsed(chain: ChainText, flavour: str | None) -> Any:
-    """A chain's ChainConfig (immutable), parsed once per worker: YAML costs more than filtering a small file."""
+    """A chain's Chain (its config is immutable), parsed once per worker: YAML costs more than filtering a small
+    file."""
+    from scanbatch.api.chain import Chain
+    from scanbatch.chain.chain import FilterChain
     from scanbatch.chain.config import parse_chain
 
-    return parse_chain(chain.text, chain.source, flavour, chain.node)
+    return Chain(FilterChain(parse_chain(chain.text, chain.source, flavour, chain.node), flavour=flavour))
 
 
-def _filter_options(options: RecordingOptions, configs: dict[str | None, Any]) -> Any:
-    from scanbatch.cli import _parse_tf_options
-    from scanbatch.pipeline import FilterOptions
-
-    tf = _parse_tf_options(
-        options.tf_topics,
-        options.tf_static_topics,
-        options.static_transforms,
-        options.tf_wait,
-        tuple(f"{topic}={cloud}" if topic else cloud for topic, cloud in options.cloud_topics),
-        options.cloud_frame,
-    )
-    return FilterOptions(
-        chains=configs,
-        topics=options.topics,
-        output_topics=dict(options.output_topics),
-        replace=options.replace,
-        disabled=options.disable,
-        compat=options.flavour,
-        batch_size=options.batch_size,
-        **tf,
-    )
+def _tf(options: RecordingOptions) -> dict[str, Any]:
+    return {
+        "tf_topics": options.tf_topics,
+        "tf_static_topics": options.tf_static_topics,
+        "static_transforms": options.static_transforms,
+        "tf_wait": options.tf_wait,
+        "cloud_topic": dict(options.cloud_topics) or None,
+        "cloud_frame": options.cloud_frame,
+    }
 
 
 def summary_dict(summary: Any) -> dict[str, Any]:
     """A run summary as plain data, the fields of ``scanbatch filter --json``."""
-    from scanbatch.report import summary_dict as as_dict
+    from scanbatch.report.text import summary_dict as as_dict
 
     return as_dict(summary)
 
@@ -191,7 +184,7 @@ def summary_dict(summary: Any) -> dict[str, Any]:
 def summary_from_dict(data: dict[str, Any]) -> Any:
     """The RunSummary that ``summary_dict`` made ``data`` of (a recording done before, kept in the manifest)."""
     from scanbatch.chain.chain import FilterStats
-    from scanbatch.pipeline import RunSummary, TopicSummary
+    from scanbatch.job.summary import RunSummary, TopicSummary
 
     def fields(cls: type, row: dict[str, Any]) -> dict[str, Any]:
         names = {f.name for f in dataclasses.fields(cls)}
@@ -206,6 +199,6 @@ def summary_from_dict(data: dict[str, Any]) -> Any:
 
 def over_limit(summary: Any, max_changed: float) -> list[str]:
     """``--max-changed PCT``: a line for every topic whose chain changed more than PCT % of its beams."""
-    from scanbatch.report import over_limit as lines
+    from scanbatch.report.text import over_limit as lines
 
     return lines(summary, max_changed)

@@ -21,9 +21,9 @@ import time
 from dataclasses import dataclass
 from typing import IO, Any
 
-from scanbatch import __version__
 from scanbatch.errors import ScanbatchError
 from scanbatch.fleet.storage import RemoteStore, Store
+from scanbatch.version import __version__
 
 FOLDER = ".scanbatch-manifest"
 UPLOAD_EVERY = 5.0  # seconds between the parts of a run writing into object storage

@@ -11,7 +11,7 @@ import hashlib
 import json
 from dataclasses import asdict, dataclass
 
-from scanbatch import __version__
+from scanbatch.version import __version__
 
 
 @dataclass(frozen=True)

@@ -8,9 +8,9 @@ import os
 from pathlib import Path
 from typing import Any
 
-from scanbatch import __version__
 from scanbatch.errors import ScanbatchError
 from scanbatch.fleet.summary import FleetSummary, RecordingResult
+from scanbatch.version import __version__
 
 _COLUMNS = ("input", "output", "status", "exit", "formats", "scans in", "out", "dropped", "changed", "s", "note")
 
@@ -18,7 +18,7 @@ _COLUMNS = ("input", "output", "status", "exit", "formats", "scans in", "out", "
 def check_page(path: str, force: bool, inputs: list[str]) -> Any:
     """Where the page goes, checked before any work: .html or .md, not an input, an existing file only with
     ``force``."""
-    from scanbatch.io.destination import check_output
+    from scanbatch.io import check_output
 
     if Path(path).suffix.lower() not in (".html", ".htm", ".md"):
         raise ScanbatchError(f"--report {path}: give a .html or .md file")
@@ -30,7 +30,7 @@ def check_page(path: str, force: bool, inputs: list[str]) -> Any:
 
 
 def write_page(destination: Any, summary: FleetSummary, command: str) -> None:
-    from scanbatch.io.atomic import atomic_output
+    from scanbatch.io import atomic_output
 
     markdown = Path(destination.path).suffix.lower() == ".md"
     text = _markdown(summary, command) if markdown else _html(summary, command)

@@ -283,4 +283,3 @@ def _clouds(cloud_topic: str | Mapping[str | None, str] | None) -> tuple[tuple[s
 
 def _python_warning(note: str) -> None:
     warnings.warn(note, UserWarning, stacklevel=3)
-

@@ -24,10 +24,10 @@ from collections.abc import Callable
 from concurrent.futures.process import BrokenProcessPool
 from urllib.parse import urlsplit
 
-from scanbatch import __version__
 from scanbatch.errors import EXIT_DAMAGED, Interrupted, ScanbatchError
 from scanbatch.fleet import adapter, work
 from scanbatch.fleet.work import Outcome, Task
+from scanbatch.version import __version__
 
 CONNECT_SECONDS = 10.0  # how long to try reaching a Dask scheduler
 

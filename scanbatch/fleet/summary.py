@@ -41,15 +41,19 @@ class RecordingResult:
     def as_dict(self) -> dict[str, Any]:
         """``scanbatch filter --json``'s fields for one recording, and how it went."""
         data = adapter.summary_dict(self.summary) if self.summary is not None else {}
-        return {"input": self.input, "output": self.output} | data | {
-            "status": self.status,
-            "exit_code": self.exit_code,
-            "error": self.error,
-            "warnings": self.warnings,
-            "input_bytes": self.input_bytes,
-            "worker": self.worker or None,
-            "peak_rss_mb": round(self.peak_rss / 1e6, 1) if self.peak_rss else None,
-        }
+        return (
+            {"input": self.input, "output": self.output}
+            | data
+            | {
+                "status": self.status,
+                "exit_code": self.exit_code,
+                "error": self.error,
+                "warnings": self.warnings,
+                "input_bytes": self.input_bytes,
+                "worker": self.worker or None,
+                "peak_rss_mb": round(self.peak_rss / 1e6, 1) if self.peak_rss else None,
+            }
+        )
 
 
 @dataclass

@@ -84,6 +84,7 @@ def test_a_filter_of_ones_own_is_registered_listed_and_run(monkeypatch):
 
         def update(self, batch: ScanBatch, context: FilterContext) -> ScanBatch:
             return batch.replace(ranges=-batch.ranges)
+
     assert registry.registered()["my_filters/Negate"] is Negate
     assert "laser_filters/LaserScanRangeFilter" in registry.registered()  # the built-in ones beside it
     assert [e["purpose"] for e in catalog() if e["type"] == "my_filters/Negate"] == [

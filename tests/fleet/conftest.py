@@ -15,7 +15,7 @@ from click.testing import CliRunner
 from recordings import scans_from_batch, write_recording
 
 from scanbatch.cli import cli
-from scanbatch.io.destination import TEMPORARY_NAME
+from scanbatch.io.paths.destination import TEMPORARY_NAME
 from scanbatch.simulate import simulate_scans
 
 CHAIN = """scan_filter_chain:

@@ -1,0 +1,324 @@
+"""``scanbatch filter``: filter the scans of INPUT into OUTPUT."""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+import click
+
+from scanbatch.api.output_choice import ALL_COMPRESSIONS
+from scanbatch.cli import COMMANDS
+from scanbatch.cli.options import (
+    NODE_HELP,
+    max_chunk_option,
+    parse_chains,
+    parse_cloud_topics,
+    parse_renames,
+    percent,
+    stdout_open,
+)
+from scanbatch.cli.shell import command_line, emit_json, handles_errors, json_mode, refuse_terminals, warn
+from scanbatch.errors import EXIT_DAMAGED, EXIT_TOO_CHANGED, ScanbatchError
+from scanbatch.flavour import FLAVOURS
+from scanbatch.io import FAMILIES, STDIO
+
+
+@click.command("filter", short_help=COMMANDS["filter"][2])
+@click.argument("input_path", metavar="INPUT")
+@click.argument("paths", metavar="[INPUT...] OUTPUT", nargs=-1)
+@click.option("-o", "--output", "output_option", metavar="OUTPUT", help="OUTPUT, as an option (as mcap filter -o).")
+@click.option(
+    "-c",
+    "--chain",
+    "chains",
+    multiple=True,
+    required=True,
+    metavar="[TOPIC=]FILE",
+    help="laser_filters chain YAML, for every scan topic or (TOPIC=FILE) for one. Repeatable.",
+)
+@click.option("--node", "nodes", multiple=True, metavar="[TOPIC=]NODE", help=f"{NODE_HELP} Repeatable: one per topic.")
+@click.option(
+    "-t",
+    "--topic",
+    "topics",
+    multiple=True,
+    metavar="TOPIC",
+    help="Filter only this LaserScan topic (default: all). Repeatable.",
+)
+@click.option(
+    "--output-topic",
+    "renames",
+    multiple=True,
+    metavar="SRC=DST",
+    help="Write the filtered SRC to DST instead of SRC_filtered. Repeatable.",
+)
+@click.option("--replace", is_flag=True, help="Put the filtered scans on the original topic instead of the originals.")
+@click.option("--format", "fmt", type=click.Choice(FAMILIES), help="Output format (default: by OUTPUT's extension).")
+@click.option("--storage", type=click.Choice(["mcap", "sqlite3"]), help="ROS 2 bag storage (default mcap).")
+@click.option(
+    "--compression",
+    type=click.Choice(ALL_COMPRESSIONS),
+    help="Output compression: MCAP none/lz4/zstd, ROS1 none/bz2/lz4, ROS 2 none/zstd (default: like INPUT).",
+)
+@click.option(
+    "--compat",
+    type=click.Choice(FLAVOURS),
+    help="Behave as this laser_filters release (default: the chain file's layout decides).",
+)
+@click.option("--disable", "disabled", multiple=True, metavar="NAME", help="Skip the filter of this name. Repeatable.")
+@click.option("--batch-size", type=click.IntRange(1), default=256, show_default=True, help="Scans per batch.")
+@max_chunk_option
+@click.option(
+    "--tf-topic",
+    "tf_topics",
+    multiple=True,
+    metavar="TOPIC",
+    help="Topic of the dynamic transforms (tf2_msgs/TFMessage; default /tf). Repeatable.",
+)
+@click.option(
+    "--tf-static-topic",
+    "tf_static_topics",
+    multiple=True,
+    metavar="TOPIC",
+    help="Topic of the static transforms (default /tf_static). Repeatable.",
+)
+@click.option(
+    "--static-transform",
+    "static_transforms",
+    multiple=True,
+    type=click.Tuple([str, str, float, float, float, float, float, float]),
+    metavar="PARENT CHILD X Y Z YAW PITCH ROLL",
+    help="A transform the recording lacks (metres, radians, as static_transform_publisher). Repeatable.",
+)
+@click.option(
+    "--tf-wait",
+    type=click.FloatRange(0),
+    metavar="SECONDS",
+    default=1.0,
+    show_default=True,
+    help="Seconds of log time a scan waits for its transforms (laser_filters' waitForTransform timeout).",
+)
+@click.option(
+    "--cloud-topic",
+    "cloud_topics",
+    multiple=True,
+    metavar="[SCAN_TOPIC=]TOPIC",
+    help="Also write the filtered scans as sensor_msgs/PointCloud2 on TOPIC (needs --cloud-frame).",
+)
+@click.option("--cloud-frame", metavar="FRAME", help="The frame of the --cloud-topic clouds.")
+@click.option(
+    "-f",
+    "--force",
+    is_flag=True,
+    help="Replace OUTPUT (and the --report page) if it exists: a file, or a folder of one bag.",
+)
+@click.option(
+    "--strict",
+    is_flag=True,
+    help="Any damage in INPUT, or a chain ROS reads otherwise than it seems to say, is an error.",
+)
+@click.option(
+    "--json",
+    "as_json",
+    is_flag=True,
+    help="Print the summary, warnings and errors as one JSON document (on stdout, or stderr when OUTPUT is -).",
+)
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary (warnings and errors still).")
+@click.option(
+    "--max-changed",
+    callback=percent,
+    metavar="PCT",
+    help="Exit 4 when the chain changed more than PCT % of a topic's beams (changed, cut or dropped).",
+)
+@click.option(
+    "--report", "report_path", metavar="FILE", help="Also write the run as a page: .html or .md, with figures."
+)
+@click.option(
+    "-j",
+    "--jobs",
+    type=click.IntRange(1),
+    metavar="N",
+    help="Several INPUTs: filter N recordings at once, in worker processes (default: one per core).",
+)
+@click.option(
+    "--scheduler",
+    metavar="ADDRESS",
+    help="Several INPUTs: filter them on the Dask cluster of this scheduler (tcp://HOST:8786; scanbatch[dask]).",
+)
+@handles_errors
+def filter_command(
+    input_path: str,
+    paths: tuple[str, ...],
+    output_option: str | None,
+    chains: tuple[str, ...],
+    nodes: tuple[str, ...],
+    topics: tuple[str, ...],
+    renames: tuple[str, ...],
+    replace: bool,
+    fmt: str | None,
+    storage: str | None,
+    compression: str | None,
+    compat: str | None,
+    disabled: tuple[str, ...],
+    batch_size: int,
+    max_chunk: int,
+    tf_topics: tuple[str, ...],
+    tf_static_topics: tuple[str, ...],
+    static_transforms: tuple[tuple, ...],
+    tf_wait: float,
+    cloud_topics: tuple[str, ...],
+    cloud_frame: str | None,
+    force: bool,
+    strict: bool,
+    as_json: bool,
+    quiet: bool,
+    max_changed: float | None,
+    report_path: str | None,
+    jobs: int | None,
+    scheduler: str | None,
+) -> None:
+    """Filter the scans of INPUT and write OUTPUT: every original message plus the filtered scans.
+
+    INPUT is an MCAP file, a ROS1 bag or a ROS 2 bag (directory, or a file in it), told by content.
+    OUTPUT's extension picks its format: .mcap, .bag, or none for a ROS 2 bag directory. Either may
+    be - for an MCAP stream on stdin/stdout, or a FIFO or device (read once, written in place).
+
+    Several INPUTs (recordings, ROS 2 bag folders, folders searched for recordings, globs, s3:// URLs) go
+    into the folder OUTPUT (OUTDIR), which mirrors their paths, on all cores (--jobs) or a Dask cluster
+    (--scheduler); a rerun skips the recordings already done the same way.
+    """
+    from scanbatch.api.run import filter_recording
+    from scanbatch.cli.fleet import is_fleet, run_fleet
+    from scanbatch.report.text import over_limit, summary_dict, summary_text
+
+    inputs, output_path = _inputs_and_output((input_path, *paths), output_option)
+    if is_fleet(inputs, output_path):
+        sys.exit(
+            run_fleet(
+                inputs,
+                output_path,
+                chains=chains,
+                nodes=nodes,
+                renames=parse_renames(renames),
+                clouds=parse_cloud_topics(cloud_topics),
+                as_json=as_json,
+                quiet=quiet,
+                report_path=report_path,
+                flavour=compat,
+                disable=disabled,
+                topics=topics,
+                replace=replace,
+                format=fmt,
+                storage=storage,
+                compression=compression,
+                batch_size=batch_size,
+                max_chunk_size=max_chunk,
+                tf_topics=tf_topics,
+                tf_static_topics=tf_static_topics,
+                static_transforms=static_transforms,
+                tf_wait=tf_wait,
+                cloud_frame=cloud_frame,
+                force=force,
+                strict=strict,
+                max_changed=max_changed,
+                jobs=jobs,
+                scheduler=scheduler,
+            )
+        )
+    if scheduler:
+        raise ScanbatchError("--scheduler runs several recordings: give several INPUTs or a folder of them, and OUTDIR")
+    input_path = inputs[0]
+    if as_json:
+        json_mode(err=output_path == STDIO)
+    refuse_terminals(input_path, output_path)
+    chain_paths, node_of = parse_chains(chains, nodes)
+    output_topics = parse_renames(renames)
+    clouds = parse_cloud_topics(cloud_topics)
+    if output_path == STDIO or as_json:
+        stdout_open("the output recording" if output_path == STDIO else "the --json summary")
+    with _Progress(quiet or as_json) as progress:
+        summary = filter_recording(
+            input_path,
+            output_path,
+            chain_paths,
+            node=node_of,
+            flavour=compat,
+            disable=disabled,
+            topics=topics,
+            output_topics=output_topics,
+            replace=replace,
+            format=fmt,
+            storage=storage,
+            compression=compression,
+            batch_size=batch_size,
+            max_chunk_size=max_chunk,
+            tf_topics=tf_topics,
+            tf_static_topics=tf_static_topics,
+            static_transforms=static_transforms,
+            tf_wait=tf_wait,
+            cloud_topic=clouds,
+            cloud_frame=cloud_frame,
+            force=force,
+            strict=strict,
+            report=report_path,
+            progress=progress,
+            on_warning=warn,
+            command=command_line(),
+        )
+    if not as_json and not quiet:
+        click.echo(summary_text(summary), err=True)
+    for note in summary.damage:
+        warn(f"{summary.input}: {note}")
+    error, code = None, 0
+    if summary.data_lost:
+        error = (
+            "part of the input could not be read; OUTPUT holds everything that could "
+            "(--strict refuses damaged input instead)"
+        )
+        code = EXIT_DAMAGED
+    elif max_changed is not None and (too_changed := over_limit(summary, max_changed)):
+        error, code = "; ".join(too_changed) + " (OUTPUT is written)", EXIT_TOO_CHANGED
+    if as_json:
+        emit_json(summary_dict(summary), error, code)
+    elif error:
+        click.echo(f"scanbatch: error: {error}", err=True)
+    sys.exit(code)
+
+
+def _inputs_and_output(paths: tuple[str, ...], option: str | None) -> tuple[tuple[str, ...], str]:
+    """INPUT... and OUTPUT, given as the last argument or as -o OUTPUT (not both, not neither)."""
+    if option is not None:
+        if option in paths[1:]:
+            raise ScanbatchError(f"OUTPUT given twice ({option} and -o {option}): give one")
+        return paths, option
+    if len(paths) == 1:
+        raise ScanbatchError(
+            "missing OUTPUT: give it after INPUT or as -o OUTPUT, - for stdout (see 'scanbatch filter --help')"
+        )
+    return paths[:-1], paths[-1]
+
+
+class _Progress:
+    """A progress bar on stderr, when it is a terminal and the recording tells how many messages it holds."""
+
+    def __init__(self, quiet: bool) -> None:
+        self.shown = not quiet and sys.stderr.isatty()
+        self.bar: Any = None
+        self.done = 0
+
+    def __call__(self, done: int, total: int | None) -> None:
+        if not self.shown or not total:
+            return
+        if self.bar is None:
+            self.bar = click.progressbar(length=total, label="filtering", file=sys.stderr)
+            self.bar.__enter__()
+        self.bar.update(done - self.done)
+        self.done = done
+
+    def __enter__(self) -> _Progress | None:
+        return self if self.shown else None
+
+    def __exit__(self, *exc: object) -> None:
+        if self.bar is not None:
+            self.bar.__exit__(None, None, None)
