@@ -6,8 +6,9 @@ Layers, bottom to top: the ground floor (errors, flavour, scan, codec, bounded_y
 (and what reads through it: scan_definition, info) < tf < filters (their framework and kernels < the filter
 modules < the registry that lists them < the catalogue) < chain < job < the views of a run (report/, plot/'s
 figures) < the library's face (api/, and plot/command.py, which reads through it) < fleets (fleet/: many
-recordings through api/'s filter_recording) < the package's root (its public names) < the command line (cli/, console, __main__). Every module has a layer: one no entry names is
-the root's. ``pytest tests/test_layering.py`` shows it.
+recordings through api/'s filter_recording) < the package's root (its public names) < the command line
+(cli/, console, __main__). Every module has a layer: one no entry names is the root's.
+``pytest tests/test_layering.py`` shows it.
 """
 
 from __future__ import annotations

@@ -7,9 +7,7 @@ OUTPUT) make it a fleet, whose OUTPUT is OUTDIR.
 
 from __future__ import annotations
 
-import contextlib
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -87,7 +85,7 @@ def run_fleet(
             click.echo(f"scanbatch: error: {error}", err=True)
 
     chain_paths, node_of = parse_chains(chains, nodes)
-    with _progress(quiet or as_json) as progress:
+    with _Progress(quiet or as_json) as progress:
         summary = filter_recordings(
             inputs,
             outdir,
@@ -114,28 +112,28 @@ def run_fleet(
     return code
 
 
-@contextlib.contextmanager
-def _progress(quiet: bool) -> Iterator[Any]:
+class _Progress:
     """A progress bar over the run's input bytes, with the recordings done, on a terminal only."""
-    if quiet or not sys.stderr.isatty():
-        yield None
-        return
-    state = {"bar": None, "bytes": 0, "label": ""}
 
-    def update(done: int, total: int, done_bytes: int, total_bytes: int) -> None:
-        if state["bar"] is None:
-            state["bar"] = click.progressbar(
-                length=max(total_bytes, 1),
-                label="filtering",
-                file=sys.stderr,
-                item_show_func=lambda _: state["label"],
-            ).__enter__()
-        state["label"] = f"{done}/{total} recordings"
-        state["bar"].update(done_bytes - state["bytes"], done)
-        state["bytes"] = done_bytes
+    def __init__(self, quiet: bool) -> None:
+        self.shown = not quiet and sys.stderr.isatty()
+        self.bar: Any = None
+        self.bytes = 0
+        self.label = ""
 
-    try:
-        yield update
-    finally:
-        if state["bar"] is not None:
-            state["bar"].__exit__(None, None, None)
+    def __call__(self, done: int, total: int, done_bytes: int, total_bytes: int) -> None:
+        if self.bar is None:
+            self.bar = click.progressbar(
+                length=max(total_bytes, 1), label="filtering", file=sys.stderr, item_show_func=lambda _: self.label
+            )
+            self.bar.__enter__()
+        self.label = f"{done}/{total} recordings"
+        self.bar.update(done_bytes - self.bytes)
+        self.bytes = done_bytes
+
+    def __enter__(self) -> _Progress | None:
+        return self if self.shown else None
+
+    def __exit__(self, *exc: object) -> None:
+        if self.bar is not None:
+            self.bar.__exit__(None, None, None)

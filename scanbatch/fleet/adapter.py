@@ -43,8 +43,8 @@ def read_chains(
     (a topic with a node but no chain of its own reads the default chain's file for that node)."""
     from scanbatch.chain.config import parse_chain
 
-    given = dict(chain) if isinstance(chain, Mapping) else {None: chain}
-    nodes = dict(node) if isinstance(node, Mapping) else {} if node is None else {None: node}
+    given: dict[str | None, str | os.PathLike[str]] = dict(chain) if isinstance(chain, Mapping) else {None: chain}
+    nodes: dict[str | None, str] = dict(node) if isinstance(node, Mapping) else {} if node is None else {None: node}
     borrowed = False
     for topic in nodes:
         if topic is not None and topic not in given:

@@ -187,7 +187,14 @@ class _Fleet:
         url, out_url = self.source.url(p.found.path), self.out.url(p.output)
         entry = self.manifest.lookup(p.relative)
         done = entry is not None and entry.done_from(url, identity(p.found), self.job) and entry.summary is not None
-        if done and not self.force and now is not None and now == entry.output_id:
+        if (
+            done
+            and entry is not None
+            and entry.summary is not None
+            and not self.force
+            and now is not None
+            and now == entry.output_id
+        ):
             summary = adapter.summary_from_dict(entry.summary)
             code, error = verdict(summary, self.options.max_changed)
             warned = list(entry.warnings)

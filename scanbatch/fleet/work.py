@@ -63,7 +63,8 @@ class Outcome:
 
 
 _busy = False  # a recording is being filtered: a signal interrupts it (otherwise it ends the idle worker)
-_stopped: int | None = None  # the signal that interrupted it: whatever the job then raises is that interrupt
+_stopped: int | None = None  # the signal that interrupted it: whatever the job then raises is that interrupt, and
+# the worker starts no other recording
 
 
 def init_worker() -> None:
@@ -90,7 +91,9 @@ def run_task(task: Task) -> Outcome:
     global _busy, _stopped
     outcome = Outcome(task.input, task.output, worker=f"{socket.gethostname()}:{os.getpid()}")
     started = time.perf_counter()
-    _busy, _stopped = True, None
+    if _stopped is not None:  # interrupted before: the run is stopping; a recording still queued here waits
+        raise Interrupted(_stopped)
+    _busy = True
     try:
         _run(task, outcome)
     except Exception as err:

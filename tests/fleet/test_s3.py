@@ -147,11 +147,11 @@ def test_globs_work_on_urls_and_local_outdirs_take_objects(s3, reference, chain_
     ],
 )
 def test_a_bucket_that_does_not_exist_or_denies_access_is_one_line_exit_2_before_any_work(
-    s3, chain_file, inputs, outdir, words
+    s3, run_cli, chain_file, inputs, outdir, words
 ):
-    env, fs, _ = s3
-    done = scanbatch("filter", *inputs, outdir, "-c", chain_file, env=env)
-    assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
+    _, fs, _ = s3  # the fixture's environment is this process's: the command runs in it (s3fs imported once)
+    done = run_cli("filter", *inputs, outdir, "-c", chain_file)
+    assert done.exit_code == 2 and done.stderr.count("\n") == 1, done.stderr
     assert done.stderr.startswith("scanbatch: error: ") and words in done.stderr
     fs.invalidate_cache()
     assert outdir.startswith("s3://secret") or not fs.exists(outdir.removeprefix("s3://"))  # nothing was written

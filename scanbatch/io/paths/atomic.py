@@ -40,7 +40,8 @@ def atomic_output(destination: Destination) -> Iterator[Path]:
     after the output (rosbag2 names its storage file after the bag directory) write the final names.
     """
     remove_stale_temporaries(destination.place.parent)
-    scratch = _Scratch(destination)
+    with held_signals():  # an interrupt between creating the temporary and the try below would leave it
+        scratch = _Scratch(destination)
     temporary = scratch.path / destination.place.name
     try:
         yield temporary
