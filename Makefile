@@ -41,6 +41,7 @@ demo: $(DEMO_STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python bench/run.py
+	$(BIN)/python bench/fleet.py
 
 clean:
 	rm -rf $(VENV) examples/out bench/out .pytest_cache .ruff_cache
