@@ -103,3 +103,12 @@ def test_a_report_beside_the_output(tmp_path):
     )
     page = (tmp_path / "run.md").read_text()
     assert "## /scan → /scan_filtered" in page and "scanbatch.filter_recording(" in page and not said
+
+
+def test_an_mcap_already_opened_is_read_as_its_path_would_be(tmp_path):
+    source = _source(tmp_path)
+    from_path = scanbatch.filter_recording(source, tmp_path / "a.mcap", chain=CHAIN)
+    with open(source, "rb") as opened:  # as fsspec opens an object: a seekable binary file, no path
+        from_stream = scanbatch.filter_recording("s3://bucket/in.mcap", tmp_path / "b.mcap", CHAIN, opened=opened)
+    assert (tmp_path / "a.mcap").read_bytes() == (tmp_path / "b.mcap").read_bytes()
+    assert from_stream.input == "s3://bucket/in.mcap" and from_stream.topics == from_path.topics

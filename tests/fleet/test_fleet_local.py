@@ -3,6 +3,7 @@ output byte for byte what `scanbatch filter IN OUT` makes of its recording; each
 
 from __future__ import annotations
 
+import importlib
 import json
 from pathlib import Path
 
@@ -10,6 +11,7 @@ import pytest
 from conftest import DATASET, make_dataset, same_tree, scanbatch, temporaries
 from recordings import read_back
 
+from scanbatch.fleet.adapter import PRELOAD
 from scanbatch.fleet.run import filter_recordings
 
 
@@ -95,8 +97,10 @@ def test_report_is_one_page_with_a_row_per_recording_and_the_totals(dataset, cha
 
 
 def test_the_python_api_returns_the_summaries(dataset, chain_file, tmp_path):
+    package = importlib.import_module("scanbatch")  # (`scanbatch` here runs the command)
+    assert package.filter_recordings is filter_recordings and "filter_recordings" in package.__all__
     heard = []
-    summary = filter_recordings([dataset], tmp_path / "out", chain_file, jobs=2, on_result=heard.append)
+    summary = package.filter_recordings([dataset], tmp_path / "out", chain_file, jobs=2, on_result=heard.append)
     assert [r.status for r in summary.recordings] == ["filtered"] * 4 and summary.exit_code == 0
     assert sorted(r.input for r in heard) == sorted(str(dataset / r) for r in DATASET)
     run1 = summary.recordings[[r.input for r in summary.recordings].index(str(dataset / "site_a" / "run1.mcap"))]
@@ -115,8 +119,14 @@ def test_refusals_come_before_any_work(dataset, chain_file, tmp_path, run_cli):
         ((dataset, out, "--disable", "nope"), "--disable nope"),
         ((dataset, out, "--jobs", "2", "--scheduler", "tcp://127.0.0.1:1"), "exclude each other"),
         ((dataset, "-", "-q"), "takes one recording"),
+        ((dataset, chain_file), "is a file; give a folder"),  # an OUTDIR that cannot be written
     ]:
         result = run_cli("filter", *args, "-c", chain_file)
         assert result.exit_code == 2 and words in result.stderr, (args, result.stderr)
         assert result.stderr.count("\n") == 1
     assert not out.exists() and not (dataset / "site_a" / "new").exists()
+
+
+def test_the_modules_a_worker_preloads_exist():
+    for name in PRELOAD:  # the fork server imports them; a stale name would cost every worker its start-up
+        importlib.import_module(name)
