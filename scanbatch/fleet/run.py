@@ -86,30 +86,30 @@ def filter_recordings(
         raise ScanbatchError(f"--jobs {jobs}: give at least 1")
     if jobs is not None and scheduler:
         raise ScanbatchError("--jobs and --scheduler exclude each other (the cluster's workers decide)")
-    options = RecordingOptions(
-        chains=adapter.read_chains(chain, node, flavour),
-        flavour=flavour,
-        disable=tuple(disable),
-        topics=tuple(topics),
-        output_topics=tuple((output_topics or {}).items()),
-        replace=replace,
-        format=format,
-        storage=storage,
-        compression=compression,
-        batch_size=batch_size,
-        max_chunk_size=max_chunk_size,
-        tf_topics=tuple(tf_topics),
-        tf_static_topics=tuple(tf_static_topics),
-        static_transforms=tuple(tuple(t) for t in static_transforms),  # type: ignore[misc]
-        tf_wait=tf_wait,
-        cloud_topics=_clouds(cloud_topic),
-        cloud_frame=cloud_frame,
-        strict=strict,
-        max_changed=max_changed,
-    )
-    notes = adapter.check_options(options)
-    pool = runner.open_pool(jobs, scheduler)
+    pool = runner.open_pool(jobs, scheduler)  # first: a local pool's server then starts while the rest is read
     try:
+        options = RecordingOptions(
+            chains=adapter.read_chains(chain, node, flavour),
+            flavour=flavour,
+            disable=tuple(disable),
+            topics=tuple(topics),
+            output_topics=tuple((output_topics or {}).items()),
+            replace=replace,
+            format=format,
+            storage=storage,
+            compression=compression,
+            batch_size=batch_size,
+            max_chunk_size=max_chunk_size,
+            tf_topics=tuple(tf_topics),
+            tf_static_topics=tuple(tf_static_topics),
+            static_transforms=tuple(tuple(t) for t in static_transforms),  # type: ignore[misc]
+            tf_wait=tf_wait,
+            cloud_topics=_clouds(cloud_topic),
+            cloud_frame=cloud_frame,
+            strict=strict,
+            max_changed=max_changed,
+        )
+        notes = adapter.check_options(options)
         for note in notes:
             say(note)
         texts = [os.fspath(i) for i in ([inputs] if isinstance(inputs, (str, os.PathLike)) else inputs)]

@@ -22,6 +22,7 @@ import time
 from collections import Counter, deque
 from collections.abc import Callable
 from concurrent.futures.process import BrokenProcessPool
+from multiprocessing import forkserver
 from urllib.parse import urlsplit
 
 from scanbatch.errors import EXIT_DAMAGED, Interrupted, ScanbatchError
@@ -68,6 +69,9 @@ class LocalPool(Pool):
         self._context = multiprocessing.get_context(method)
         if method == "forkserver":
             self._context.set_forkserver_preload(list(adapter.PRELOAD))
+            # the server starts now and imports the job while this process goes on reading the chains and INPUTs
+            # (multiprocessing.forkserver.ensure_running: what the first worker's start would call, only earlier)
+            forkserver.ensure_running()
         self._executor = self._start()
 
     def _start(self) -> cf.ProcessPoolExecutor:
