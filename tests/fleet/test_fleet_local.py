@@ -130,3 +130,29 @@ def test_refusals_come_before_any_work(dataset, chain_file, tmp_path, run_cli):
 def test_the_modules_a_worker_preloads_exist():
     for name in PRELOAD:  # the fork server imports them; a stale name would cost every worker its start-up
         importlib.import_module(name)
+
+
+def test_a_terminal_sees_progress_over_recordings_and_bytes(dataset, chain_file, tmp_path):
+    import os
+    import pty
+    import subprocess
+    import sys
+
+    leader, follower = pty.openpty()  # stderr a terminal, as in a shell
+    command = [sys.executable, "-m", "scanbatch", "filter", dataset, tmp_path / "out", "-c", chain_file, "-j", "1"]
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=follower)
+    os.close(follower)
+    seen = b""
+    while True:
+        try:
+            chunk = os.read(leader, 4096)
+        except OSError:  # the run ended and closed the terminal
+            break
+        if not chunk:
+            break
+        seen += chunk
+    os.close(leader)
+    assert process.wait(timeout=60) == 0, seen
+    text = seen.decode(errors="replace")
+    assert "filtering" in text and "1/4 recordings" in text and "4/4 recordings" in text
+    assert "100%" in text and "4 recordings: 4 filtered" in text
