@@ -99,10 +99,10 @@ def test_a_dask_worker_killed_mid_recording_has_its_recording_tried_again(cluste
     stdout, stderr = run.communicate(timeout=120)
     assert run.returncode == 0, stderr
     assert json.loads(stdout)["totals"]["filtered"] == RECORDINGS
-    local = tmp_path / "local"
-    assert scanbatch("filter", data, local, "-c", chain, "-j", "2", "-q").returncode == 0
+    local = tmp_path / "local.mcap"  # the recordings are copies of one: each output is what one run makes of it
+    assert scanbatch("filter", data / "r0.mcap", local, "-c", chain, "-q").returncode == 0
     for k in range(RECORDINGS):
-        assert (out / f"r{k}.mcap").read_bytes() == (local / f"r{k}.mcap").read_bytes()
+        assert (out / f"r{k}.mcap").read_bytes() == local.read_bytes()
     assert not temporaries(tmp_path)
 
 
