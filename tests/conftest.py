@@ -9,8 +9,11 @@ import pytest
 from click.testing import CliRunner
 
 sys.path.insert(0, str(Path(__file__).parent / "support"))
-
 from scanbatch.cli import cli
+
+# The fleet tests' dataset and fixtures (tests/support/fleet_data.py): a conftest.py in tests/fleet/ would take the
+# module name `conftest` from this one, which the other tests import names from.
+pytest_plugins = ("fleet_data",)
 
 DATA = Path(__file__).parent / "data"  # recordings of other tools kept in the repository (see its README)
 PARITY = DATA / "parity"  # the C++ parity vectors (see their README)

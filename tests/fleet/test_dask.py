@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import DATASET, RECORDINGS, same_tree, scanbatch, temporaries, writing
+from fleet_data import DATASET, RECORDINGS, same_tree, scanbatch, temporaries, writing
 
 distributed = pytest.importorskip("distributed", reason="the dask extra (make test installs it)")
 

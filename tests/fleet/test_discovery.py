@@ -6,7 +6,7 @@ import os
 from pathlib import Path
 
 import pytest
-from conftest import DATASET, make_dataset
+from fleet_data import DATASET, make_dataset
 
 from scanbatch.errors import EXIT_UNREADABLE, ScanbatchError, UnreadableInputError
 from scanbatch.fleet.discovery import discover

@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import RECORDINGS, SCANS, temporaries, writing
+from fleet_data import RECORDINGS, SCANS, temporaries, writing
 from recordings import read_back
 
 from scanbatch.fleet.run import filter_recordings

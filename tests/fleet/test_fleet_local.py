@@ -8,7 +8,7 @@ import json
 from pathlib import Path
 
 import pytest
-from conftest import DATASET, make_dataset, same_tree, scanbatch, temporaries
+from fleet_data import DATASET, make_dataset, same_tree, scanbatch, temporaries
 from recordings import read_back
 
 from scanbatch.fleet.adapter import PRELOAD

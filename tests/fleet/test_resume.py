@@ -6,7 +6,7 @@ import json
 import os
 from pathlib import Path
 
-from conftest import CHAIN, make_dataset
+from fleet_data import CHAIN, make_dataset
 
 
 def _run(run_cli, *args) -> dict:

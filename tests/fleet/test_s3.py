@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import DATASET, same_tree, scanbatch
+from fleet_data import DATASET, same_tree, scanbatch
 
 s3fs = pytest.importorskip("s3fs", reason="the s3 extra (make test installs it)")
 boto3 = pytest.importorskip("boto3", reason="moto[server] brings it (make test installs it)")

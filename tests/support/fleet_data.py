@@ -1,4 +1,5 @@
-"""Fleets: a small dataset of every recording family in nested folders, and the one-recording CLI to compare with."""
+"""Fleets (tests/fleet/; a plugin of tests/conftest.py): a small dataset of every recording family in nested
+folders, and the one-recording CLI to compare with."""
 
 from __future__ import annotations
 
