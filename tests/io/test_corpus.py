@@ -113,6 +113,18 @@ def test_filter(entry, target, source, run_cli, tmp_path):
     name, options = TARGETS[target]
     output = tmp_path / name
     result = run_cli("filter", path, output, "--chain", chain, "--json", *options)
+    if entry.fleet:  # a folder of several recordings: each into the folder OUTPUT, on its own (README, "Fleets")
+        assert "Traceback" not in result.output
+        document = json.loads(result.stdout)
+        recordings = document["recordings"]
+        assert len(recordings) == len(list(Path(path).iterdir())) and document["exit_code"] == result.exit_code
+        assert result.exit_code == max((r["exit_code"] for r in recordings), key=[0, 4, 1, 3, 2].index)
+        for r in recordings:  # filtered into OUTDIR, or refused in one line with nothing written
+            assert (r["status"] == "filtered") == Path(r["output"]).exists() and (r["status"] != "filtered") == bool(
+                r["error"] and "\n" not in r["error"]
+            ), r
+        assert any(r["status"] == "filtered" for r in recordings)
+        return
     if entry.unreadable:
         assert result.exit_code == 3, result.output
         _one_error_line(result)

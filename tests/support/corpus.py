@@ -44,6 +44,7 @@ class Entry:
     fast: bool = False
     lossy: bool = False  # the input itself lost data: exit 1, every output holds what could be read
     unreadable: bool = False  # not a recording: exit 3 for info and filter
+    fleet: bool = False  # a folder of several recordings: info refuses it (3), filter takes it as a fleet (OUTDIR)
 
 
 # -- tests/data ------------------------------------------------------------------------------------------
@@ -86,7 +87,7 @@ def data_entries() -> list[Entry]:
         if bag.name == "rosbag2_cpp-bags":  # four recordings in one folder: each alone (the folder: below)
             for file in sorted(bag.iterdir()):
                 entries.append(Entry(file.name, "rosbag2 resources", _copy(file), fast=file.name in _FAST_DATA))
-            entries.append(Entry(bag.name, "rosbag2 resources", _copy(bag), fast=True, unreadable=True))
+            entries.append(Entry(bag.name, "rosbag2 resources", _copy(bag), fast=True, unreadable=True, fleet=True))
         else:
             entries.append(Entry(bag.name, "rosbag2 resources", _copy(bag), fast=bag.name in _FAST_DATA))
     for file in sorted((DATA / "ros1").iterdir()):
