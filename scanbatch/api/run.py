@@ -33,6 +33,7 @@ from scanbatch.io import (
     family_of,
     input_guards,
     open_reader,
+    open_stream_reader,
     open_writer,
     stdout_guard,
 )
@@ -107,7 +108,7 @@ def filter_recording(
         if opened is None:
             reader = open_reader(input_path, strict, max_chunk_size)
         else:
-            reader = _mcap_reader(opened, input_path, strict, max_chunk_size)
+            reader = open_stream_reader(opened, input_path, strict, max_chunk_size)
         try:
             result = _run(reader, plan, options, progress)
         finally:
@@ -230,12 +231,6 @@ def _run(reader: Reader, plan: OutputPlan, options: FilterOptions, progress: Pro
     with atomic_output(destination) as temporary:
         writer = open_writer(temporary, choice.family, reader.info, choice.storage, compression=choice.compression)
         return run_job(reader, writer, options, plan.path, choice.family, tick)
-
-
-def _mcap_reader(opened: BinaryIO, name: str, strict: bool, max_chunk: int) -> Reader:
-    from scanbatch.io.mcap.reader import McapReader
-
-    return McapReader(opened, name, strict, max_chunk=max_chunk)
 
 
 def _say_warnings(notes: list[str], strict: bool, on_warning: Callable[[str], None] | None) -> None:

@@ -2,7 +2,8 @@
 
 Which meaning a ``filter`` command line has: one INPUT that is one local recording and one local OUTPUT keep
 today's (OUTPUT is the output recording); several INPUTs, a folder of recordings, a glob, or a URL (as INPUT or
-OUTPUT) make it a fleet, whose OUTPUT is OUTDIR.
+OUTPUT) make it a fleet, whose OUTPUT is OUTDIR. A folder of recordings with an OUTPUT named as one recording file
+(.mcap, .bag) is refused as before (exit 3, naming what the folder holds): one file cannot hold several.
 """
 
 from __future__ import annotations
@@ -28,16 +29,17 @@ def is_fleet(inputs: tuple[str, ...], output: str) -> bool:
     if is_url(source) or (GLOB_CHARS & set(source) and not Path(source).exists()):
         return True
     folder = Path(source)
+    if Path(output).suffix.lower() in (".mcap", ".bag") and not Path(output).is_dir():
+        return False  # one output file: a folder of several recordings is refused, as it always was
     return folder.is_dir() and not _one_bag(folder) and _holds_anything(folder)
 
 
 def _one_bag(folder: Path) -> bool:
-    from scanbatch.io.rosbag2.folders import check_one_bag
+    """Whether a folder is one ROS 2 bag (with its metadata.yaml, or the storage files of one bag)."""
+    from scanbatch.io import detect_input
 
-    if (folder / "metadata.yaml").is_file():
-        return True
     try:
-        check_one_bag(folder)
+        detect_input(str(folder))
     except ScanbatchError:
         return False
     return True

@@ -75,6 +75,7 @@ __all__ = [
     "modern_laserscan",
     "named_by",
     "open_reader",
+    "open_stream_reader",
     "open_writer",
     "output_family",
     "parse_size",
@@ -165,6 +166,14 @@ def open_reader(path: str, strict: bool = False, max_chunk: int = DEFAULT_MAX_CH
         return family_of(name).open_reader(path, target, strict, max_chunk, reads_once(path))
     except PermissionError as err:
         raise ScanbatchError(f"{err.filename or path}: permission denied") from None
+
+
+def open_stream_reader(stream: BinaryIO, name: str, strict: bool = False, max_chunk: int = DEFAULT_MAX_CHUNK) -> Reader:
+    """Read the MCAP file already open for reading with seeks in ``stream`` (an object in object storage, read in
+    ranges), named ``name`` in what it says."""
+    from scanbatch.io.mcap.reader import McapReader
+
+    return McapReader(stream, name, strict, max_chunk=max_chunk)
 
 
 def output_family(path: str, override: str | None, stream: bool = False) -> str:

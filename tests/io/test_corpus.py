@@ -113,7 +113,8 @@ def test_filter(entry, target, source, run_cli, tmp_path):
     name, options = TARGETS[target]
     output = tmp_path / name
     result = run_cli("filter", path, output, "--chain", chain, "--json", *options)
-    if entry.fleet:  # a folder of several recordings: each into the folder OUTPUT, on its own (README, "Fleets")
+    if entry.fleet and not name.endswith((".mcap", ".bag")):  # a folder of several recordings: each into the
+        # folder OUTPUT, on its own (README, "Fleets"); into one output file it is refused (3), as below
         assert "Traceback" not in result.output
         document = json.loads(result.stdout)
         recordings = document["recordings"]

@@ -44,7 +44,7 @@ class Entry:
     fast: bool = False
     lossy: bool = False  # the input itself lost data: exit 1, every output holds what could be read
     unreadable: bool = False  # not a recording: exit 3 for info and filter
-    fleet: bool = False  # a folder of several recordings: info refuses it (3), filter takes it as a fleet (OUTDIR)
+    fleet: bool = False  # a folder of several recordings: refused (3) but by filter into a folder (a fleet)
 
 
 # -- tests/data ------------------------------------------------------------------------------------------
