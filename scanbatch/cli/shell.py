@@ -148,10 +148,7 @@ def handles_errors(command: Callable) -> Callable:
         except ScanbatchError as err:
             fail(str(err), err.exit_code)
         except (KeyboardInterrupt, Interrupted) as err:
-            stop = err if isinstance(err, Interrupted) else Interrupted()
-            if stop.kept:  # the interrupt came after the rename: say what is whole
-                click.echo(f"scanbatch: {' and '.join(stop.kept)} complete before the interrupt, and kept", err=True)
-            fail(f"interrupted ({stop.name}); {stop.detail or 'nothing is left half-written'}", stop.exit_code)
+            _interrupted(err if isinstance(err, Interrupted) else Interrupted())
         except BrokenPipeError:  # whoever read stdout stopped reading (`| head`)
             pipe_closed()
         except PermissionError as err:
@@ -160,8 +157,17 @@ def handles_errors(command: Callable) -> Callable:
             where = f"{err.filename}: " if err.filename else ""
             fail(f"{where}{err.strerror or err}", EXIT_DAMAGED)
         except Exception as err:
+            behind = err.__cause__ or err.__context__  # a signal met inside an import (__set_name__) comes wrapped
+            if isinstance(behind, (KeyboardInterrupt, Interrupted)):
+                _interrupted(behind if isinstance(behind, Interrupted) else Interrupted())
             if os.environ.get("SCANBATCH_DEBUG"):
                 raise
             fail(f"internal error ({type(err).__name__}: {err}); SCANBATCH_DEBUG=1 shows where", EXIT_DAMAGED)
 
     return wrapper
+
+
+def _interrupted(stop: Interrupted) -> NoReturn:
+    if stop.kept:  # the interrupt came after the rename: say what is whole
+        click.echo(f"scanbatch: {' and '.join(stop.kept)} complete before the interrupt, and kept", err=True)
+    fail(f"interrupted ({stop.name}); {stop.detail or 'nothing is left half-written'}", stop.exit_code)

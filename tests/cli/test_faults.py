@@ -192,3 +192,25 @@ def test_no_permission_to_read_or_write(tmp_path):
     assert done.returncode == 2 and b"permission denied" in done.stderr.lower(), done.stderr
     assert b"Traceback" not in done.stderr
     assert not list(readonly.iterdir()) and not (tmp_path / "a.mcap").exists()
+
+
+def test_an_interrupt_python_wrapped_in_another_error_is_still_the_interrupt():
+    """A signal landing inside an import (a dataclass field's __set_name__) reaches the command as a RuntimeError
+    caused by the interrupt: it is the interrupt (143), not an internal error."""
+    import click
+    from click.testing import CliRunner
+
+    from scanbatch.cli.shell import handles_errors
+    from scanbatch.errors import Interrupted
+
+    @click.command()
+    @handles_errors
+    def wrapped() -> None:
+        try:
+            raise Interrupted(signal.SIGTERM)
+        except Interrupted as err:
+            raise RuntimeError("Error calling __set_name__ on 'Field' instance") from err
+
+    result = CliRunner().invoke(wrapped)
+    assert result.exit_code == 143 and "interrupted (SIGTERM)" in result.stderr, result.stderr
+    assert "internal error" not in result.stderr
