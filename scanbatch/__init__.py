@@ -8,6 +8,7 @@
             out = chain.apply(batch)
 
     summary = scanbatch.filter_recording("in.mcap", "out.mcap", chain="chain.yaml")
+    fleet = scanbatch.filter_recordings(["data/"], "clean/", chain="chain.yaml", jobs=4)
 
 The names load on first use, so ``import scanbatch`` (and the command line) stays cheap.
 """
@@ -38,6 +39,7 @@ __all__ = [
     "UnreadableInputError",
     "__version__",
     "filter_recording",
+    "filter_recordings",
     "load_chain",
     "open",
     "static_transforms",
@@ -62,6 +64,7 @@ _LAZY = {
     "TransformBuffer": ("scanbatch.tf.buffer", "TransformBuffer"),
     "UnreadableInputError": ("scanbatch.errors", "UnreadableInputError"),
     "filter_recording": ("scanbatch.api.run", "filter_recording"),
+    "filter_recordings": ("scanbatch.fleet.run", "filter_recordings"),
     "load_chain": ("scanbatch.api.chain", "load_chain"),
     "open": ("scanbatch.api.recording", "open_recording"),
     "static_transforms": ("scanbatch.api.chain", "static_transforms"),
@@ -82,6 +85,7 @@ if TYPE_CHECKING:
         UnreadableInputError,
     )
     from scanbatch.filters.notes import ChainWarning
+    from scanbatch.fleet.run import filter_recordings
     from scanbatch.job.summary import RunSummary, TopicSummary
     from scanbatch.scan import ScanBatch
     from scanbatch.tf.buffer import TransformBuffer

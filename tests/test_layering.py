@@ -5,9 +5,10 @@ other in a cycle.
 Layers, bottom to top: the ground floor (errors, flavour, scan, codec, bounded_yaml, version, simulate) < io
 (and what reads through it: scan_definition, info) < tf < filters (their framework and kernels < the filter
 modules < the registry that lists them < the catalogue) < chain < job < the views of a run (report/, plot/'s
-figures) < the library's face (api/, and plot/command.py, which reads through it) < the package's root (its
-public names) < the command line (cli/, console, __main__). Every module has a layer: one no entry names is
-the root's. ``pytest tests/test_layering.py`` shows it.
+figures) < the library's face (api/, and plot/command.py, which reads through it) < fleets (fleet/: many
+recordings through api/'s filter_recording) < the package's root (its public names) < the command line
+(cli/, console, __main__). Every module has a layer: one no entry names is the root's.
+``pytest tests/test_layering.py`` shows it.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ CHAIN = 4
 JOB = 5
 VIEWS = 6
 API = 7
+FLEET = 7.5
 ROOT = 8
 CLI = 9
 
@@ -62,6 +64,7 @@ RANKS: tuple[tuple[str, float], ...] = (
     ("scanbatch.plot.command", API),
     ("scanbatch.plot", VIEWS),
     ("scanbatch.api", API),
+    ("scanbatch.fleet", FLEET),
     ("scanbatch.cli", CLI),
     ("scanbatch.console", CLI),
     ("scanbatch.__main__", CLI),

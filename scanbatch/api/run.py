@@ -14,6 +14,7 @@ import warnings
 from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import BinaryIO
 
 from scanbatch.api.chain import ActiveWindows, ChainsSource, chain_set
 from scanbatch.api.output_choice import OutputChoice, choose_output
@@ -33,6 +34,7 @@ from scanbatch.io import (
     family_of,
     input_guards,
     open_reader,
+    open_stream_reader,
     open_writer,
     stdout_guard,
 )
@@ -79,6 +81,7 @@ def filter_recording(
     progress: Progress | None = None,
     on_warning: Callable[[str], None] | None = None,
     command: str | None = None,
+    opened: BinaryIO | None = None,
 ) -> RunSummary:
     """Filter the scans of ``input`` and write ``output``: every original message plus the filtered scans.
 
@@ -94,6 +97,8 @@ def filter_recording(
     go to ``on_warning``, else to Python's warnings as ChainWarning; with ``strict`` a chain warning or any damage
     in ``input`` is an error instead. ``progress`` is called now and then with the messages read so far and the
     recording's count when it tells one.
+    ``opened``: the input's bytes, an MCAP file already open for reading with seeks (an object in object storage,
+    ``fsspec.open(url, "rb")``, read in ranges); ``input`` then only names it.
 
     Returns the run summary; ``summary.data_lost`` says whether part of the input could not be read (the
     command line's exit code 1). Raises ScanbatchError (see scanbatch.errors for its kinds) for anything the
@@ -114,11 +119,14 @@ def filter_recording(
         tf=tf_options(tf_topics, tf_static_topics, static_transforms, tf_wait, cloud_topic, cloud_frame),
         replay_nodes=replay_nodes(chains, node) if replay_params else None,
     )
-    plan = plan_outputs(input_path, output_path, chains, format, storage, compression, force, report)
+    plan = plan_outputs(input_path, output_path, chains, format, storage, compression, force, report, opened)
     family = plan.choice.family
     options.cut = cut_options(start, end, include_topics, exclude_topics, family, encoding, skip_unconvertible)
     try:
-        reader = open_reader(input_path, strict, max_chunk_size)
+        if opened is None:
+            reader = open_reader(input_path, strict, max_chunk_size)
+        else:
+            reader = open_stream_reader(opened, input_path, strict, max_chunk_size)
         try:
             result = _run(reader, plan, options, progress)
         finally:
@@ -158,11 +166,13 @@ def plan_outputs(
     compression: str | None,
     force: bool,
     report: str | os.PathLike[str] | None,
+    opened: BinaryIO | None = None,
 ) -> OutputPlan:
     """Check every output before the run: never an input (the recording, a chain file), an existing one only with
-    ``force``; the output's format from its name and the options."""
+    ``force``; the output's format from its name and the options. (An ``opened`` input is no local file.)"""
     chain_files = [source for source in chains.sources if Path(source).is_file()]
-    guards = input_guards(input_path, detect_input(input_path)[1], chain_files, input_path == STDIO)
+    recording = detect_input(input_path)[1] if opened is None else Path(input_path)
+    guards = input_guards(input_path, recording, chain_files, opened is None and input_path == STDIO)
     destination = None if output_path == STDIO else check_output(output_path, guards, force)
     if destination is None:
         check_stdout(guards)
