@@ -249,6 +249,32 @@ def filter_command(
     from scanbatch.report.text import over_limit, summary_dict, summary_text
 
     inputs, output_path = _inputs_and_output((input_path, *paths), output_option)
+    each: dict[str, Any] = dict(  # what every recording is filtered with, in filter_recording's words
+        flavour=compat,
+        disable=disabled,
+        active=split_active_options(active),
+        replay_params=replay_params,
+        topics=topics,
+        replace=replace,
+        format=fmt,
+        storage=storage,
+        compression=compression,
+        batch_size=batch_size,
+        max_chunk_size=max_chunk,
+        tf_topics=tf_topics,
+        tf_static_topics=tf_static_topics,
+        static_transforms=static_transforms,
+        tf_wait=tf_wait,
+        cloud_frame=cloud_frame,
+        start=start,
+        end=end,
+        include_topics=include_topics,
+        exclude_topics=exclude_topics,
+        encoding=encoding,
+        skip_unconvertible=skip_unconvertible,
+        force=force,
+        strict=strict,
+    )
     if is_fleet(inputs, output_path):
         sys.exit(
             run_fleet(
@@ -261,33 +287,10 @@ def filter_command(
                 as_json=as_json,
                 quiet=quiet,
                 report_path=report_path,
-                flavour=compat,
-                disable=disabled,
-                active=split_active_options(active),
-                replay_params=replay_params,
-                topics=topics,
-                replace=replace,
-                format=fmt,
-                storage=storage,
-                compression=compression,
-                batch_size=batch_size,
-                max_chunk_size=max_chunk,
-                tf_topics=tf_topics,
-                tf_static_topics=tf_static_topics,
-                static_transforms=static_transforms,
-                tf_wait=tf_wait,
-                cloud_frame=cloud_frame,
-                start=start,
-                end=end,
-                include_topics=include_topics,
-                exclude_topics=exclude_topics,
-                encoding=encoding,
-                skip_unconvertible=skip_unconvertible,
-                force=force,
-                strict=strict,
                 max_changed=max_changed,
                 jobs=jobs,
                 scheduler=scheduler,
+                **each,
             )
         )
     if scheduler:
@@ -297,8 +300,6 @@ def filter_command(
         json_mode(err=output_path == STDIO)
     refuse_terminals(input_path, output_path)
     chain_paths, node_of = parse_chains(chains, nodes)
-    output_topics = parse_renames(renames)
-    clouds = parse_cloud_topics(cloud_topics)
     if output_path == STDIO or as_json:
         stdout_open("the output recording" if output_path == STDIO else "the --json summary")
     with _Progress(quiet or as_json) as progress:
@@ -307,36 +308,13 @@ def filter_command(
             output_path,
             chain_paths,
             node=node_of,
-            flavour=compat,
-            disable=disabled,
-            active=split_active_options(active),
-            replay_params=replay_params,
-            topics=topics,
-            output_topics=output_topics,
-            replace=replace,
-            format=fmt,
-            storage=storage,
-            compression=compression,
-            batch_size=batch_size,
-            max_chunk_size=max_chunk,
-            tf_topics=tf_topics,
-            tf_static_topics=tf_static_topics,
-            static_transforms=static_transforms,
-            tf_wait=tf_wait,
-            cloud_topic=clouds,
-            cloud_frame=cloud_frame,
-            start=start,
-            end=end,
-            include_topics=include_topics,
-            exclude_topics=exclude_topics,
-            encoding=encoding,
-            skip_unconvertible=skip_unconvertible,
-            force=force,
-            strict=strict,
+            output_topics=parse_renames(renames),
+            cloud_topic=parse_cloud_topics(cloud_topics),
             report=report_path,
             progress=progress,
             on_warning=warn,
             command=command_line(),
+            **each,
         )
     if not as_json and not quiet:
         click.echo(summary_text(summary), err=True)
