@@ -192,12 +192,25 @@ class _Fleet:
             runner.run(tasks, self.pool, self._outcome, self._note, self._start)
         except (KeyboardInterrupt, Interrupted) as err:
             stop = err if isinstance(err, Interrupted) else Interrupted()
+            self._remove_temporaries(planned)
             kept = sum(r.status == FILTERED for r in self.results.values())
             raise Interrupted(
                 stop.signum,
                 f"{kept} recording{'s' if kept != 1 else ''} filtered before the interrupt, complete and kept "
                 f"(no output is half-written); the same command goes on from there",
             ) from None
+
+    def _remove_temporaries(self, planned: list[Planned]) -> None:
+        """After an interrupt, once the workers are gone: the temporaries a worker could not remove itself (a
+        second signal while it cleaned up) are those of a dead process with a free lock, beside the outputs."""
+        if isinstance(self.out, RemoteStore):  # an object appears only complete: no temporaries there
+            return
+        from pathlib import Path
+
+        from scanbatch.io import remove_stale_temporaries
+
+        for folder in {self.out.parent(p.output) for p in planned}:
+            remove_stale_temporaries(Path(folder))
 
     def _decide(self, p: Planned, now: str | None) -> Task | None:
         """Skip what is done; refuse, without --force, an output that the manifest does not know as this fleet's

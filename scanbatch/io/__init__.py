@@ -37,7 +37,7 @@ from scanbatch.io.records import (
 if TYPE_CHECKING:
     from scanbatch.io.definitions import modern_laserscan
     from scanbatch.io.families import STREAMING, TABLE, Family, named_by, suffix_words
-    from scanbatch.io.paths.atomic import atomic_output
+    from scanbatch.io.paths.atomic import atomic_output, remove_stale_temporaries
     from scanbatch.io.paths.destination import Destination, check_output, check_stdout, input_guards, stdout_guard
 
 __all__ = [
@@ -80,6 +80,7 @@ __all__ = [
     "output_family",
     "parse_size",
     "reads_once",
+    "remove_stale_temporaries",
     "stdout_guard",
     "suffix_words",
 ]
@@ -92,6 +93,7 @@ _LAZY = {
     "suffix_words": "scanbatch.io.families",
     "modern_laserscan": "scanbatch.io.definitions",
     "atomic_output": "scanbatch.io.paths.atomic",
+    "remove_stale_temporaries": "scanbatch.io.paths.atomic",
     "Destination": "scanbatch.io.paths.destination",
     "check_output": "scanbatch.io.paths.destination",
     "check_stdout": "scanbatch.io.paths.destination",
