@@ -293,8 +293,9 @@ def filter_command(
                 **each,
             )
         )
-    if scheduler:
-        raise ScanbatchError("--scheduler runs several recordings: give several INPUTs or a folder of them, and OUTDIR")
+    if scheduler or jobs is not None:
+        given = "--scheduler" if scheduler else "--jobs"
+        raise ScanbatchError(f"{given} runs several recordings: give several INPUTs or a folder of them, and OUTDIR")
     input_path = inputs[0]
     if as_json:
         json_mode(err=output_path == STDIO)

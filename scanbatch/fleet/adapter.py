@@ -87,7 +87,7 @@ def check_options(options: RecordingOptions) -> list[str]:
     filter`` does before it reads; return the chains' warnings (with ``strict``, the first is an error)."""
     from scanbatch.api.chain import chain_set
     from scanbatch.api.output_choice import choose_output
-    from scanbatch.api.run import tf_options
+    from scanbatch.api.run import cut_options, tf_options
 
     if options.replace and options.output_topics:
         raise ScanbatchError("--replace and --output-topic exclude each other")
@@ -97,6 +97,15 @@ def check_options(options: RecordingOptions) -> list[str]:
         more_text = f"; {more} more warning{'s' if more > 1 else ''}" if more else ""
         raise ScanbatchError(f"{notes[0]} (refused: --strict{more_text})")
     tf_options(**_tf(options))  # the transform and cloud options
+    cut_options(  # --start/--end, the topic patterns; --encoding against --format's family where it is given
+        options.start,
+        options.end,
+        options.include_topics,
+        options.exclude_topics,
+        options.format or "mcap",
+        options.encoding if options.format else None,
+        options.skip_unconvertible,
+    )
     if options.format:  # --storage and --compression against --format (else against each output's family)
         name = {"mcap": "x.mcap", "rosbag1": "x.bag"}.get(options.format, "x")
         choose_output(name, options.format, options.storage, options.compression)
@@ -123,6 +132,7 @@ def filter_one(source: str | IO[bytes], name: str, output: str, options: Recordi
         source if isinstance(source, str) else name,
         output,
         _chains(options),
+        node={c.topic: c.node for c in options.chains if c.node} or None,  # --replay-params' node, as --node says
         flavour=options.flavour,
         disable=options.disable,
         active=_active(options),

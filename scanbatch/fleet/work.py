@@ -152,7 +152,7 @@ def _run(task: Task, outcome: Outcome) -> None:
     summary.output = task.output
     outcome.summary = adapter.summary_dict(summary)
     outcome.output_stamp = fingerprint(out_store, out_path)
-    outcome.warnings = [f"{task.input}: {note}" for note in summary.damage]
+    outcome.warnings = [f"{task.input}: {note}" for note in (*summary.notes, *summary.damage)]
     outcome.exit_code, outcome.error = verdict(summary, task.options.max_changed)
 
 

@@ -120,6 +120,10 @@ def test_refusals_come_before_any_work(dataset, chain_file, tmp_path, run_cli):
         ((dataset, out, "--jobs", "2", "--scheduler", "tcp://127.0.0.1:1"), "exclude each other"),
         ((dataset, "-", "-q"), "takes one recording"),
         ((dataset, chain_file), "is a file; give a folder"),  # an OUTDIR that cannot be written
+        ((dataset, out, "--start", "5", "--end", "2"), "--start"),  # the cut's options, checked once too
+        ((dataset, out, "--include-topic-regex", "("), "--include-topic-regex"),
+        ((dataset, out, "--format", "rosbag1", "--encoding", "cdr"), "--encoding cdr"),
+        ((dataset / "site_a" / "run1.mcap", out / "one.mcap", "-j", "2"), "--jobs runs several recordings"),
     ]:
         result = run_cli("filter", *args, "-c", chain_file)
         assert result.exit_code == 2 and words in result.stderr, (args, result.stderr)
