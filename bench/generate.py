@@ -2,7 +2,7 @@
 
 Written as MCAP (cdr, zstd chunks), ROS1 bag (lz4 chunks) and ROS 2 bag (sqlite3), each by its own
 library's writer; scans are serialised with scanbatch's codec (byte-identical to rosbags', as
-tests/test_codec.py proves) because rosbags' per-message serialiser would dominate generation time.
+tests/scan/test_codec.py proves) because rosbags' per-message serialiser would dominate generation time.
 """
 
 from __future__ import annotations

@@ -96,7 +96,7 @@ class Rosbag1Writer(Writer):
         self._compression = compression
         self._compress = COMPRESSORS[self._compression]
         self._mirror = source.family == ROSBAG1
-        # lz4: filtered scans go into the chunks of their originals (see bag1_pairing)
+        # lz4: filtered scans go into the chunks of their originals (see rosbag1/pairing.py)
         self._pairing = Pairing(set()) if self._mirror and compression == "lz4" else None
         self._connections: dict[int, ConnectionRecord] = {}
         taken = source.channel_ids
