@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -189,15 +189,7 @@ def chain_set(
     front and a rear laser's chains). ``disable`` names filters to skip, ``active`` gives filters windows (as
     ``load_chain``); an unknown name is an error.
     """
-    given: dict[str | None, ChainSource | Chain] = dict(chains) if isinstance(chains, Mapping) else {None: chains}
-    nodes: dict[str | None, str] = dict(node) if isinstance(node, Mapping) else {} if node is None else {None: node}
-    borrowed = False
-    for topic in nodes:
-        if topic is not None and topic not in given:
-            if None not in given:
-                raise ScanbatchError(f"--node {topic}={nodes[topic]}: no --chain for topic {topic}")
-            given[topic] = given[None]
-            borrowed = True
+    given, nodes, borrowed = topic_chains(chains, node)
     configs: dict[str | None, ChainConfig] = {}
     for topic, source in given.items():
         if isinstance(source, Chain):
@@ -206,12 +198,34 @@ def chain_set(
         try:
             configs[topic] = load_config(source, flavour, nodes.get(topic, nodes.get(None)))
         except ScanbatchError:
-            if topic is not None or not borrowed or None in nodes:
+            if not serves_only_borrowers(topic, borrowed, nodes):
                 raise
-            # the file holds several nodes' chains and the nodes given took them: it serves those topics only
     if active:
         configs = with_active_windows(configs, active)
     return ChainSet(configs, disable, flavour)
+
+
+def topic_chains(
+    chains: Any, node: str | Mapping[str | None, str] | None
+) -> tuple[dict[str | None, Any], dict[str | None, str], bool]:
+    """Each topic's chain (None: the others') and node, as --chain and --node give them; a topic with a node but
+    no chain of its own borrows the default chain's file (the third value: whether one did)."""
+    given: dict[str | None, Any] = dict(chains) if isinstance(chains, Mapping) else {None: chains}
+    nodes: dict[str | None, str] = dict(node) if isinstance(node, Mapping) else {} if node is None else {None: node}
+    borrowed = False
+    for topic in nodes:
+        if topic is not None and topic not in given:
+            if None not in given:
+                raise ScanbatchError(f"--node {topic}={nodes[topic]}: no --chain for topic {topic}")
+            given[topic] = given[None]
+            borrowed = True
+    return given, nodes, borrowed
+
+
+def serves_only_borrowers(topic: str | None, borrowed: bool, nodes: Mapping[str | None, str]) -> bool:
+    """Whether the default chain's file, which holds no chain for the default node, may be passed over: it holds
+    several nodes' chains and the topics given those nodes took them (it serves those only)."""
+    return topic is None and borrowed and None not in nodes
 
 
 def static_transforms(*transforms: tuple[str, str, float, float, float, float, float, float]) -> TransformBuffer:

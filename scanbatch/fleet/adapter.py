@@ -41,17 +41,10 @@ def read_chains(
 ) -> tuple[ChainText, ...]:
     """Read the chains as ``scanbatch filter`` does: one for every scan topic or one per topic, each for its node
     (a topic with a node but no chain of its own reads the default chain's file for that node)."""
+    from scanbatch.api.chain import serves_only_borrowers, topic_chains
     from scanbatch.chain.config import parse_chain
 
-    given: dict[str | None, str | os.PathLike[str]] = dict(chain) if isinstance(chain, Mapping) else {None: chain}
-    nodes: dict[str | None, str] = dict(node) if isinstance(node, Mapping) else {} if node is None else {None: node}
-    borrowed = False
-    for topic in nodes:
-        if topic is not None and topic not in given:
-            if None not in given:
-                raise ScanbatchError(f"--node {topic}={nodes[topic]}: no --chain for topic {topic}")
-            given[topic] = given[None]
-            borrowed = True
+    given, nodes, borrowed = topic_chains(chain, node)
     chains = []
     for topic, source in given.items():
         name, text = _chain_text(source)
@@ -59,9 +52,9 @@ def read_chains(
         try:
             parse_chain(text, name, flavour, wanted)
         except ScanbatchError:
-            if topic is not None or not borrowed or None in nodes:
+            if not serves_only_borrowers(topic, borrowed, nodes):
                 raise
-            continue  # the file holds several nodes' chains and the nodes given took them: it serves those only
+            continue
         chains.append(ChainText(topic, name, text, wanted))
     return tuple(chains)
 
